@@ -1,0 +1,23 @@
+cmake_minimum_required(VERSION 3.0.2)
+project(trav_nav)
+
+find_package(catkin REQUIRED)
+
+catkin_python_setup()
+
+catkin_package()
+
+# Executables: thin shims over trav_nav.ros.<node>.main() and the trav_nav CLI.
+catkin_install_python(PROGRAMS
+  scripts/conversion_echo
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
+)
+
+install(DIRECTORY launch config models
+  DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}
+)
+
+if(CATKIN_ENABLE_TESTING)
+  find_package(rostest REQUIRED)
+  add_rostest(test/rostest/conversion_roundtrip.test)
+endif()

@@ -1,0 +1,88 @@
+# trav_nav: set-up, tests and the demo on a fresh Debian 12 machine (run as root or with sudo).
+#   make demo    the closed-loop demo on the simulated greenhouse
+#   make test    lint + unit tests + rostests
+# Set-up steps leave stamps in .stamps/ so that a second run does no set-up work.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))
+STAMPS := $(ROOT)/.stamps
+VENV := $(ROOT)/.venv
+WS := $(ROOT)/.ws
+PY := $(VENV)/bin/python
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# Extra pip options for torch, e.g. TORCH_INDEX=https://download.pytorch.org/whl/cu128 for CUDA.
+TORCH_INDEX ?=
+
+# Debian 12 packages: ROS 1 (Noetic-era), offscreen GL for MuJoCo, Xvfb for rviz screenshots.
+APT_PACKAGES := catkin ros-core ros-cmake-modules python3-catkin python3-catkin-pkg catkin-lint \
+  python3-rospy python3-rosbag python3-rostest librostest-dev python3-roslaunch rosout \
+  python3-rosnode python3-rostopic python3-rosunit python3-tf2-ros python3-tf2-msgs \
+  python3-message-filters python3-sensor-msgs python3-geometry-msgs python3-nav-msgs \
+  python3-std-msgs python3-visualization-msgs python3-diagnostic-msgs python3-rosgraph-msgs \
+  ros-sensor-msgs ros-geometry-msgs ros-nav-msgs ros-std-msgs ros-visualization-msgs \
+  ros-diagnostic-msgs ros-tf2-msgs python3-venv python3-dev python3-pip \
+  libosmesa6 libgl1-mesa-dri libegl1 xvfb
+
+# Environment for every command that runs our code: the venv first on PATH, the catkin
+# workspace sourced, headless MuJoCo, and malloc settings that keep freed memory for reuse
+# (first-touch page faults dominate CPU inference on these machines; see DESIGN.md).
+RUN_ENV := export PATH=$(VENV)/bin:$$PATH MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa \
+  MALLOC_MMAP_THRESHOLD_=1000000000 MALLOC_TRIM_THRESHOLD_=1000000000 MALLOC_TOP_PAD_=268435456 \
+  PYTHONDONTWRITEBYTECODE=1 ROS_HOME=$(ROOT)/.ws/ros_home; \
+  source $(WS)/devel/setup.bash;
+
+.PHONY: all setup demo test lint unit rostest bench model reproduce contact-sheet clean
+
+all: test
+
+setup: $(STAMPS)/ws
+
+$(STAMPS)/apt: Makefile
+	@mkdir -p $(STAMPS)
+	@if ! dpkg -s $(APT_PACKAGES) >/dev/null 2>&1; then \
+	  echo "== installing Debian packages"; \
+	  $(SUDO) apt-get update -qq; \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(APT_PACKAGES); \
+	fi
+	@touch $@
+
+$(STAMPS)/venv: $(STAMPS)/apt requirements.txt
+	@echo "== python venv ($(VENV)) with pinned requirements"
+	@[ -x $(PY) ] || /usr/bin/python3 -m venv --system-site-packages $(VENV)
+	@$(PY) -m pip install -q --disable-pip-version-check $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX) --extra-index-url https://pypi.org/simple) -r requirements.txt
+	@touch $@
+
+$(STAMPS)/ws: $(STAMPS)/venv package.xml CMakeLists.txt setup.py
+	@echo "== catkin workspace ($(WS))"
+	@mkdir -p $(WS)/src
+	@ln -sfn $(ROOT) $(WS)/src/trav_nav
+	@export PATH=$(VENV)/bin:$$PATH; cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCMAKE_BUILD_TYPE=Release > $(WS)/catkin_make.log 2>&1 \
+	  || { tail -40 $(WS)/catkin_make.log; exit 1; }
+	@touch $@
+
+lint: setup
+	@echo "== ruff"
+	@$(VENV)/bin/ruff check .
+	@echo "== catkin_lint --strict"
+	@out=$$(catkin_lint --strict --offline -W2 $(ROOT) 2>&1 | grep -v 'rosdep' || true); \
+	  if [ -n "$$out" ]; then echo "$$out"; exit 1; fi; echo "catkin_lint: no issues"
+
+unit: setup
+	@echo "== pytest"
+	@$(RUN_ENV) cd $(ROOT) && python -m pytest -q test/unit
+
+rostest: setup
+	@echo "== rostests"
+	@$(RUN_ENV) bash $(ROOT)/test/run_rostests.sh
+
+test: lint unit rostest
+
+demo: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli demo
+
+bench: setup
+	@$(RUN_ENV) cd $(ROOT) && for b in bench/bench_*.py; do echo "== $$b"; python $$b; done
+
+clean:
+	rm -rf $(STAMPS) $(WS) build out

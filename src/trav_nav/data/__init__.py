@@ -1,0 +1,1 @@
+"""Datasets on disk: recorded traversals (folder format) and image/label sets."""

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Run every rostest of the package through catkin (add_rostest in CMakeLists.txt) and
+# print a summary. Exits non-zero if any test failed or errored, or if none ran.
+set -uo pipefail
+ws="$(cd "$(dirname "$0")/../.ws" && pwd)"
+cd "$ws"
+rm -rf build/test_results/trav_nav
+catkin_make run_tests_trav_nav -DPYTHON_EXECUTABLE=/usr/bin/python3 > "$ws/run_tests.log" 2>&1
+rc=$?
+if [ $rc -ne 0 ]; then tail -60 "$ws/run_tests.log"; fi
+summary=$(catkin_test_results build/test_results/trav_nav 2>&1)
+status=$?
+echo "$summary" | grep -vE '^Skipping' || true
+total=$(echo "$summary" | sed -nE 's/^Summary: ([0-9]+) tests.*/\1/p')
+if [ "${total:-0}" = 0 ]; then echo "rostest: no test ran"; exit 1; fi
+if [ $status -ne 0 ] || [ $rc -ne 0 ]; then
+  grep -lE '<(failure|error)' build/test_results/trav_nav/*.xml 2>/dev/null | while read -r f; do echo "--- $f"; head -c 3000 "$f"; echo; done
+  exit 1
+fi
