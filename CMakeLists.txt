@@ -13,7 +13,7 @@ catkin_install_python(PROGRAMS
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
-install(DIRECTORY launch config models
+install(DIRECTORY config launch models
   DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION}
 )
 

@@ -65,8 +65,8 @@ lint: setup
 	@echo "== ruff"
 	@$(VENV)/bin/ruff check .
 	@echo "== catkin_lint --strict"
-	@out=$$(catkin_lint --strict --offline -W2 $(ROOT) 2>&1 | grep -v 'rosdep' || true); \
-	  if [ -n "$$out" ]; then echo "$$out"; exit 1; fi; echo "catkin_lint: no issues"
+	@catkin_lint --strict --offline -W2 $(WS)/src/trav_nav
+	@echo
 
 unit: setup
 	@echo "== pytest"
