@@ -1,0 +1,401 @@
+"""The semantic 3D voxel map of Matsuzaki et al. 2022 (section "3D semantic voxel map").
+
+Each frame's points (from :mod:`trav_nav.mapping.projection`) fall into cubic voxels. Per frame
+and voxel, the mode of the class histogram is the class observation ``z^o`` (ties go to the lower
+class index) and the mean traversability is the traversability observation ``z^tau``. Both are
+fused per voxel with Bayes' rule and the bundle's calibrated likelihoods:
+
+    P(l | z^o_1..t)   = eta P(z^o_t | l) P(l | z^o_1..t-1)          (class, C states)
+    P(tau | z^tau_1..t) = eta P(bin(z^tau_t) | tau) P(tau | ...)    (traversable or not, 20 bins)
+
+Class posteriors are kept as normalised log-probabilities, traversability as log-odds; both are
+clamped to ``[min_probability, 1 - min_probability]`` so that a voxel can still change its mind.
+Priors are uniform (1/C per class, 0.5 traversable). A voxel's point is the centroid of all
+points that ever fell into it. A voxel not observed for ``stale_frames`` consecutive frames is
+removed, so the map stays local and bounded.
+
+Outputs (at the voxel centroids):
+  * obstacle cloud: every voxel except "free" ones, free = most probable class plant and
+    P(traversable) > threshold. Ground voxels are obstacles here, as in the paper ("the others
+    as obstacles"); consumers drop them by height (costmap ``min_obstacle_height``, the safety
+    controller's height band).
+  * clearing cloud: free voxels and ground voxels, for costmap ray-tracing (a cloud of only
+    obstacles never clears a cell; see DESIGN.md).
+  * colours for rviz: plant blue, artificial red, ground yellow, free (traversable plant) green.
+
+Geometry-only mode (the paper's navigation baseline, "considers all the voxels as obstacles"):
+every voxel is in the obstacle cloud and the clearing cloud is also every voxel, i.e. the same
+cloud marks and clears, which is how a plain depth camera is configured in a costmap. The floor
+is left to the consumer's height filter, exactly as in the semantic mode, so both modes differ
+only in the semantics. Classes are still fused (for the rviz colours).
+
+Storage: voxel keys (``trav_nav.geometry.pack_voxel_keys``) kept sorted, with parallel numpy
+arrays; a frame is merged with ``searchsorted`` and bincounts, no per-voxel Python.
+"""
+
+import time
+from dataclasses import dataclass
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+from trav_nav.camera import PinholeCamera
+from trav_nav.classes import CLASS_COLOURS, GROUND, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
+from trav_nav.geometry import pack_voxel_keys
+from trav_nav.mapping.projection import DepthProjector, Observation
+
+#: Per-frame voxel boxes up to this many cells are binned with a dense bincount; larger ones sort.
+_DENSE_BINNING_MAX_CELLS = 2_000_000
+
+
+@dataclass
+class VoxelMapConfig:
+    """Parameters of :class:`VoxelMap` and of the back-projection that feeds it.
+
+    Attributes:
+        voxel_size: voxel side [m] (paper: 0.1).
+        max_range: depth beyond this is dropped [m].
+        min_range: depth at or below this is dropped [m].
+        stale_frames: a voxel unobserved for this many consecutive frames is removed (paper: 10).
+        threshold: P(traversable) above which a plant voxel is free (paper/bundle: 0.75).
+        geometry_only: the baseline: every voxel is an obstacle (and clears, see module doc).
+        num_classes: number of SSM classes C (plant, artificial, ground).
+        trav_bins: number of equal-width traversability bins of the likelihood table.
+        min_probability: posterior clamp: no class / traversability posterior goes below this.
+        likelihood_floor: likelihood table entries are raised to at least this (then renormalised)
+            so that a single observation never drives a posterior to 0.
+        depth_resize: ``"nearest"`` or ``"min"``: how depth is resized to the prediction size.
+    """
+
+    voxel_size: float = 0.1
+    max_range: float = 5.0
+    min_range: float = 0.1
+    stale_frames: int = 10
+    threshold: float = 0.75
+    geometry_only: bool = False
+    num_classes: int = 3
+    trav_bins: int = 20
+    min_probability: float = 1e-3
+    likelihood_floor: float = 1e-4
+    depth_resize: str = "nearest"
+
+    def __post_init__(self) -> None:
+        if not self.voxel_size > 0:
+            raise ValueError(f"voxel_size must be positive, got {self.voxel_size}")
+        if not self.max_range > self.min_range >= 0:
+            raise ValueError(f"need max_range > min_range >= 0, got {self.max_range}, {self.min_range}")
+        if self.stale_frames < 1:
+            raise ValueError(f"stale_frames must be >= 1, got {self.stale_frames}")
+        if not 0.0 <= self.threshold <= 1.0:
+            raise ValueError(f"threshold must be in [0, 1], got {self.threshold}")
+        if self.num_classes < 1 or self.num_classes > 255 or self.trav_bins < 1:
+            raise ValueError(f"bad num_classes={self.num_classes} or trav_bins={self.trav_bins}")
+        if not 0.0 < self.min_probability < 0.5:
+            raise ValueError(f"min_probability must be in (0, 0.5), got {self.min_probability}")
+        if not 0.0 <= self.likelihood_floor < 1.0:
+            raise ValueError(f"likelihood_floor must be in [0, 1), got {self.likelihood_floor}")
+
+
+@dataclass
+class IntegrationResult:
+    """What one :meth:`VoxelMap.integrate` call did (counts and stage times [s])."""
+
+    frame: int
+    num_points: int
+    num_frame_voxels: int
+    num_new_voxels: int
+    num_removed_voxels: int
+    num_voxels: int
+    time_binning_s: float
+    time_update_s: float
+    time_prune_s: float
+
+
+@dataclass
+class VoxelSnapshot:
+    """The map's voxels at one moment, all arrays of length M (number of voxels).
+
+    Attributes:
+        keys: (M,) int64 sorted voxel keys.
+        centroids: (M, 3) float32 centroid of all points seen in each voxel, map frame [m].
+        class_probs: (M, C) float32 posterior class probabilities.
+        labels: (M,) uint8 most probable class.
+        p_traversable: (M,) float32 posterior P(traversable).
+        free: (M,) bool traversable plant (never set in geometry-only mode).
+        obstacle: (M,) bool voxels of the obstacle cloud.
+        clearing: (M,) bool voxels of the clearing cloud.
+        num_points: (M,) int64 points accumulated per voxel.
+    """
+
+    keys: np.ndarray
+    centroids: np.ndarray
+    class_probs: np.ndarray
+    labels: np.ndarray
+    p_traversable: np.ndarray
+    free: np.ndarray
+    obstacle: np.ndarray
+    clearing: np.ndarray
+    num_points: np.ndarray
+
+    @property
+    def obstacle_points(self) -> np.ndarray:
+        """(K, 3) float32 obstacle cloud, map frame [m]."""
+        return self.centroids[self.obstacle]
+
+    @property
+    def clearing_points(self) -> np.ndarray:
+        """(L, 3) float32 clearing cloud, map frame [m]."""
+        return self.centroids[self.clearing]
+
+    def colours(self) -> np.ndarray:
+        """(M, 3) uint8 RGB per voxel: the paper's class colours, free voxels green."""
+        table = np.zeros((256, 3), dtype=np.uint8)
+        for index, name in enumerate(SSM_CLASSES):
+            table[index] = CLASS_COLOURS[name]
+        rgb = table[self.labels]
+        rgb[self.free] = TRAVERSABLE_PLANT_COLOUR
+        return rgb
+
+    def __len__(self) -> int:
+        return int(self.keys.shape[0])
+
+
+def _normalised_rows(table: np.ndarray, floor: float, name: str, shape: Sequence[int]) -> np.ndarray:
+    table = np.asarray(table, dtype=np.float64)
+    if table.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {table.shape}")
+    if not np.all(np.isfinite(table)) or np.any(table < 0) or np.any(table.sum(axis=1) <= 0):
+        raise ValueError(f"{name} must be finite, non-negative, with a positive sum in every row")
+    table = table / table.sum(axis=1, keepdims=True)
+    if floor > 0:
+        table = np.maximum(table, floor)
+        table = table / table.sum(axis=1, keepdims=True)
+    return table
+
+
+def _log_normalise(log_p: np.ndarray) -> np.ndarray:
+    """Normalise (K, C) log-probabilities along axis 1 (log-sum-exp)."""
+    m = log_p.max(axis=1, keepdims=True)
+    return log_p - (m + np.log(np.exp(log_p - m).sum(axis=1, keepdims=True)))
+
+
+class VoxelMap:
+    """A local semantic voxel map with Bayes-fused classes and traversability.
+
+    Args:
+        config: map parameters.
+        class_likelihood: (C, C) P(observed class z | true class l), indexed ``[l, z]``
+            (the bundle's ``meta.class_likelihood``); rows are normalised here.
+        trav_likelihood: (2, bins) P(traversability bin | tau), indexed ``[tau, bin]``
+            (tau = 0 not traversable, 1 traversable; the bundle's ``meta.trav_likelihood``).
+    """
+
+    def __init__(self, config: VoxelMapConfig, class_likelihood: np.ndarray, trav_likelihood: np.ndarray):
+        self.config = config
+        C, B = config.num_classes, config.trav_bins
+        cls_lik = _normalised_rows(class_likelihood, config.likelihood_floor, "class_likelihood", (C, C))
+        trav_lik = _normalised_rows(trav_likelihood, config.likelihood_floor, "trav_likelihood", (2, B))
+        #: (C_obs, C_true) log P(z | l): row z is the update of an observation z.
+        self._log_class_update = np.ascontiguousarray(np.log(cls_lik).T)
+        #: (B,) log P(bin | 1) - log P(bin | 0): the log-odds update of a bin.
+        self._logodds_update = np.log(trav_lik[1]) - np.log(trav_lik[0])
+        self._log_pmin = float(np.log(config.min_probability))
+        #: Back-projects frames with this map's range limits and depth resizing.
+        self.projector = DepthProjector(config.max_range, config.min_range, config.depth_resize, config.num_classes)
+        self._logodds_max = float(np.log((1.0 - config.min_probability) / config.min_probability))
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget every voxel and restart the frame counter."""
+        C = self.config.num_classes
+        self._keys = np.zeros(0, dtype=np.int64)
+        self._log_class = np.zeros((0, C), dtype=np.float64)
+        self._logodds = np.zeros(0, dtype=np.float64)
+        self._sum_xyz = np.zeros((0, 3), dtype=np.float64)
+        self._count = np.zeros(0, dtype=np.int64)
+        self._last_seen = np.zeros(0, dtype=np.int64)
+        self._frame = 0
+        self._snapshot: Optional[VoxelSnapshot] = None
+
+    def __len__(self) -> int:
+        return int(self._keys.shape[0])
+
+    @property
+    def frame(self) -> int:
+        """Number of frames integrated since construction or the last :meth:`reset`."""
+        return self._frame
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the voxel arrays."""
+        return sum(a.nbytes for a in (self._keys, self._log_class, self._logodds, self._sum_xyz, self._count, self._last_seen))
+
+    # ---------------------------------------------------------------- binning
+    def _bin_frame(self, obs: Observation):
+        """Group a frame's points by voxel.
+
+        Returns sorted unique keys (V,), per-voxel class histograms (V, C) int64, traversability
+        sums (V,) float64 and coordinate sums (V, 3) float64.
+        """
+        C = self.config.num_classes
+        P = obs.points_map
+        inv_size = np.float32(1.0 / self.config.voxel_size)
+        # Column by column: reductions along axis 0 of an (N, 3) array are slow in numpy.
+        cols = [np.floor(P[:, i] * inv_size).astype(np.int64) for i in range(3)]
+        lo = np.array([c.min() for c in cols], dtype=np.int64)
+        dims = np.array([c.max() for c in cols], dtype=np.int64) - lo + 1
+        num_cells = int(np.prod(dims))
+        if num_cells <= _DENSE_BINNING_MAX_CELLS:
+            # Linear index in a box around the frame, in (x, y, z) row-major order: increasing
+            # linear index == increasing packed key, so the occupied cells come out sorted.
+            lin = cols[0] - lo[0]
+            lin *= dims[1]
+            lin += cols[1]
+            lin -= lo[1]
+            lin *= dims[2]
+            lin += cols[2]
+            lin -= lo[2]
+            occupied = np.zeros(num_cells, dtype=bool)
+            occupied[lin] = True
+            cells = np.flatnonzero(occupied)
+            vid = (np.cumsum(occupied) - 1)[lin]
+            cell_idx = np.stack(np.unravel_index(cells, tuple(int(d) for d in dims)), axis=1) + lo
+            keys = pack_voxel_keys(cell_idx)
+        else:
+            keys, vid = np.unique(pack_voxel_keys(np.stack(cols, axis=1)), return_inverse=True)
+            vid = vid.ravel()
+        V = keys.shape[0]
+        hist = np.bincount(vid * C + obs.labels, minlength=V * C).reshape(V, C)
+        trav_sum = np.bincount(vid, weights=obs.traversability, minlength=V)
+        xyz_sum = np.empty((V, 3), dtype=np.float64)
+        for i in range(3):
+            xyz_sum[:, i] = np.bincount(vid, weights=obs.points_map[:, i], minlength=V)
+        return keys, hist, trav_sum, xyz_sum
+
+    # ------------------------------------------------------------------ merge
+    def _insert(self, keys: np.ndarray) -> Tuple[np.ndarray, int]:
+        """Make sure every key of the sorted unique ``keys`` exists; return their indices and the number added."""
+        M = self._keys.shape[0]
+        pos = np.searchsorted(self._keys, keys)
+        found = np.zeros(keys.shape[0], dtype=bool)
+        inside = pos < M
+        found[inside] = self._keys[pos[inside]] == keys[inside]
+        new = ~found
+        num_new = int(new.sum())
+        index = pos + np.cumsum(new) - new
+        if num_new:
+            C = self.config.num_classes
+            is_new_slot = np.zeros(M + num_new, dtype=bool)
+            is_new_slot[index[new]] = True
+            old_slot = ~is_new_slot
+
+            def grow(old: np.ndarray, fill) -> np.ndarray:
+                out = np.empty((M + num_new,) + old.shape[1:], dtype=old.dtype)
+                out[old_slot] = old
+                out[is_new_slot] = fill
+                return out
+
+            self._keys = grow(self._keys, keys[new])
+            self._log_class = grow(self._log_class, -np.log(C))
+            self._logodds = grow(self._logodds, 0.0)
+            self._sum_xyz = grow(self._sum_xyz, 0.0)
+            self._count = grow(self._count, 0)
+            self._last_seen = grow(self._last_seen, self._frame)
+        return index, num_new
+
+    def observe(
+        self, depth: np.ndarray, labels: np.ndarray, traversability: np.ndarray, camera: PinholeCamera, T_map_camera: np.ndarray
+    ) -> Observation:
+        """Back-project a predicted frame with this map's range limits (see :meth:`DepthProjector.project`).
+
+        Args:
+            depth: (H, W) depth [m] registered to the RGB image, of ``camera``'s size.
+            labels: (h, w) uint8 predicted classes (any size; depth is resized to it).
+            traversability: (h, w) float32 normalised traversability in [0, 1].
+            camera: intrinsics of the depth image.
+            T_map_camera: (4, 4) camera optical frame -> map frame.
+        """
+        return self.projector.project(depth, labels, traversability, camera, T_map_camera)
+
+    def integrate(self, obs: Observation) -> IntegrationResult:
+        """Fuse one frame into the map, then drop stale voxels.
+
+        Every call counts as a frame for staleness, also one without points.
+        """
+        cfg = self.config
+        C = cfg.num_classes
+        t0 = time.perf_counter()
+        n = obs.num_points
+        num_frame_voxels = num_new = 0
+        if n:
+            if int(obs.labels.max()) >= C:
+                raise ValueError(f"observation labels must be < num_classes={C}, got {int(obs.labels.max())}")
+            if not np.all(np.isfinite(obs.points_map)):
+                raise ValueError("observation points must be finite")
+            keys, hist, trav_sum, xyz_sum = self._bin_frame(obs)
+            num_frame_voxels = keys.shape[0]
+        t1 = time.perf_counter()
+        if n:
+            index, num_new = self._insert(keys)
+            counts = hist.sum(axis=1)
+            # Class: the mode of the frame's histogram (argmax: ties to the lower class index).
+            z_class = hist.argmax(axis=1)
+            log_post = self._log_class[index] + self._log_class_update[z_class]
+            log_post = _log_normalise(np.maximum(_log_normalise(log_post), self._log_pmin))
+            self._log_class[index] = log_post
+            # Traversability: the frame's mean, binned, as a log-odds update.
+            mean_trav = trav_sum / counts
+            bins = np.clip((mean_trav * cfg.trav_bins).astype(np.int64), 0, cfg.trav_bins - 1)
+            self._logodds[index] = np.clip(self._logodds[index] + self._logodds_update[bins], -self._logodds_max, self._logodds_max)
+            self._sum_xyz[index] += xyz_sum
+            self._count[index] += counts
+            self._last_seen[index] = self._frame
+        t2 = time.perf_counter()
+        stale = (self._frame - self._last_seen) >= cfg.stale_frames
+        num_removed = int(np.count_nonzero(stale))
+        if num_removed:
+            keep = ~stale
+            self._keys = self._keys[keep]
+            self._log_class = self._log_class[keep]
+            self._logodds = self._logodds[keep]
+            self._sum_xyz = self._sum_xyz[keep]
+            self._count = self._count[keep]
+            self._last_seen = self._last_seen[keep]
+        t3 = time.perf_counter()
+        frame = self._frame
+        self._frame += 1
+        self._snapshot = None
+        return IntegrationResult(frame, n, num_frame_voxels, num_new, num_removed, len(self), t1 - t0, t2 - t1, t3 - t2)
+
+    # ---------------------------------------------------------------- outputs
+    def snapshot(self) -> VoxelSnapshot:
+        """The current voxels with their classes, traversability and cloud membership (cached)."""
+        if self._snapshot is None:
+            cfg = self.config
+            labels = self._log_class.argmax(axis=1).astype(np.uint8) if len(self) else np.zeros(0, np.uint8)
+            p_trav = 1.0 / (1.0 + np.exp(-self._logodds))
+            centroids = (self._sum_xyz / np.maximum(self._count, 1)[:, None]).astype(np.float32)
+            if cfg.geometry_only:
+                free = np.zeros(len(self), dtype=bool)
+                obstacle = np.ones(len(self), dtype=bool)
+                clearing = np.ones(len(self), dtype=bool)
+            else:
+                free = (labels == PLANT) & (p_trav > cfg.threshold)
+                obstacle = ~free
+                clearing = free | (labels == GROUND) if cfg.num_classes > GROUND else free
+            self._snapshot = VoxelSnapshot(
+                keys=self._keys.copy(),
+                centroids=centroids,
+                class_probs=np.exp(self._log_class).astype(np.float32),
+                labels=labels,
+                p_traversable=p_trav.astype(np.float32),
+                free=free,
+                obstacle=obstacle,
+                clearing=clearing,
+                num_points=self._count.copy(),
+            )
+        return self._snapshot
+
+
+__all__ = ["IntegrationResult", "VoxelMap", "VoxelMapConfig", "VoxelSnapshot"]

@@ -1,0 +1,255 @@
+"""The semantic voxel map: Bayes fusion, staleness, the obstacle / clearing split, centroids."""
+
+import numpy as np
+import pytest
+
+from trav_nav.classes import ARTIFICIAL, GROUND, PLANT, TRAVERSABLE_PLANT_COLOUR
+from trav_nav.geometry import voxel_keys
+from trav_nav.mapping import Observation, VoxelMap, VoxelMapConfig
+from trav_nav.mapping import voxel_map as voxel_map_module
+
+#: P(z | l) indexed [l, z].
+CLASS_LIK = np.array([[0.8, 0.1, 0.1], [0.2, 0.7, 0.1], [0.1, 0.2, 0.7]])
+#: P(bin | tau) indexed [tau, bin]: tau=0 uniform, tau=1 increasing with the bin.
+TRAV_LIK = np.stack([np.full(20, 0.05), np.arange(1, 21) / np.arange(1, 21).sum()])
+
+
+def exact_config(**kwargs) -> VoxelMapConfig:
+    """A config whose clamps do not touch the hand-computed numbers."""
+    kwargs.setdefault("likelihood_floor", 0.0)
+    kwargs.setdefault("min_probability", 1e-12)
+    return VoxelMapConfig(**kwargs)
+
+
+def obs(points, labels, trav, origin=(0.0, 0.0, 0.0)) -> Observation:
+    return Observation(np.asarray(points, np.float32).reshape(-1, 3), np.asarray(labels, np.uint8), np.asarray(trav, np.float32), origin)
+
+
+def voxel_of(snapshot, point, size=0.1) -> int:
+    key = voxel_keys(np.asarray([point]), size)[0]
+    i = int(np.searchsorted(snapshot.keys, key))
+    assert i < len(snapshot) and snapshot.keys[i] == key, f"no voxel at {point}"
+    return i
+
+
+def test_class_bayes_update_matches_hand_computed_posterior():
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    p = [0.05, 0.05, 0.05]
+    m.integrate(obs([p], [PLANT], [0.5]))
+    s = m.snapshot()
+    # uniform prior * P(z=0 | l) = [0.8, 0.2, 0.1] / 1.1
+    np.testing.assert_allclose(s.class_probs[0], [0.8 / 1.1, 0.2 / 1.1, 0.1 / 1.1], rtol=1e-6)
+    m.integrate(obs([p], [ARTIFICIAL], [0.5]))
+    s = m.snapshot()
+    # [0.8 * 0.1, 0.2 * 0.7, 0.1 * 0.2] / 0.24 = [1/3, 7/12, 1/12]
+    np.testing.assert_allclose(s.class_probs[0], [1 / 3, 7 / 12, 1 / 12], rtol=1e-6)
+    assert s.labels[0] == ARTIFICIAL
+
+
+def test_class_observation_is_the_histogram_mode_with_ties_to_the_lower_class():
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    # voxel A: labels plant, ground, ground -> observation ground; voxel B: tie plant/artificial -> plant.
+    a, b = [0.05, 0.05, 0.05], [1.05, 0.05, 0.05]
+    m.integrate(obs([a, a, a, b, b], [PLANT, GROUND, GROUND, ARTIFICIAL, PLANT], [0.5] * 5))
+    s = m.snapshot()
+    lik_ground = CLASS_LIK[:, GROUND] / CLASS_LIK[:, GROUND].sum()
+    lik_plant = CLASS_LIK[:, PLANT] / CLASS_LIK[:, PLANT].sum()
+    np.testing.assert_allclose(s.class_probs[voxel_of(s, a)], lik_ground, rtol=1e-6)
+    np.testing.assert_allclose(s.class_probs[voxel_of(s, b)], lik_plant, rtol=1e-6)
+
+
+def test_traversability_bayes_update_uses_the_mean_and_the_bin_table():
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    p = [0.05, 0.05, 0.05]
+    m.integrate(obs([p, p], [PLANT, PLANT], [0.8, 0.92]))  # mean 0.86 -> bin 17
+    l0, l1 = TRAV_LIK[0], TRAV_LIK[1]
+    expected = l1[17] / (l1[17] + l0[17])
+    assert m.snapshot().p_traversable[0] == pytest.approx(expected, rel=1e-6)
+    m.integrate(obs([p], [PLANT], [0.12]))  # bin 2
+    expected = l1[17] * l1[2] / (l1[17] * l1[2] + l0[17] * l0[2])
+    assert m.snapshot().p_traversable[0] == pytest.approx(expected, rel=1e-6)
+    m.integrate(obs([p], [PLANT], [1.0]))  # 1.0 falls into the last bin (19)
+    expected = l1[17] * l1[2] * l1[19] / (l1[17] * l1[2] * l1[19] + l0[17] * l0[2] * l0[19])
+    assert m.snapshot().p_traversable[0] == pytest.approx(expected, rel=1e-6)
+
+
+def test_posteriors_are_clamped_so_a_voxel_can_change_its_mind():
+    cfg = VoxelMapConfig(min_probability=1e-3)
+    m = VoxelMap(cfg, CLASS_LIK, TRAV_LIK)
+    p = [0.05, 0.05, 0.05]
+    for _ in range(200):
+        m.integrate(obs([p], [PLANT], [0.99]))
+    s = m.snapshot()
+    assert s.class_probs[0].min() >= 0.9e-3
+    assert s.p_traversable[0] <= 1 - 0.9e-3
+    flipped_after = None
+    for i in range(20):
+        m.integrate(obs([p], [ARTIFICIAL], [0.01]))
+        if m.snapshot().labels[0] == ARTIFICIAL:
+            flipped_after = i + 1
+            break
+    assert flipped_after is not None and flipped_after <= 10
+
+
+def test_likelihood_floor_keeps_impossible_observations_finite():
+    lik = np.eye(3)
+    m = VoxelMap(VoxelMapConfig(likelihood_floor=1e-3), lik, TRAV_LIK)
+    p = [0.05, 0.05, 0.05]
+    m.integrate(obs([p], [PLANT], [0.5]))
+    m.integrate(obs([p], [GROUND], [0.5]))
+    probs = m.snapshot().class_probs[0]
+    assert np.all(np.isfinite(probs)) and probs.sum() == pytest.approx(1.0, abs=1e-5)
+
+
+def test_stale_voxels_are_removed_after_n_unobserved_frames():
+    m = VoxelMap(exact_config(stale_frames=10), CLASS_LIK, TRAV_LIK)
+    a, b = [0.05, 0.05, 0.05], [2.05, 0.05, 0.05]
+    m.integrate(obs([a, b], [PLANT, PLANT], [0.5, 0.5]))
+    for _ in range(9):  # frames 1..9 see only b; an empty frame counts too
+        m.integrate(obs([b], [PLANT], [0.5]))
+    assert len(m) == 2
+    r = m.integrate(Observation.empty())  # the 10th consecutive frame without a
+    assert r.num_removed_voxels == 1 and len(m) == 1
+    assert m.snapshot().keys[0] == voxel_keys(np.asarray([b]), 0.1)[0]
+    # b was last seen 1 frame ago: it survives 8 more empty frames, then goes too
+    for _ in range(8):
+        m.integrate(Observation.empty())
+    assert len(m) == 1
+    m.integrate(Observation.empty())
+    assert len(m) == 0
+
+
+def test_reobserved_voxel_restarts_its_stale_count():
+    m = VoxelMap(exact_config(stale_frames=3), CLASS_LIK, TRAV_LIK)
+    a = [0.05, 0.05, 0.05]
+    m.integrate(obs([a], [PLANT], [0.5]))
+    m.integrate(Observation.empty())
+    m.integrate(Observation.empty())
+    m.integrate(obs([a], [PLANT], [0.5]))
+    m.integrate(Observation.empty())
+    m.integrate(Observation.empty())
+    assert len(m) == 1
+    m.integrate(Observation.empty())
+    assert len(m) == 0
+
+
+def test_obstacle_and_clearing_split():
+    cfg = exact_config(threshold=0.75)
+    m = VoxelMap(cfg, CLASS_LIK, TRAV_LIK)
+    trav_plant, stem, post, ground = [0.05, 0.05, 1.05], [1.05, 0.05, 0.55], [2.05, 0.05, 0.55], [3.05, 0.05, 0.05]
+    for _ in range(3):
+        m.integrate(obs([trav_plant, stem, post, ground], [PLANT, PLANT, ARTIFICIAL, GROUND], [0.99, 0.02, 0.99, 0.99]))
+    s = m.snapshot()
+    i_leaf, i_stem, i_post, i_ground = (voxel_of(s, p) for p in (trav_plant, stem, post, ground))
+    assert s.p_traversable[i_leaf] > 0.75 and s.p_traversable[i_post] > 0.75
+    assert s.free.tolist() == [i == i_leaf for i in range(4)]
+    # Obstacles: everything but the traversable plant (a traversable-looking post stays an obstacle).
+    assert sorted(np.flatnonzero(s.obstacle)) == sorted([i_stem, i_post, i_ground])
+    # Clearing: traversable plant and ground.
+    assert sorted(np.flatnonzero(s.clearing)) == sorted([i_leaf, i_ground])
+    np.testing.assert_allclose(s.obstacle_points, s.centroids[s.obstacle])
+    rgb = s.colours()
+    assert tuple(rgb[i_leaf]) == TRAVERSABLE_PLANT_COLOUR
+    assert tuple(rgb[i_stem]) == (0, 0, 255) and tuple(rgb[i_post]) == (255, 0, 0) and tuple(rgb[i_ground]) == (255, 255, 0)
+
+
+def test_threshold_decides_free_plant():
+    p = [0.05, 0.05, 1.05]
+    for threshold, free in ((0.5, True), (0.99, False)):
+        m = VoxelMap(exact_config(threshold=threshold), CLASS_LIK, TRAV_LIK)
+        m.integrate(obs([p], [PLANT], [0.9]))  # P(trav) = l1[18] / (l1[18] + 0.05) ~ 0.64
+        assert bool(m.snapshot().free[0]) is free
+
+
+def test_geometry_only_mode_makes_every_voxel_an_obstacle_and_a_clearing_point():
+    m = VoxelMap(exact_config(geometry_only=True), CLASS_LIK, TRAV_LIK)
+    pts = [[0.05, 0.05, 1.05], [1.05, 0.05, 0.55], [3.05, 0.05, 0.05]]
+    for _ in range(3):
+        m.integrate(obs(pts, [PLANT, ARTIFICIAL, GROUND], [0.99, 0.99, 0.99]))
+    s = m.snapshot()
+    assert s.obstacle.all() and s.clearing.all() and not s.free.any()
+    assert s.obstacle_points.shape == (3, 3)
+    assert s.labels.tolist() == [PLANT, ARTIFICIAL, GROUND]  # classes still fused for display
+
+
+def test_centroid_is_the_mean_of_all_points_ever_seen():
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    m.integrate(obs([[0.01, 0.02, 0.03], [0.03, 0.02, 0.01]], [PLANT, PLANT], [0.5, 0.5]))
+    m.integrate(obs([[0.08, 0.08, 0.08]], [PLANT], [0.5]))
+    s = m.snapshot()
+    assert len(s) == 1 and s.num_points[0] == 3
+    np.testing.assert_allclose(s.centroids[0], [0.04, 0.04, 0.04], atol=1e-6)
+
+
+def test_negative_coordinates_floor_into_the_right_voxel():
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    m.integrate(obs([[-0.05, -0.05, -0.05], [0.05, 0.05, 0.05]], [PLANT, GROUND], [0.5, 0.5]))
+    assert len(m) == 2
+
+
+def naive_fusion(frames, cfg, class_lik, trav_lik):
+    """Per-voxel Python reference of the paper's update (probabilities, not log-probabilities)."""
+    state = {}
+    for f, (points, labels, trav) in enumerate(frames):
+        keys = voxel_keys(points, cfg.voxel_size)
+        for key in np.unique(keys):
+            sel = keys == key
+            hist = np.bincount(labels[sel], minlength=cfg.num_classes)
+            z = int(np.argmax(hist))
+            b = min(int(trav[sel].mean() * cfg.trav_bins), cfg.trav_bins - 1)
+            prior, p_trav, xyz, n, _ = state.get(key, (np.full(cfg.num_classes, 1 / cfg.num_classes), 0.5, np.zeros(3), 0, f))
+            post = prior * class_lik[:, z]
+            post /= post.sum()
+            t1, t0 = p_trav * trav_lik[1, b], (1 - p_trav) * trav_lik[0, b]
+            state[key] = (post, t1 / (t1 + t0), xyz + points[sel].astype(np.float64).sum(0), n + int(sel.sum()), f)
+        for key in [k for k, v in state.items() if f - v[4] >= cfg.stale_frames]:
+            del state[key]
+    return state
+
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_vectorised_map_matches_a_per_voxel_reference(dense, monkeypatch):
+    if not dense:
+        monkeypatch.setattr(voxel_map_module, "_DENSE_BINNING_MAX_CELLS", 0)
+    rng = np.random.default_rng(3)
+    cfg = exact_config(stale_frames=3)
+    frames = []
+    for f in range(8):
+        centre = np.array([0.1 * f, -0.05 * f, 0.0])
+        points = (centre + rng.uniform(-0.35, 0.35, size=(300, 3))).astype(np.float32)
+        frames.append((points, rng.integers(0, 3, 300).astype(np.uint8), rng.random(300).astype(np.float32)))
+    m = VoxelMap(cfg, CLASS_LIK, TRAV_LIK)
+    for points, labels, trav in frames:
+        m.integrate(obs(points, labels, trav))
+        assert np.all(np.diff(m.snapshot().keys) > 0), "keys must stay sorted and unique"
+    ref = naive_fusion(frames, cfg, CLASS_LIK, TRAV_LIK)
+    s = m.snapshot()
+    assert sorted(ref) == s.keys.tolist()
+    for i, key in enumerate(s.keys.tolist()):
+        post, p_trav, xyz, n, _ = ref[key]
+        np.testing.assert_allclose(s.class_probs[i], post, rtol=1e-5)
+        assert s.p_traversable[i] == pytest.approx(p_trav, rel=1e-5)
+        assert s.num_points[i] == n
+        np.testing.assert_allclose(s.centroids[i], xyz / n, atol=1e-5)
+
+
+def test_reset_forgets_everything():
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    m.integrate(obs([[0.05, 0.05, 0.05]], [PLANT], [0.5]))
+    m.reset()
+    assert len(m) == 0 and m.frame == 0 and len(m.snapshot()) == 0
+    assert m.snapshot().obstacle_points.shape == (0, 3)
+
+
+def test_bad_inputs_raise_clear_errors():
+    with pytest.raises(ValueError, match="class_likelihood"):
+        VoxelMap(VoxelMapConfig(), np.ones((2, 2)), TRAV_LIK)
+    with pytest.raises(ValueError, match="trav_likelihood"):
+        VoxelMap(VoxelMapConfig(), CLASS_LIK, np.ones((2, 10)))
+    with pytest.raises(ValueError, match="stale_frames"):
+        VoxelMapConfig(stale_frames=0)
+    m = VoxelMap(VoxelMapConfig(), CLASS_LIK, TRAV_LIK)
+    with pytest.raises(ValueError, match="num_classes"):
+        m.integrate(obs([[0.0, 0.0, 0.0]], [7], [0.5]))
+    with pytest.raises(ValueError, match="disagree"):
+        Observation(np.zeros((2, 3), np.float32), np.zeros(1, np.uint8), np.zeros(2, np.float32), np.zeros(3))
