@@ -90,12 +90,10 @@ def _as_bytes_array(data, what: str) -> np.ndarray:
     if isinstance(data, (bytes, bytearray, memoryview)):
         return np.frombuffer(data, dtype=np.uint8)
     arr = np.asarray(data)
-    if arr.dtype != np.uint8:
-        try:
-            arr = arr.astype(np.uint8, casting="safe") if arr.size else arr.astype(np.uint8)
-        except TypeError as exc:
-            raise ConversionError(f"{what}: data must be bytes or uint8 values, got {arr.dtype}") from exc
-    return arr.ravel()
+    if arr.dtype != np.uint8 and arr.size:
+        if arr.dtype.kind not in "iu" or arr.min() < 0 or arr.max() > 255:
+            raise ConversionError(f"{what}: data must be bytes or values 0..255, got {arr.dtype}")
+    return arr.astype(np.uint8, copy=False).ravel()
 
 
 # ----------------------------------------------------------------------------------------------
