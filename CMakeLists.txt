@@ -10,6 +10,8 @@ catkin_package()
 # Executables: thin shims over trav_nav.ros.<node>.main() and the trav_nav CLI.
 catkin_install_python(PROGRAMS
   scripts/conversion_echo
+  scripts/safety_controller
+  scripts/run_if_installed
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

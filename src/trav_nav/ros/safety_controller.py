@@ -1,0 +1,166 @@
+"""ROS node ``safety_controller``: constant forward motion that stops for obstacle points.
+
+Thin adapter around :class:`trav_nav.control.safety.SafetyController`.
+
+Subscribes
+  ``obstacle_cloud`` (sensor_msgs/PointCloud2): the perception node's obstacle cloud, any frame
+  that tf can transform into ``~base_frame``.
+Publishes
+  ``cmd_vel`` (geometry_msgs/Twist) at ``~rate`` from a timer (also when clouds stop arriving,
+  so that the watchdog works); a zero Twist while held.
+  ``~state`` (std_msgs/String): JSON ``{"stamp", "state", "reason", "v", "w", "points_in_box",
+  "nearest_x", "cloud_age"}`` every cycle, for monitoring and the demo's report.
+Parameters (``~``; defaults in :class:`SafetyControllerParams`, YAML in
+``config/safety_controller.yaml``): ``base_frame``, ``rate``, ``tf_timeout``, and the
+:class:`~trav_nav.control.safety.SafetyConfig` fields ``speed``, ``x_min`` .. ``z_max``,
+``min_points``, ``cloud_timeout``, ``holdoff``.
+"""
+
+import json
+import threading
+from dataclasses import asdict, dataclass, fields
+from typing import Optional
+
+import numpy as np
+import rospy
+import tf2_ros
+from geometry_msgs.msg import Twist
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+from trav_nav.control.safety import SafetyConfig, SafetyController
+from trav_nav.geometry import make_transform, transform_points
+from trav_nav.ros.conversions import cloud_to_points
+
+
+@dataclass
+class SafetyControllerParams:
+    """``~`` parameters of the node; keys equal field names."""
+
+    base_frame: str = "base_link"  # frame of the safety box (REP-105 base_link)
+    rate: float = 20.0  # cmd_vel publishing rate [Hz]
+    tf_timeout: float = 0.05  # wait for the cloud -> base_frame transform at most this long [s]
+    speed: float = 0.1  # forward speed while driving [m/s]
+    x_min: float = 0.0  # safety box in base_frame [m]
+    x_max: float = 0.7
+    y_min: float = -0.3
+    y_max: float = 0.3
+    z_min: float = 0.08  # the ground lies below z_min
+    z_max: float = 1.2
+    min_points: int = 3  # obstacle points in the box that block [-]
+    cloud_timeout: float = 0.5  # newest cloud older than this -> held [s]
+    holdoff: float = 1.0  # box clear this long before resuming [s]
+
+    @classmethod
+    def from_ros(cls) -> "SafetyControllerParams":
+        """Fill from the private parameter namespace; unknown keys there are reported."""
+        values = {}
+        for f in fields(cls):
+            default = getattr(cls, f.name)
+            value = rospy.get_param("~" + f.name, default)
+            values[f.name] = type(default)(value)
+        known = {f.name for f in fields(cls)}
+        try:
+            present = rospy.get_param("~")
+        except KeyError:
+            present = {}
+        unknown = sorted(k for k in present if k not in known)
+        if unknown:
+            rospy.logwarn("safety_controller: ignoring unknown parameters %s", unknown)
+        return cls(**values)
+
+    def safety_config(self) -> SafetyConfig:
+        names = {f.name for f in fields(SafetyConfig)}
+        return SafetyConfig(**{k: v for k, v in asdict(self).items() if k in names})
+
+
+def _transform_matrix(transform_stamped) -> np.ndarray:
+    t = transform_stamped.transform.translation
+    q = transform_stamped.transform.rotation
+    return make_transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
+
+
+class SafetyControllerNode:
+    """Wires the cloud subscriber, tf buffer, the cmd_vel timer and the state publisher."""
+
+    def __init__(self):
+        self.params = SafetyControllerParams.from_ros()
+        self.controller = SafetyController(self.params.safety_config())
+        self._lock = threading.Lock()
+        self._cloud: Optional[PointCloud2] = None
+        self._cloud_seq = 0  # increments with every received cloud
+        self._done_seq = -1  # cloud sequence whose base_link points are cached
+        self._points_base: Optional[np.ndarray] = None
+        self._last_state = None
+        self.tf_buffer = tf2_ros.Buffer()
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.cmd_pub = rospy.Publisher("cmd_vel", Twist, queue_size=1)
+        self.state_pub = rospy.Publisher("~state", String, queue_size=5)
+        self.cloud_sub = rospy.Subscriber("obstacle_cloud", PointCloud2, self._on_cloud, queue_size=1, buff_size=2**24)
+        rospy.on_shutdown(self._stop)
+        self.timer = rospy.Timer(rospy.Duration(1.0 / self.params.rate), self._on_timer, reset=True)
+        rospy.loginfo("safety_controller: box x [%.2f, %.2f] y [%.2f, %.2f] z [%.2f, %.2f] m in %s, speed %.2f m/s",
+                      self.params.x_min, self.params.x_max, self.params.y_min, self.params.y_max,
+                      self.params.z_min, self.params.z_max, self.params.base_frame, self.params.speed)
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        with self._lock:
+            self._cloud = msg
+            self._cloud_seq += 1
+
+    def _points_in_base(self, msg: PointCloud2):
+        """(N, 3) float32 points of ``msg`` in base_frame, or None when tf fails or the cloud is bad."""
+        try:
+            points, _ = cloud_to_points(msg)
+        except (ValueError, TypeError) as exc:
+            rospy.logwarn_throttle(5.0, "safety_controller: unreadable obstacle cloud: %s", exc)
+            return None
+        frame = msg.header.frame_id
+        if frame == self.params.base_frame:
+            return np.asarray(points, dtype=np.float32)
+        try:
+            tf = self.tf_buffer.lookup_transform(self.params.base_frame, frame, msg.header.stamp, rospy.Duration(self.params.tf_timeout))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as exc:
+            rospy.logwarn_throttle(5.0, "safety_controller: no tf %s -> %s at %.3f: %s",
+                                   frame, self.params.base_frame, msg.header.stamp.to_sec(), exc)
+            return None
+        return transform_points(_transform_matrix(tf), points)
+
+    def _on_timer(self, event) -> None:
+        with self._lock:
+            msg, seq = self._cloud, self._cloud_seq
+        if msg is not None and seq != self._done_seq:
+            self._points_base = self._points_in_base(msg)
+            if self._points_base is not None:
+                self._done_seq = seq  # retry the transform next tick while it fails
+        now = rospy.Time.now().to_sec()
+        stamp = None if msg is None else msg.header.stamp.to_sec()
+        points = self._points_base if (msg is not None and self._done_seq == seq) else None
+        cmd = self.controller.update(now, points, stamp, tf_ok=points is not None)
+        twist = Twist()
+        twist.linear.x = cmd.v
+        twist.angular.z = cmd.w
+        self.cmd_pub.publish(twist)
+        state = cmd.to_dict()
+        state["stamp"] = round(now, 4)
+        state["cloud_age"] = None if stamp is None else round(now - stamp, 4)
+        self.state_pub.publish(String(data=json.dumps(state)))
+        if cmd.state != self._last_state:
+            rospy.loginfo("safety_controller: %s (%s)", cmd.state, cmd.reason)
+            self._last_state = cmd.state
+
+    def _stop(self) -> None:
+        try:
+            self.cmd_pub.publish(Twist())
+        except rospy.ROSException:
+            pass
+
+
+def main() -> None:
+    rospy.init_node("safety_controller")
+    try:
+        SafetyControllerNode()
+    except ValueError as exc:
+        rospy.logfatal("safety_controller: bad parameters: %s", exc)
+        raise SystemExit(2) from exc
+    rospy.spin()

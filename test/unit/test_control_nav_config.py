@@ -1,0 +1,143 @@
+"""move_base / costmap_2d configuration: the rules of DESIGN.md, checked on the shipped YAML files.
+
+costmap_2d's defaults (noetic-devel ObstacleLayer: data_type PointCloud, clearing false,
+expected_update_rate 0 = no watchdog, inf_is_valid false) would silently break the navigation
+stack, so every source must spell them out.
+"""
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+CFG = ROOT / "config"
+LAUNCH = ROOT / "launch"
+
+#: The paper's mapping rate is 5 Hz; our perception node targets 10 Hz or more.
+PERCEPTION_PERIOD = 0.2  # [s]
+
+
+def _load(name):
+    with open(CFG / name) as f:
+        return yaml.safe_load(f)
+
+
+@pytest.fixture(scope="module")
+def common():
+    return _load("costmap_common_params.yaml")
+
+
+@pytest.fixture(scope="module")
+def sources(common):
+    layer = common["obstacle_layer"]
+    names = layer["observation_sources"].split()
+    return {n: layer[n] for n in names}
+
+
+def _by_topic(sources, topic):
+    found = [s for s in sources.values() if s["topic"] == topic]
+    assert len(found) == 1, f"expected one observation source on topic {topic!r}, got {len(found)}"
+    return found[0]
+
+
+def test_three_sources_with_explicit_type_marking_and_clearing(sources):
+    assert len(sources) == 3
+    for name, src in sources.items():
+        for key in ("topic", "data_type", "marking", "clearing", "expected_update_rate", "min_obstacle_height", "max_obstacle_height"):
+            assert key in src, f"source {name}: {key} must be written out (costmap_2d default is wrong or silent)"
+        assert src["data_type"] in ("PointCloud2", "LaserScan"), f"source {name}: data_type {src['data_type']!r}"
+        assert isinstance(src["marking"], bool) and isinstance(src["clearing"], bool)
+        assert src["raytrace_range"] >= src["obstacle_range"], f"source {name}: raytrace_range below obstacle_range"
+
+
+def test_obstacle_cloud_marks_and_clears(sources):
+    src = _by_topic(sources, "obstacle_cloud")
+    assert src["data_type"] == "PointCloud2" and src["marking"] is True and src["clearing"] is True
+    # Ground voxels are in the obstacle cloud: the height window must drop them.
+    assert 0.0 < src["min_obstacle_height"] < src["max_obstacle_height"]
+
+
+def test_clearing_cloud_only_clears_and_keeps_ground_points(sources):
+    src = _by_topic(sources, "clearing_cloud")
+    assert src["data_type"] == "PointCloud2"
+    assert src["marking"] is False and src["clearing"] is True
+    assert src["min_obstacle_height"] <= 0.0
+
+
+def test_laser_marks_within_one_metre_and_treats_inf_as_free(sources):
+    src = _by_topic(sources, "scan")
+    assert src["data_type"] == "LaserScan"
+    assert src["obstacle_range"] == 1.0 < src["raytrace_range"]
+    assert src["inf_is_valid"] is True
+    assert src["marking"] is True and src["clearing"] is True
+
+
+def test_expected_update_rate_is_a_period_above_the_perception_period(sources):
+    for name in ("obstacle_cloud", "clearing_cloud"):
+        period = _by_topic(sources, name)["expected_update_rate"]
+        # A period in seconds (not a rate in Hz), > 0 so that a dead perception node stops move_base.
+        assert PERCEPTION_PERIOD < period <= 5.0, f"{name}: expected_update_rate {period}"
+    assert _by_topic(sources, "scan")["expected_update_rate"] > 0
+
+
+def test_footprint_is_a_small_closed_polygon_around_base_link(common):
+    fp = common["footprint"]
+    assert len(fp) >= 3 and all(len(p) == 2 for p in fp)
+    xs, ys = [p[0] for p in fp], [p[1] for p in fp]
+    assert min(xs) < 0 < max(xs) and min(ys) < 0 < max(ys)
+    assert max(xs) - min(xs) <= 1.0 and max(ys) - min(ys) <= 0.8  # a small robot that fits between rows
+    # The obstacle window covers the robot's height but not leaves far above it.
+    assert common["inflation_layer"]["inflation_radius"] > max(abs(v) for v in ys)
+
+
+@pytest.mark.parametrize("name, rolling", [("local_costmap_params.yaml", True), ("global_costmap_params.yaml", False)])
+def test_costmaps_use_odom_and_inflate_last(name, rolling):
+    (ns, params), = _load(name).items()
+    assert params["global_frame"] == "odom" and params["robot_base_frame"] == "base_link"
+    assert params["rolling_window"] is rolling
+    plugins = [p["name"] for p in params["plugins"]]
+    assert plugins[-1] == "inflation_layer" and "obstacle_layer" in plugins
+
+
+def test_move_base_planners_have_parameters():
+    mb = _load("move_base_params.yaml")
+    planners = _load("planner_params.yaml")
+    for key in ("base_global_planner", "base_local_planner"):
+        short = mb[key].split("/")[-1]
+        assert short in planners, f"{mb[key]} has no parameters in planner_params.yaml"
+    dwa = planners["DWAPlannerROS"]
+    assert dwa["min_vel_x"] >= 0.0 and dwa["max_vel_y"] == 0.0  # differential drive, forward only
+
+
+def test_move_base_launch_loads_common_params_into_both_costmaps():
+    root = ET.parse(LAUNCH / "move_base.launch").getroot()
+    nodes = root.iter("node")
+    for node in nodes:
+        loads = [(r.get("file"), r.get("ns")) for r in node.iter("rosparam")]
+        common = [ns for f, ns in loads if f.endswith("costmap_common_params.yaml")]
+        assert sorted(common) == ["global_costmap", "local_costmap"], node.get("type")
+
+
+def test_rviz_has_2d_nav_goal_on_move_base_simple_goal():
+    with open(CFG / "trav_nav.rviz") as f:
+        rviz = yaml.safe_load(f)
+    tools = rviz["Visualization Manager"]["Tools"]
+    goal = [t for t in tools if t["Class"] == "rviz/SetGoal"]
+    assert goal and goal[0]["Topic"] == "/move_base_simple/goal"
+    topics = {d.get("Topic") or d.get("Image Topic") for d in rviz["Visualization Manager"]["Displays"]}
+    for needed in ("/obstacle_cloud", "/clearing_cloud", "/scan", "/move_base/local_costmap/costmap", "/move_base/global_costmap/costmap"):
+        assert needed in topics
+
+
+def test_safety_controller_yaml_keys_are_the_params_fields():
+    from dataclasses import fields
+
+    from trav_nav.control.safety import SafetyConfig
+
+    params = _load("safety_controller.yaml")
+    names = {f.name for f in fields(SafetyConfig)}
+    assert names <= set(params), f"missing in safety_controller.yaml: {sorted(names - set(params))}"
+    assert params["speed"] == 0.1 and params["cloud_timeout"] == 0.5
+    SafetyConfig(**{k: v for k, v in params.items() if k in names}).validate()
