@@ -1,0 +1,32 @@
+"""The 4-class segmentation baseline: label merging and initialization from the SSM."""
+
+import numpy as np
+import pytest
+import torch
+
+from trav_nav.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.model.network import TravNet
+from trav_nav.training.baselines.segmentation import TRAVERSABLE_PLANT, init_from_ssm, merge_masks
+
+
+def test_merge_masks_only_turns_plant_pixels_traversable():
+    pseudo = np.array([[PLANT, PLANT, ARTIFICIAL, GROUND, OTHER, IGNORE_INDEX]], dtype=np.uint8)
+    mask = np.array([[1, 0, 1, 1, 1, 1]], dtype=np.uint8)
+    merged = merge_masks(pseudo, mask)
+    assert merged.tolist() == [[TRAVERSABLE_PLANT, PLANT, ARTIFICIAL, GROUND, IGNORE_INDEX, IGNORE_INDEX]]
+    with pytest.raises(ValueError, match="shape"):
+        merge_masks(pseudo, mask.T)
+
+
+def test_init_from_ssm_copies_weights_and_splits_plant():
+    torch.manual_seed(0)
+    ssm = TravNet(num_classes=3, scale=0.5).eval()
+    net = init_from_ssm(ssm).eval()
+    assert net.num_classes == 4
+    x = torch.randn(1, 3, 64, 96)
+    with torch.no_grad():
+        a, b = ssm(x), net(x)
+    assert torch.allclose(b.fused[:, :3], a.fused, atol=1e-5)
+    assert torch.allclose(b.fused[:, TRAVERSABLE_PLANT], a.fused[:, PLANT], atol=1e-5)
+    with pytest.raises(ValueError, match="3-class"):
+        init_from_ssm(TravNet(num_classes=4, scale=0.5))
