@@ -1,0 +1,452 @@
+"""The model bundle: one file with the deployable TorchScript network and everything a
+consumer needs to use it (classes and colours, input size, normalisation, the PU constant c,
+the traversability threshold, the likelihood tables of the voxel map, the architecture and
+provenance).
+
+Container: a zip file with two members,
+
+- ``meta.json``: the :class:`BundleMeta` fields plus ``model_sha256``, the SHA-256 of ``model.pt``;
+- ``model.pt``: ``torch.jit.save`` of :class:`~trav_nav.model.network.DeployModel` (not frozen,
+  so that :func:`load_network` can rebuild the eager :class:`TravNet` from its state dict).
+
+Nothing is unpickled: metadata is JSON and the network is TorchScript (``torch.jit.load``).
+:func:`load_bundle` checks the file and raises :class:`BundleError` with the reason
+(missing, truncated or corrupt container, missing member, format version, checksum,
+TorchScript, inconsistent metadata, outputs that disagree with the metadata).
+
+Outputs of :meth:`ModelBundle.predict` are at the network input size ``input_size``
+(W, H) = (480, 256) by default, whatever the camera size; a consumer that projects them
+uses ``camera.scaled(*bundle.input_size)`` (:meth:`trav_nav.camera.PinholeCamera.scaled`).
+"""
+
+import copy
+import hashlib
+import io
+import json
+import math
+import os
+import subprocess
+import warnings
+import zipfile
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import cv2
+import numpy as np
+import torch
+
+import trav_nav
+from trav_nav.classes import CLASS_COLOURS, SSM_CLASSES
+from trav_nav.io_utils import write_bytes_atomic
+from trav_nav.model.network import IMAGENET_MEAN, IMAGENET_STD, DeployModel, TravNet
+from trav_nav.model.runtime import optimize_module, tune_malloc
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+FORMAT_VERSION = 1
+META_MEMBER = "meta.json"
+MODEL_MEMBER = "model.pt"
+#: Bins of the normalised traversability in [0, 1] for P(bin | tau): width 1 / TRAV_BINS.
+TRAV_BINS = 20
+DEFAULT_INPUT_SIZE: Tuple[int, int] = (480, 256)
+DEFAULT_THRESHOLD = 0.75
+_ROW_SUM_TOL = 1e-4
+
+
+class BundleError(RuntimeError):
+    """A model bundle is missing, corrupt, truncated or inconsistent; the message says which."""
+
+
+def traversability_bins(traversability: np.ndarray) -> np.ndarray:
+    """Bin index (int64, same shape) of normalised traversability values in [0, 1]:
+    floor(t * 20) clipped to [0, 19], so bin b holds [0.05 b, 0.05 (b + 1)) and 1.0 is in bin 19.
+    NaN maps to bin 0."""
+    t = np.nan_to_num(np.asarray(traversability, dtype=np.float64), nan=0.0)
+    return np.clip(np.floor(t * TRAV_BINS), 0, TRAV_BINS - 1).astype(np.int64)
+
+
+def uniform_class_likelihood(num_classes: int) -> np.ndarray:
+    """(C, C) float64 P(observed z | true l), all 1 / C (an uninformative sensor)."""
+    return np.full((num_classes, num_classes), 1.0 / num_classes)
+
+
+def uniform_trav_likelihood() -> np.ndarray:
+    """(2, TRAV_BINS) float64 P(bin | tau), all 1 / TRAV_BINS."""
+    return np.full((2, TRAV_BINS), 1.0 / TRAV_BINS)
+
+
+def code_version() -> str:
+    """``trav_nav.__version__``, plus ``git describe --always --dirty`` of the source tree if available."""
+    version = trav_nav.__version__
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--tags"], cwd=str(Path(__file__).parent),
+                             capture_output=True, text=True, timeout=5, check=False)
+        if out.returncode == 0 and out.stdout.strip():
+            version += "+git." + out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return version
+
+
+@dataclass
+class BundleMeta:
+    """Metadata of a bundle (stored as JSON).
+
+    Attributes:
+        classes: SSM class names in output-channel order.
+        colours: RGB uint8 colour per class, (C, 3).
+        input_size: network input (W, H) [px]; outputs have this size.
+        mean, std: normalisation of RGB in [0, 1] (applied inside the module).
+        c: PU-learning constant in (0, 1]; traversability = clamp(sigmoid(logit) / c, 0, 1).
+        threshold: normalised traversability above which a plant pixel counts as traversable.
+        class_likelihood: (C, C) float64 P(observed z | true l), rows [true l] sum to 1.
+        trav_likelihood: (2, TRAV_BINS) float64 P(bin | tau), row 0 = not traversable
+            (mask == 0), row 1 = traversable (mask == 1); rows sum to 1; bins: :func:`traversability_bins`.
+        architecture: ``TravNet.config()`` (num_classes, scale, tem_kernel); filled by :func:`save_bundle`.
+        provenance: free-form JSON: data, seeds, training settings; :func:`save_bundle` adds
+            ``code_version`` when absent.
+        format_version: container format version (:data:`FORMAT_VERSION`).
+    """
+
+    classes: List[str] = field(default_factory=lambda: list(SSM_CLASSES))
+    colours: List[List[int]] = field(default_factory=lambda: [list(CLASS_COLOURS[n]) for n in SSM_CLASSES])
+    input_size: Tuple[int, int] = DEFAULT_INPUT_SIZE
+    mean: Tuple[float, float, float] = IMAGENET_MEAN
+    std: Tuple[float, float, float] = IMAGENET_STD
+    c: float = 1.0
+    threshold: float = DEFAULT_THRESHOLD
+    class_likelihood: Optional[np.ndarray] = None
+    trav_likelihood: Optional[np.ndarray] = None
+    architecture: Dict[str, Any] = field(default_factory=dict)
+    provenance: Dict[str, Any] = field(default_factory=dict)
+    format_version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        if self.class_likelihood is None:
+            self.class_likelihood = uniform_class_likelihood(len(self.classes))
+        if self.trav_likelihood is None:
+            self.trav_likelihood = uniform_trav_likelihood()
+        self.class_likelihood = np.asarray(self.class_likelihood, dtype=np.float64)
+        self.trav_likelihood = np.asarray(self.trav_likelihood, dtype=np.float64)
+        self.input_size = tuple(self.input_size)
+        self.mean = tuple(float(v) for v in self.mean)
+        self.std = tuple(float(v) for v in self.std)
+
+    @property
+    def num_classes(self) -> int:
+        return len(self.classes)
+
+    def validate(self) -> None:
+        """Raise :class:`BundleError` naming the first inconsistency."""
+        n = self.num_classes
+        if self.format_version != FORMAT_VERSION:
+            raise BundleError(f"unsupported bundle format version {self.format_version!r} (this code reads {FORMAT_VERSION})")
+        if n < 1 or len(set(self.classes)) != n:
+            raise BundleError(f"classes must be a non-empty list of distinct names, got {self.classes!r}")
+        if len(self.colours) != n or any(len(col) != 3 or not all(0 <= int(v) <= 255 for v in col) for col in self.colours):
+            raise BundleError(f"colours must be {n} RGB triples in 0..255, got {self.colours!r}")
+        if len(self.input_size) != 2 or not all(isinstance(v, int) and v > 0 for v in self.input_size):
+            raise BundleError(f"input_size must be two positive integers (W, H), got {self.input_size!r}")
+        if len(self.mean) != 3 or len(self.std) != 3 or not all(s > 0 for s in self.std):
+            raise BundleError(f"mean and std must have 3 entries with std > 0, got mean={self.mean} std={self.std}")
+        if not (isinstance(self.c, (int, float)) and 0.0 < self.c <= 1.0):
+            raise BundleError(f"c must be in (0, 1], got {self.c!r}")
+        if not (isinstance(self.threshold, (int, float)) and 0.0 <= self.threshold <= 1.0):
+            raise BundleError(f"threshold must be in [0, 1], got {self.threshold!r}")
+        _check_likelihood("class_likelihood", self.class_likelihood, (n, n), f"for {n} classes")
+        _check_likelihood("trav_likelihood", self.trav_likelihood, (2, TRAV_BINS), f"(tau, {TRAV_BINS} bins)")
+        arch_classes = self.architecture.get("num_classes")
+        if arch_classes is not None and arch_classes != n:
+            raise BundleError(f"architecture has num_classes={arch_classes} but {n} classes are listed: {self.classes}")
+
+    def to_json_dict(self) -> Dict[str, Any]:
+        d = asdict(self)
+        d["class_likelihood"] = np.asarray(self.class_likelihood).tolist()
+        d["trav_likelihood"] = np.asarray(self.trav_likelihood).tolist()
+        d["input_size"] = list(self.input_size)
+        d["mean"] = list(self.mean)
+        d["std"] = list(self.std)
+        return d
+
+    @classmethod
+    def from_json_dict(cls, d: Dict[str, Any]) -> "BundleMeta":
+        """Build from ``meta.json`` content; unknown keys (``model_sha256``) are ignored."""
+        names = {f for f in cls.__dataclass_fields__}
+        missing = sorted(names - set(d))
+        if missing:
+            raise BundleError(f"meta.json lacks the field(s) {missing}")
+        try:
+            return cls(**{k: d[k] for k in names})
+        except (TypeError, ValueError) as e:
+            raise BundleError(f"meta.json has a malformed field: {e}") from e
+
+
+def _check_likelihood(name: str, table: np.ndarray, shape: Tuple[int, int], what: str) -> None:
+    if table.shape != shape:
+        raise BundleError(f"{name} has shape {table.shape}, expected {shape} {what}")
+    if not np.all(np.isfinite(table)) or np.any(table < 0):
+        raise BundleError(f"{name} has negative or non-finite entries")
+    sums = table.sum(axis=1)
+    if np.any(np.abs(sums - 1.0) > _ROW_SUM_TOL):
+        raise BundleError(f"{name} rows must sum to 1, got row sums {np.round(sums, 6).tolist()}")
+
+
+@dataclass
+class Prediction:
+    """Per-pixel outputs at the network input size (w, h) = ``ModelBundle.input_size``.
+
+    labels (h, w) uint8: argmax class index; class_probs (C, h, w) float32 softmax of the fused
+    logits; traversability (h, w) float32 normalised traversability in [0, 1].
+    """
+
+    labels: np.ndarray
+    class_probs: np.ndarray
+    traversability: np.ndarray
+
+
+class ModelBundle:
+    """A loaded, checked bundle ready for inference (see :func:`load_bundle`).
+
+    Attributes:
+        meta: the :class:`BundleMeta`.
+        module: the (optimised) TorchScript module: (B, 3, H, W) RGB in [0, 255] (float32 or
+            uint8) -> (class_probs (B, C, H, W), traversability (B, 1, H, W)).
+        device: torch device of the module.
+        path: the file it came from.
+    """
+
+    def __init__(self, module: torch.jit.ScriptModule, meta: BundleMeta, device: torch.device, path: Path) -> None:
+        self.module = module
+        self.meta = meta
+        self.device = device
+        self.path = path
+        w, h = meta.input_size
+        self._resized = np.empty((h, w, 3), dtype=np.uint8)  # reused resize target
+
+    @property
+    def input_size(self) -> Tuple[int, int]:
+        """(W, H) [px] of the network input and of every output."""
+        return self.meta.input_size
+
+    @property
+    def classes(self) -> List[str]:
+        return list(self.meta.classes)
+
+    def _resize(self, rgb: np.ndarray, out: np.ndarray) -> np.ndarray:
+        if not (isinstance(rgb, np.ndarray) and rgb.ndim == 3 and rgb.shape[2] == 3 and rgb.dtype == np.uint8):
+            shape = getattr(rgb, "shape", None)
+            dtype = getattr(rgb, "dtype", type(rgb).__name__)
+            raise ValueError(f"predict needs an (H, W, 3) uint8 RGB image, got shape {shape} dtype {dtype}")
+        if rgb.shape[0] < 1 or rgb.shape[1] < 1:
+            raise ValueError(f"predict got an empty image of shape {rgb.shape}")
+        w, h = self.meta.input_size
+        if rgb.shape[1] == w and rgb.shape[0] == h:
+            out[...] = rgb
+        else:
+            shrink = rgb.shape[1] >= w and rgb.shape[0] >= h
+            cv2.resize(rgb, (w, h), dst=out, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+        return out
+
+    def forward(self, images_nhwc: np.ndarray) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Run the module on (B, H, W, 3) uint8 RGB at the input size; returns CPU tensors
+        (class_probs (B, C, H, W), traversability (B, 1, H, W)), float32."""
+        x = torch.from_numpy(images_nhwc).permute(0, 3, 1, 2)  # NCHW view, channels-last memory
+        with torch.inference_mode():
+            probs, trav = self.module(x.to(self.device))
+        return probs.cpu(), trav.cpu()
+
+    def predict(self, rgb: np.ndarray) -> Prediction:
+        """Predict one image.
+
+        Args:
+            rgb: (H, W, 3) uint8 RGB image of any size; it is resized to ``input_size``
+                (INTER_AREA when shrinking, INTER_LINEAR otherwise).
+        Returns:
+            :class:`Prediction` at ``input_size``.
+        """
+        resized = self._resize(rgb, self._resized)
+        probs, trav = self.forward(resized[None])
+        return _to_prediction(probs[0], trav[0, 0])
+
+    def predict_batch(self, images: Sequence[np.ndarray]) -> List[Prediction]:
+        """Predict several (H, W, 3) uint8 RGB images (sizes may differ) in one forward pass."""
+        if len(images) == 0:
+            return []
+        w, h = self.meta.input_size
+        batch = np.empty((len(images), h, w, 3), dtype=np.uint8)
+        for i, img in enumerate(images):
+            self._resize(img, batch[i])
+        probs, trav = self.forward(batch)
+        return [_to_prediction(probs[i], trav[i, 0]) for i in range(len(images))]
+
+
+def _to_prediction(probs: torch.Tensor, trav: torch.Tensor) -> Prediction:
+    labels = torch.argmax(probs, dim=0).to(torch.uint8)
+    return Prediction(labels.numpy(), probs.numpy(), trav.numpy())
+
+
+def _unwrap(net: torch.nn.Module) -> TravNet:
+    inner = getattr(net, "module", net)  # DataParallel / DistributedDataParallel
+    if not isinstance(inner, TravNet):
+        raise TypeError(f"save_bundle needs a TravNet, got {type(net).__name__}")
+    return inner
+
+
+def save_bundle(path: PathLike, net: TravNet, meta: BundleMeta) -> BundleMeta:
+    """Script ``DeployModel(net, meta.c, meta.mean, meta.std)`` and write the bundle atomically.
+
+    The caller's network is not modified (a CPU copy in eval mode is scripted).
+    ``meta.architecture`` is set from ``net.config()``; ``provenance["code_version"]`` is
+    added when absent. Returns the metadata as written. Raises :class:`BundleError` if the
+    metadata is inconsistent (e.g. likelihood tables that do not match the classes).
+    """
+    net = copy.deepcopy(_unwrap(net)).cpu().eval()
+    provenance = dict(meta.provenance)
+    provenance.setdefault("code_version", code_version())
+    meta = replace(meta, architecture=net.config(), provenance=provenance, format_version=FORMAT_VERSION)
+    meta.validate()
+    model_buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # TorchScript is deprecated upstream, still supported
+        scripted = torch.jit.script(DeployModel(net, meta.c, meta.mean, meta.std))
+        torch.jit.save(scripted, model_buf)
+    model_bytes = model_buf.getvalue()
+    doc = meta.to_json_dict()
+    doc["model_sha256"] = hashlib.sha256(model_bytes).hexdigest()
+    zip_buf = io.BytesIO()
+    with zipfile.ZipFile(zip_buf, "w") as zf:
+        zf.writestr(META_MEMBER, json.dumps(doc, indent=2, sort_keys=True) + "\n", compress_type=zipfile.ZIP_DEFLATED)
+        zf.writestr(MODEL_MEMBER, model_bytes, compress_type=zipfile.ZIP_STORED)
+    write_bytes_atomic(path, zip_buf.getvalue())
+    return meta
+
+
+def _read_members(path: PathLike) -> Tuple[Dict[str, Any], bytes]:
+    path = Path(path)
+    if not path.exists():
+        raise BundleError(f"model bundle {path} does not exist")
+    if not path.is_file():
+        raise BundleError(f"model bundle {path} is not a file")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head != b"PK\x03\x04":
+        raise BundleError(f"{path} is not a model bundle: no zip signature (corrupt, or a different kind of file)")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            for member in (META_MEMBER, MODEL_MEMBER):
+                if member not in names:
+                    raise BundleError(f"model bundle {path} lacks the member {member!r} (has {sorted(names)})")
+            meta_bytes = zf.read(META_MEMBER)
+            model_bytes = zf.read(MODEL_MEMBER)
+    except (zipfile.BadZipFile, EOFError, zipfile.LargeZipFile, OSError) as e:
+        raise BundleError(f"model bundle {path} is truncated or corrupt: {e}") from e
+    try:
+        doc = json.loads(meta_bytes.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise BundleError(f"model bundle {path}: {META_MEMBER} is not valid JSON: {e}") from e
+    if not isinstance(doc, dict):
+        raise BundleError(f"model bundle {path}: {META_MEMBER} is not a JSON object")
+    return doc, model_bytes
+
+
+def _parse_meta(path: PathLike, doc: Dict[str, Any]) -> BundleMeta:
+    version = doc.get("format_version")
+    if version != FORMAT_VERSION:
+        raise BundleError(f"model bundle {path} has format version {version!r}; this code reads version {FORMAT_VERSION}")
+    try:
+        meta = BundleMeta.from_json_dict(doc)
+        meta.validate()
+    except BundleError as e:
+        raise BundleError(f"model bundle {path}: {e}") from e
+    return meta
+
+
+def read_meta(path: PathLike) -> BundleMeta:
+    """The checked metadata of a bundle, without loading the network."""
+    doc, _ = _read_members(path)
+    return _parse_meta(path, doc)
+
+
+def _load_script(path: PathLike, doc: Dict[str, Any], model_bytes: bytes, device: torch.device) -> torch.jit.ScriptModule:
+    digest = hashlib.sha256(model_bytes).hexdigest()
+    if doc.get("model_sha256") != digest:
+        raise BundleError(f"model bundle {path}: checksum mismatch: {MODEL_MEMBER} has sha256 {digest}, "
+                          f"{META_MEMBER} says {doc.get('model_sha256')!r}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return torch.jit.load(io.BytesIO(model_bytes), map_location=device)
+    except Exception as e:  # torch raises RuntimeError and others for a bad archive
+        raise BundleError(f"model bundle {path}: {MODEL_MEMBER} is not a loadable TorchScript module: {e}") from e
+
+
+def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", threads: Optional[int] = None,
+                optimize: bool = True, tune_memory: bool = True, warmup: int = 2) -> ModelBundle:
+    """Load and check a bundle.
+
+    Args:
+        path: the bundle file.
+        device: torch device for inference ("cpu", "cuda", ...).
+        threads: if given, ``torch.set_num_threads(threads)`` (process-wide).
+        optimize: freeze and optimise the TorchScript module for inference (BN folding etc.);
+            outputs equal the unoptimised module's within float tolerance.
+        tune_memory: keep freed heap memory for reuse (glibc ``mallopt``; process-wide), which
+            avoids the first-touch page faults that dominate CPU inference (DESIGN.md).
+        warmup: forward passes on a blank image at load time; the first one also checks the
+            output shapes against the metadata. At least one is always run.
+    Raises:
+        BundleError: the file is missing, truncated, corrupt or inconsistent (message says which).
+    """
+    if tune_memory:
+        tune_malloc()
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    device = torch.device(device)
+    doc, model_bytes = _read_members(path)
+    meta = _parse_meta(path, doc)
+    module = _load_script(path, doc, model_bytes, device)
+    module.eval()
+    module_c = getattr(module, "c", None)
+    if module_c is None or not math.isclose(float(module_c), meta.c, rel_tol=1e-9, abs_tol=1e-12):
+        raise BundleError(f"model bundle {path}: c in {META_MEMBER} ({meta.c}) differs from the module's ({module_c})")
+    if optimize:
+        module = optimize_module(module)
+    bundle = ModelBundle(module, meta, device, Path(path))
+    w, h = meta.input_size
+    blank = np.zeros((1, h, w, 3), dtype=np.uint8)
+    for _ in range(max(1, warmup)):
+        try:
+            probs, trav = bundle.forward(blank)
+        except Exception as e:
+            raise BundleError(f"model bundle {path}: the module fails on a {w}x{h} input: {e}") from e
+        if tuple(probs.shape) != (1, meta.num_classes, h, w) or tuple(trav.shape) != (1, 1, h, w):
+            raise BundleError(f"model bundle {path}: module outputs {tuple(probs.shape)} and {tuple(trav.shape)}, "
+                              f"expected (1, {meta.num_classes}, {h}, {w}) and (1, 1, {h}, {w})")
+    return bundle
+
+
+def load_network(path: PathLike) -> Tuple[TravNet, BundleMeta]:
+    """Rebuild the eager :class:`TravNet` (CPU, eval mode) and the metadata from a bundle,
+    e.g. to fine-tune or to evaluate intermediate outputs."""
+    doc, model_bytes = _read_members(path)
+    meta = _parse_meta(path, doc)
+    module = _load_script(path, doc, model_bytes, torch.device("cpu"))
+    try:
+        net = TravNet(**meta.architecture)
+        net.load_state_dict(module.net.state_dict())
+    except (TypeError, ValueError, RuntimeError, AttributeError) as e:
+        raise BundleError(f"model bundle {path}: weights do not match architecture {meta.architecture}: {e}") from e
+    return net.eval(), meta
+
+
+def init_bundle(path: PathLike, scale: float = 2.0, seed: int = 0, tem_kernel: int = 3,
+                input_size: Tuple[int, int] = DEFAULT_INPUT_SIZE) -> BundleMeta:
+    """Write a bundle of a freshly initialised (untrained) network with uniform likelihoods
+    and c = 1. For plumbing tests only: its predictions are meaningless."""
+    torch.manual_seed(seed)
+    net = TravNet(num_classes=len(SSM_CLASSES), scale=scale, tem_kernel=tem_kernel)
+    meta = BundleMeta(input_size=tuple(input_size), c=1.0,
+                      provenance={"data": "none: freshly initialised, untrained network", "seeds": {"init": seed}})
+    return save_bundle(path, net, meta)

@@ -1,0 +1,142 @@
+"""The recognition network of Matsuzaki et al., "Image-based scene recognition for robot
+navigation considering traversable plants and its manual annotation-free training", IEEE
+Access 2022: an ESPNetv2 segmentation network with an auxiliary head (together the semantic
+segmentation module, SSM) and the traversability estimation module (TEM).
+
+- SSM: :class:`~trav_nav.model.espnetv2.ESPNetv2Encoder` + :class:`~trav_nav.model.decoder.SegmentationDecoder`.
+  Fused logits everywhere (pseudo-labels, loss input, deployment) are ``main + 0.5 * aux``.
+- TEM: one k x k conv (k = 3 as in the paper, 1 as in the authors' deployed model) from the
+  32 channels of the detached, input-size-resized, concatenated 16-channel features before the
+  main and auxiliary classifiers, to one traversability logit.
+- :class:`DeployModel`: what the bundle stores (TorchScript): raw RGB in, normalisation
+  inside, class probabilities and calibrated traversability ``clamp(sigmoid(logit) / c, 0, 1)`` out.
+"""
+
+from typing import Any, Dict, Iterator, NamedTuple, Sequence, Tuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from trav_nav.model.decoder import PROJECTION_WIDTH, SegmentationDecoder
+from trav_nav.model.espnetv2 import ESPNetv2Encoder, scale_kwargs
+
+AUX_WEIGHT = 0.5
+TEM_IN_CHANNELS = 2 * PROJECTION_WIDTH
+IMAGENET_MEAN: Tuple[float, float, float] = (0.485, 0.456, 0.406)
+IMAGENET_STD: Tuple[float, float, float] = (0.229, 0.224, 0.225)
+
+
+class NetOutput(NamedTuple):
+    """Outputs of :class:`TravNet` for an input (B, 3, H, W); all float32 at (H, W).
+
+    main_logits (B, C, H, W), aux_logits (B, C, H, W), fused = main + 0.5 * aux (B, C, H, W),
+    tem_logit (B, 1, H, W) (pre-sigmoid), features (B, 32, H, W): the TEM input (detached).
+    """
+
+    main_logits: torch.Tensor
+    aux_logits: torch.Tensor
+    fused: torch.Tensor
+    tem_logit: torch.Tensor
+    features: torch.Tensor
+
+
+def _resize(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    return F.interpolate(x, size=(h, w), mode="bilinear", align_corners=True)
+
+
+class TravNet(nn.Module):
+    """SSM + TEM. ``forward(x)`` with x (B, 3, H, W) float32, ImageNet-normalised RGB, returns
+    :class:`NetOutput`. Any H, W >= 16 work; 480x256 (W x H) is the deployed size.
+
+    Args:
+        num_classes: SSM classes C (3: plant, artificial, ground).
+        scale: ESPNetv2 width scale, one of 0.5, 1.0, 1.5, 2.0.
+        tem_kernel: TEM conv kernel size, 3 (paper) or 1.
+    """
+
+    def __init__(self, num_classes: int = 3, scale: float = 2.0, tem_kernel: int = 3) -> None:
+        super().__init__()
+        if num_classes < 1:
+            raise ValueError(f"num_classes must be >= 1, got {num_classes}")
+        if tem_kernel not in (1, 3):
+            raise ValueError(f"tem_kernel must be 1 or 3, got {tem_kernel}")
+        kwargs = scale_kwargs(scale)
+        self.num_classes = int(num_classes)
+        self.scale = float(scale)
+        self.tem_kernel = int(tem_kernel)
+        self.aux_weight = AUX_WEIGHT
+        self.encoder = ESPNetv2Encoder(**kwargs)
+        self.decoder = SegmentationDecoder(kwargs["channels"], num_classes)
+        self.tem = nn.Conv2d(TEM_IN_CHANNELS, 1, tem_kernel, padding=tem_kernel // 2, bias=True)
+
+    def config(self) -> Dict[str, Any]:
+        """The constructor kwargs: ``TravNet(**net.config())`` builds the same architecture."""
+        return {"num_classes": self.num_classes, "scale": self.scale, "tem_kernel": self.tem_kernel}
+
+    def forward(self, x: torch.Tensor) -> NetOutput:
+        h, w = x.shape[2], x.shape[3]
+        enc = self.encoder(x)
+        dec = self.decoder(enc.level1, enc.level2, enc.level3, enc.level4)
+        main = _resize(dec.main_logits, h, w)
+        aux = _resize(dec.aux_logits, h, w)
+        features = torch.cat([_resize(dec.main_features, h, w), _resize(dec.aux_features, h, w)], 1).detach()
+        return NetOutput(main, aux, main + self.aux_weight * aux, self.tem(features), features)
+
+    def forward_tem(self, features: torch.Tensor) -> torch.Tensor:
+        """TEM alone: features (B, 32, H, W) (``NetOutput.features``) -> logit (B, 1, H, W)."""
+        return self.tem(features)
+
+    def ssm_parameters(self) -> Iterator[nn.Parameter]:
+        """Parameters of the SSM (encoder + both decoder heads)."""
+        yield from self.encoder.parameters()
+        yield from self.decoder.parameters()
+
+    def tem_parameters(self) -> Iterator[nn.Parameter]:
+        """Parameters of the TEM (one conv)."""
+        return self.tem.parameters()
+
+    def freeze_ssm(self) -> None:
+        """Stop gradients into the SSM and put it in eval mode (batch-norm statistics fixed).
+
+        A later ``net.train()`` would switch the SSM's batch norms back to training; call
+        this again after it (the training loop of TEM does).
+        """
+        for p in self.ssm_parameters():
+            p.requires_grad_(False)
+        self.encoder.eval()
+        self.decoder.eval()
+
+
+class DeployModel(nn.Module):
+    """The deployed network (scripted into the bundle).
+
+    ``forward(image)``: image (1 or B, 3, H, W) RGB, float32 in [0, 255] or uint8.
+    Returns (class_probs (B, C, H, W) float32 = softmax of the fused logits,
+    traversability (B, 1, H, W) float32 = clamp(sigmoid(tem_logit) / c, 0, 1)).
+
+    Args:
+        net: the trained network (kept as a submodule ``net``: its state_dict keys match TravNet's).
+        c: the PU-learning constant, 0 < c <= 1 (mean sigmoid over held-out mask pixels).
+        mean, std: per-channel normalisation of RGB in [0, 1].
+    """
+
+    def __init__(self, net: TravNet, c: float = 1.0, mean: Sequence[float] = IMAGENET_MEAN,
+                 std: Sequence[float] = IMAGENET_STD) -> None:
+        super().__init__()
+        if not 0.0 < float(c) <= 1.0:
+            raise ValueError(f"c must be in (0, 1], got {c}")
+        self.net = net
+        self.c = float(c)
+        mean_t = torch.tensor([float(m) for m in mean], dtype=torch.float32).view(1, 3, 1, 1)
+        std_t = torch.tensor([float(s) for s in std], dtype=torch.float32).view(1, 3, 1, 1)
+        # x_norm = (x / 255 - mean) / std = x * scale + shift
+        self.register_buffer("in_scale", 1.0 / (255.0 * std_t))
+        self.register_buffer("in_shift", -mean_t / std_t)
+
+    def forward(self, image: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        x = image.to(torch.float32) * self.in_scale + self.in_shift
+        out = self.net(x)
+        probs = torch.softmax(out.fused, dim=1)
+        trav = torch.clamp(torch.sigmoid(out.tem_logit) / self.c, 0.0, 1.0)
+        return probs, trav

@@ -1,0 +1,61 @@
+"""CPU inference settings for the deployed network: heap tuning and TorchScript optimisation.
+
+On the target machines a fresh PyTorch CPU forward spends most of its time in first-touch page
+faults of newly mapped buffers (DESIGN.md). glibc returns large freed blocks to the kernel
+(``mmap``/``trim`` thresholds); raising the thresholds keeps them in the heap for the next
+frame. :func:`tune_malloc` does at run time what the environment variables
+``MALLOC_MMAP_THRESHOLD_``/``MALLOC_TRIM_THRESHOLD_``/``MALLOC_TOP_PAD_`` do at start-up.
+"""
+
+import ctypes
+import ctypes.util
+import logging
+import warnings
+
+import torch
+
+LOG = logging.getLogger(__name__)
+
+# glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD = -1
+_M_TOP_PAD = -2
+_M_MMAP_THRESHOLD = -3
+
+MMAP_THRESHOLD = 1_000_000_000  # bytes; glibc caps it at HEAP_MAX (32 MiB on 64-bit): still far above our buffers
+TRIM_THRESHOLD = 1_000_000_000  # bytes
+TOP_PAD = 256 * 1024 * 1024  # bytes
+
+_tuned = False
+
+
+def tune_malloc() -> bool:
+    """Keep freed heap memory for reuse (process-wide, idempotent). Returns False where glibc's
+    ``mallopt`` is unavailable (other libc), True otherwise."""
+    global _tuned
+    if _tuned:
+        return True
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        LOG.warning("mallopt unavailable: CPU inference may be slowed by page faults")
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    ok = all(mallopt(p, v) == 1 for p, v in ((_M_MMAP_THRESHOLD, MMAP_THRESHOLD), (_M_TRIM_THRESHOLD, TRIM_THRESHOLD),
+                                             (_M_TOP_PAD, TOP_PAD)))
+    if not ok:
+        # glibc rejects an mmap threshold above HEAP_MAX/2 on some versions; retry with its maximum
+        mallopt(_M_MMAP_THRESHOLD, 32 * 1024 * 1024)
+    _tuned = True
+    return True
+
+
+def optimize_module(module: torch.jit.ScriptModule) -> torch.jit.ScriptModule:
+    """Freeze a scripted module in eval mode (folds batch norms into convs, inlines
+    attributes) for inference. Outputs equal the original's within float tolerance."""
+    module = module.eval()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return torch.jit.freeze(module)

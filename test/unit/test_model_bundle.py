@@ -1,0 +1,197 @@
+"""Model bundle: round trip, optimised inference equals the reference, corrupt files rejected."""
+
+import hashlib
+import json
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+
+from trav_nav.model.bundle import (
+    FORMAT_VERSION,
+    BundleError,
+    BundleMeta,
+    init_bundle,
+    load_bundle,
+    load_network,
+    read_meta,
+    save_bundle,
+    traversability_bins,
+)
+from trav_nav.model.network import DeployModel, TravNet
+
+SIZE = (64, 48)  # (W, H): small for speed
+
+
+def _trained_like_net(seed=0):
+    """A network with non-trivial batch-norm statistics and PReLU slopes (as after training)."""
+    torch.manual_seed(seed)
+    net = TravNet(num_classes=3, scale=0.5, tem_kernel=3)
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.2, 0.2)
+                m.running_var.uniform_(0.5, 2.0)
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.2, 0.2)
+            elif isinstance(m, torch.nn.PReLU):
+                m.weight.uniform_(0.0, 0.5)
+    return net.eval()
+
+
+def _meta(**kw):
+    rng = np.random.default_rng(1)
+    cl = rng.uniform(0.1, 1.0, (3, 3))
+    tl = rng.uniform(0.1, 1.0, (2, 20))
+    base = dict(input_size=SIZE, c=0.6, threshold=0.7, class_likelihood=cl / cl.sum(1, keepdims=True),
+                trav_likelihood=tl / tl.sum(1, keepdims=True), provenance={"data": "test", "seeds": {"tem": 3}})
+    base.update(kw)
+    return BundleMeta(**base)
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bundle") / "model.tnb"
+    net = _trained_like_net()
+    meta = save_bundle(path, net, _meta())
+    return path, net, meta
+
+
+def _rewrite(src, dst, meta_fn=None, model_fn=None, drop=None, fix_sha=False):
+    with zipfile.ZipFile(src) as zf:
+        doc = json.loads(zf.read("meta.json"))
+        model = zf.read("model.pt")
+    if meta_fn:
+        meta_fn(doc)
+    if model_fn:
+        model = model_fn(model)
+        if fix_sha:
+            doc["model_sha256"] = hashlib.sha256(model).hexdigest()
+    with zipfile.ZipFile(dst, "w") as zf:
+        if drop != "meta.json":
+            zf.writestr("meta.json", json.dumps(doc))
+        if drop != "model.pt":
+            zf.writestr("model.pt", model)
+    return dst
+
+
+def test_round_trip_metadata_and_network(saved, tmp_path):
+    path, net, meta = saved
+    bundle = load_bundle(path)
+    assert bundle.input_size == SIZE and bundle.classes == ["plant", "artificial", "ground"]
+    m = bundle.meta
+    assert m.c == pytest.approx(0.6) and m.threshold == pytest.approx(0.7) and m.format_version == FORMAT_VERSION
+    np.testing.assert_allclose(m.class_likelihood, meta.class_likelihood)
+    np.testing.assert_allclose(m.trav_likelihood, meta.trav_likelihood)
+    assert m.architecture == {"num_classes": 3, "scale": 0.5, "tem_kernel": 3}
+    assert m.provenance["data"] == "test" and m.provenance["code_version"].startswith("0.")
+    assert m.colours[0] == [0, 0, 255]
+    assert read_meta(path).to_json_dict() == m.to_json_dict()
+    rebuilt, _ = load_network(path)
+    for (k, a), (k2, b) in zip(net.state_dict().items(), rebuilt.state_dict().items()):
+        assert k == k2 and torch.equal(a, b)
+
+
+def test_optimised_predict_equals_eager_reference(saved):
+    path, net, _ = saved
+    bundle = load_bundle(path, optimize=True)
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (SIZE[1], SIZE[0], 3), dtype=np.uint8)
+    pred = bundle.predict(rgb)
+    assert pred.labels.shape == (48, 64) and pred.labels.dtype == np.uint8
+    assert pred.class_probs.shape == (3, 48, 64) and pred.class_probs.dtype == np.float32
+    assert pred.traversability.shape == (48, 64) and pred.traversability.dtype == np.float32
+    with torch.no_grad():
+        probs, trav = DeployModel(net, 0.6).eval()(torch.from_numpy(rgb).permute(2, 0, 1)[None].float())
+    np.testing.assert_allclose(pred.class_probs, probs[0].numpy(), atol=1e-4, rtol=0)
+    np.testing.assert_allclose(pred.traversability, trav[0, 0].numpy(), atol=1e-4, rtol=0)
+    np.testing.assert_array_equal(pred.labels, probs[0].argmax(0).numpy())
+    assert 0.0 <= pred.traversability.min() and pred.traversability.max() <= 1.0
+
+
+def test_predict_resizes_and_batches(saved):
+    bundle = load_bundle(saved[0])
+    rng = np.random.default_rng(1)
+    big = rng.integers(0, 256, (96, 128, 3), dtype=np.uint8)
+    small = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    preds = bundle.predict_batch([big, small])
+    assert [p.class_probs.shape for p in preds] == [(3, 48, 64)] * 2
+    single = bundle.predict(big)
+    np.testing.assert_allclose(preds[0].class_probs, single.class_probs, atol=1e-5)
+    assert bundle.predict_batch([]) == []
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
+        bundle.predict(big.astype(np.float32))
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) uint8"):
+        bundle.predict(big[..., 0])
+
+
+def test_init_bundle_is_uniform_and_loadable(tmp_path):
+    path = tmp_path / "init.tnb"
+    init_bundle(path, scale=0.5, seed=0, input_size=SIZE)
+    bundle = load_bundle(path)
+    assert bundle.meta.c == 1.0
+    np.testing.assert_allclose(bundle.meta.class_likelihood, np.full((3, 3), 1 / 3))
+    np.testing.assert_allclose(bundle.meta.trav_likelihood, np.full((2, 20), 1 / 20))
+    assert bundle.meta.provenance["seeds"] == {"init": 0}
+
+
+def test_save_rejects_inconsistent_metadata(tmp_path):
+    net = TravNet(scale=0.5)
+    with pytest.raises(BundleError, match=r"class_likelihood has shape \(2, 2\), expected \(3, 3\)"):
+        save_bundle(tmp_path / "x.tnb", net, _meta(class_likelihood=np.eye(2)))
+    with pytest.raises(BundleError, match="rows must sum to 1"):
+        save_bundle(tmp_path / "x.tnb", net, _meta(trav_likelihood=np.ones((2, 20))))
+    with pytest.raises(BundleError, match=r"c must be in \(0, 1\]"):
+        save_bundle(tmp_path / "x.tnb", net, _meta(c=1.5))
+    assert not (tmp_path / "x.tnb").exists()
+
+
+def test_missing_truncated_and_random_files(saved, tmp_path):
+    path = saved[0]
+    with pytest.raises(BundleError, match="does not exist"):
+        load_bundle(tmp_path / "nope.tnb")
+    data = path.read_bytes()
+    (tmp_path / "trunc.tnb").write_bytes(data[: len(data) // 2])
+    with pytest.raises(BundleError, match="truncated or corrupt"):
+        load_bundle(tmp_path / "trunc.tnb")
+    (tmp_path / "rand.tnb").write_bytes(np.random.default_rng(0).bytes(5000))
+    with pytest.raises(BundleError, match="no zip signature"):
+        load_bundle(tmp_path / "rand.tnb")
+
+
+@pytest.mark.parametrize("variant, message", [
+    (dict(drop="model.pt"), "lacks the member 'model.pt'"),
+    (dict(drop="meta.json"), "lacks the member 'meta.json'"),
+    (dict(model_fn=lambda b: b[:-10] + bytes(10)), "checksum mismatch"),
+    (dict(meta_fn=lambda d: d.update(model_sha256="0" * 64)), "checksum mismatch"),
+    (dict(model_fn=lambda b: b"not torchscript at all", fix_sha=True), "not a loadable TorchScript module"),
+    (dict(meta_fn=lambda d: d.update(format_version=99)), "format version 99; this code reads version 1"),
+    (dict(meta_fn=lambda d: d.update(class_likelihood=[[0.5, 0.5], [0.5, 0.5]])),
+     r"class_likelihood has shape \(2, 2\), expected \(3, 3\) for 3 classes"),
+    (dict(meta_fn=lambda d: d.update(trav_likelihood=[[0.1] * 10] * 2)), r"trav_likelihood has shape \(2, 10\)"),
+    (dict(meta_fn=lambda d: d.update(c=0.0)), r"c must be in \(0, 1\]"),
+    (dict(meta_fn=lambda d: d.update(c=0.9)), "differs from the module"),
+    (dict(meta_fn=lambda d: d.update(input_size=[0, 256])), "input_size must be two positive integers"),
+    (dict(meta_fn=lambda d: d.update(classes=["a", "b"], colours=[[0, 0, 0]] * 2,
+                                     class_likelihood=np.eye(2).tolist())), "num_classes=3 but 2 classes"),
+    (dict(meta_fn=lambda d: d.pop("threshold")), r"lacks the field\(s\) \['threshold'\]"),
+])
+def test_corrupt_variants_rejected_with_their_message(saved, tmp_path, variant, message):
+    bad = _rewrite(saved[0], tmp_path / "bad.tnb", **variant)
+    with pytest.raises(BundleError, match=message):
+        load_bundle(bad)
+
+
+def test_invalid_json_rejected(saved, tmp_path):
+    bad = tmp_path / "bad.tnb"
+    with zipfile.ZipFile(saved[0]) as src, zipfile.ZipFile(bad, "w") as dst:
+        dst.writestr("meta.json", "{not json")
+        dst.writestr("model.pt", src.read("model.pt"))
+    with pytest.raises(BundleError, match="not valid JSON"):
+        load_bundle(bad)
+
+
+def test_traversability_bins():
+    t = np.array([0.0, 0.049, 0.05, 0.5, 0.999, 1.0, -0.1, 1.2, np.nan])
+    assert traversability_bins(t).tolist() == [0, 0, 1, 10, 19, 19, 0, 19, 0]

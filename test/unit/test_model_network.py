@@ -1,0 +1,81 @@
+"""TravNet: outputs, fused logits, TEM on detached features, parameter groups, TorchScript export."""
+
+import pytest
+import torch
+
+from trav_nav.model.network import DeployModel, NetOutput, TravNet
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(0)
+    return TravNet(num_classes=3, scale=0.5).eval()
+
+
+def test_output_shapes_and_fusion(net):
+    x = torch.randn(2, 3, 48, 64)
+    with torch.no_grad():
+        out = net(x)
+    assert isinstance(out, NetOutput)
+    assert out.main_logits.shape == out.aux_logits.shape == out.fused.shape == (2, 3, 48, 64)
+    assert out.tem_logit.shape == (2, 1, 48, 64) and out.features.shape == (2, 32, 48, 64)
+    torch.testing.assert_close(out.fused, out.main_logits + 0.5 * out.aux_logits)
+    torch.testing.assert_close(net.forward_tem(out.features), out.tem_logit)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_tem_kernel(k):
+    net = TravNet(scale=0.5, tem_kernel=k)
+    assert net.tem.kernel_size == (k, k) and net.tem.in_channels == 32 and net.tem.out_channels == 1
+    assert net.forward_tem(torch.randn(1, 32, 8, 10)).shape == (1, 1, 8, 10)
+    with pytest.raises(ValueError, match="tem_kernel"):
+        TravNet(scale=0.5, tem_kernel=5)
+
+
+def test_backward_reaches_ssm_from_segmentation_but_not_from_tem():
+    torch.manual_seed(0)
+    net = TravNet(scale=0.5).train()
+    out = net(torch.randn(2, 3, 32, 48))
+    out.tem_logit.sum().backward()
+    assert all(p.grad is None for p in net.ssm_parameters())  # features are detached
+    assert all(p.grad is not None for p in net.tem_parameters())
+    out = net(torch.randn(2, 3, 32, 48))
+    out.fused.logsumexp(1).mean().backward()
+    grads = [p.grad for p in net.ssm_parameters()]
+    assert all(g is not None for g in grads) and any(g.abs().sum() > 0 for g in grads)
+
+
+def test_parameter_groups_partition_and_freeze():
+    net = TravNet(scale=0.5).train()
+    ssm, tem = list(net.ssm_parameters()), list(net.tem_parameters())
+    assert len(ssm) + len(tem) == len(list(net.parameters()))
+    net.freeze_ssm()
+    assert not any(p.requires_grad for p in ssm) and all(p.requires_grad for p in tem)
+    assert not net.encoder.training and not net.decoder.training
+
+
+def test_torchscript_equals_eager(net):
+    scripted = torch.jit.script(net)
+    x = torch.randn(1, 3, 40, 56)
+    with torch.no_grad():
+        ref, got = net(x), scripted(x)
+    for a, b in zip(ref, got):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+
+
+def test_deploy_model_normalises_and_calibrates(net):
+    deploy = DeployModel(net, c=0.5).eval()
+    image = torch.randint(0, 256, (1, 3, 32, 48), dtype=torch.uint8)
+    with torch.no_grad():
+        probs, trav = deploy(image)
+        mean = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
+        std = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
+        out = net((image.float() / 255.0 - mean) / std)
+    torch.testing.assert_close(probs, torch.softmax(out.fused, 1), rtol=0, atol=1e-5)
+    torch.testing.assert_close(trav, torch.clamp(torch.sigmoid(out.tem_logit) / 0.5, 0, 1), rtol=0, atol=1e-5)
+    scripted = torch.jit.script(deploy)
+    with torch.no_grad():
+        for a, b in zip(deploy(image.float()), scripted(image)):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+    with pytest.raises(ValueError, match="c must be"):
+        DeployModel(net, c=0.0)
