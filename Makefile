@@ -57,7 +57,7 @@ $(STAMPS)/ws: $(STAMPS)/venv package.xml CMakeLists.txt setup.py
 	@echo "== catkin workspace ($(WS))"
 	@mkdir -p $(WS)/src
 	@ln -sfn $(ROOT) $(WS)/src/trav_nav
-	@export PATH=$(VENV)/bin:$$PATH; cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=/usr/bin/python3 -DCMAKE_BUILD_TYPE=Release > $(WS)/catkin_make.log 2>&1 \
+	@export PATH=$(VENV)/bin:$$PATH; cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(VENV)/bin/python3 -DCMAKE_BUILD_TYPE=Release > $(WS)/catkin_make.log 2>&1 \
 	  || { tail -40 $(WS)/catkin_make.log; exit 1; }
 	@touch $@
 

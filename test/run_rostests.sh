@@ -5,7 +5,7 @@ set -uo pipefail
 ws="$(cd "$(dirname "$0")/../.ws" && pwd)"
 cd "$ws"
 rm -rf build/test_results/trav_nav
-catkin_make run_tests_trav_nav -DPYTHON_EXECUTABLE=/usr/bin/python3 > "$ws/run_tests.log" 2>&1
+catkin_make run_tests_trav_nav > "$ws/run_tests.log" 2>&1
 rc=$?
 if [ $rc -ne 0 ]; then tail -60 "$ws/run_tests.log"; fi
 summary=$(catkin_test_results build/test_results/trav_nav 2>&1)
