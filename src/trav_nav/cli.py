@@ -12,6 +12,7 @@ from typing import Dict, List, Optional, Tuple
 
 #: name -> (module, one-line help)
 SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
+    "evaluate": ("trav_nav.training.evaluate", "the paper's 'Performance of TEM' table, curves and baselines on Greenhouse A"),
 }
 
 
