@@ -374,8 +374,9 @@ def points_to_cloud(
 
     Layout: FLOAT32 ``x, y, z`` at offsets 0, 4, 8, then as given FLOAT32 ``rgb`` (packed
     ``0x00RRGGBB`` bits as rviz and PCL read them), FLOAT32 ``traversability`` and UINT8/UINT16
-    ``label``; ``point_step`` is padded to a multiple of 4. An empty cloud (N = 0) is valid and
-    counts as an update for costmap_2d.
+    ``label``; ``point_step`` is padded to a multiple of 4 (padding bytes are 0). An empty cloud
+    (N = 0) is valid and counts as an update for costmap_2d. ``data`` is a ``bytearray`` (it
+    serializes as ``uint8[]`` exactly like ``bytes``).
 
     Args:
         points: ``(N, 3)`` float [m] in ``frame_id`` (cast to float32).
@@ -417,22 +418,22 @@ def points_to_cloud(
         fields.append(_field("label", label_offset, PointField.UINT8 if label.dtype == np.uint8 else PointField.UINT16))
     point_step = (offset + 3) // 4 * 4
 
-    # One (N, point_step/4) float32 buffer written column by column; a uint8 view for label and rgb.
-    buf = np.empty((n, point_step // 4), dtype="<f4")
+    # The message's bytearray, seen as an (N, point_step/4) float32 array and written column by column
+    # (no second buffer and no tobytes copy: first-touch page faults dominate on large clouds).
+    data = bytearray(n * point_step)
+    buf = np.frombuffer(data, dtype="<f4").reshape(n, point_step // 4)
     buf[:, :3] = points
     raw = buf.view(np.uint8)  # (N, point_step)
+    words = buf.view("<u4")  # (N, point_step / 4)
     if rgb_offset is not None:
-        raw[:, rgb_offset : rgb_offset + 3] = rgb[:, ::-1]  # little endian 0x00RRGGBB: bytes B, G, R, 0
-        raw[:, rgb_offset + 3] = 0
+        # little endian 0x00RRGGBB: bytes B, G, R, 0. Whole-word and single-byte column writes are the fast ones.
+        words[:, rgb_offset // 4] = rgb[:, 2]
+        raw[:, rgb_offset + 1] = rgb[:, 1]
+        raw[:, rgb_offset + 2] = rgb[:, 0]
     if trav_offset is not None:
         buf[:, trav_offset // 4] = traversability
     if label_offset is not None:
-        size = label.dtype.itemsize
-        raw[:, label_offset + size :] = 0  # padding up to point_step
-        if size == 1:
-            raw[:, label_offset] = label
-        else:
-            raw[:, label_offset : label_offset + 2] = np.ascontiguousarray(label, dtype="<u2").view(np.uint8).reshape(n, 2)
+        words[:, label_offset // 4] = label  # the label in the low bytes, zero padding up to point_step
 
     msg = PointCloud2()
     msg.header = _stamp_header(header, stamp, frame_id)
@@ -443,7 +444,7 @@ def points_to_cloud(
     msg.point_step = point_step
     msg.row_step = point_step * n
     msg.is_dense = True
-    msg.data = buf.tobytes()
+    msg.data = data
     return msg
 
 
@@ -524,7 +525,7 @@ def cloud_to_points(msg: PointCloud2, skip_nans: bool = False) -> Tuple[np.ndarr
     points[:, 2] = cloud["z"]
     keep = None
     if skip_nans:
-        finite = np.isfinite(points).all(axis=1)
+        finite = np.isfinite(points[:, 0]) & np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
         if not finite.all():
             keep = finite
             points = points[keep]
@@ -535,12 +536,14 @@ def cloud_to_points(msg: PointCloud2, skip_nans: bool = False) -> Tuple[np.ndarr
             continue
         col = cloud[name] if keep is None else cloud[name][keep]
         if name in _PACKED_COLOUR_FIELDS and col.dtype.kind == "u" and col.dtype.itemsize == 4 and col.ndim == 1:
-            bits = col.astype(np.uint32)  # native byte order
-            colour = bits.view(np.uint8).reshape(-1, 4)  # native: little endian on every supported machine
-            if np.little_endian:
-                extras[name] = np.ascontiguousarray(colour[:, [2, 1, 0]] if name == "rgb" else colour[:, [2, 1, 0, 3]])
-            else:
-                extras[name] = np.ascontiguousarray(colour[:, [1, 2, 3]] if name == "rgb" else colour[:, [1, 2, 3, 0]])
+            bits = col.astype("<u4").view(np.uint8).reshape(-1, 4)  # bytes B, G, R, A of 0xAARRGGBB
+            colour = np.empty((bits.shape[0], 3 if name == "rgb" else 4), dtype=np.uint8)
+            colour[:, 0] = bits[:, 2]  # single-byte column copies: much faster than fancy indexing
+            colour[:, 1] = bits[:, 1]
+            colour[:, 2] = bits[:, 0]
+            if name == "rgba":
+                colour[:, 3] = bits[:, 3]
+            extras[name] = colour
         else:
             extras[name] = np.array(col, dtype=col.dtype.newbyteorder("="))
     return points, extras
