@@ -91,6 +91,20 @@ class ConversionRoundTrip(unittest.TestCase):
         echo = self._echo_image(_padded_image(depth_m, "32FC1", pad=4), "depth32")
         np.testing.assert_array_equal(image_to_numpy(echo), depth_m)  # NaN == NaN for assert_array_equal
 
+    def test_malformed_image_is_dropped_and_node_survives(self):
+        bad = _padded_image(np.zeros((4, 6), np.uint16), "16UC1", pad=2)
+        bad.data = bad.data[:-3]  # data length != step * height
+        bad.header.frame_id = "malformed"
+        self._wait_connected(self.image_pub)
+        for _ in range(3):
+            self.image_pub.publish(bad)
+            rospy.sleep(0.1)
+        good = np.arange(24, dtype=np.uint8).reshape(4, 6)
+        echo = self._echo_image(_padded_image(good, "mono8", pad=1), "after_malformed")
+        np.testing.assert_array_equal(image_to_numpy(echo), good)
+        with self.lock:
+            self.assertNotIn("malformed", self.images)
+
     def test_cloud(self):
         rng = np.random.default_rng(4)
         n = 1000

@@ -408,6 +408,7 @@ def test_cloud_rgb_declared_float32_and_big_endian():
 def test_cloud_skip_nans_drops_points_and_extras():
     points = np.array([[0, 0, 1], [np.nan, 0, 0], [1, np.inf, 0], [2, 2, 2]], np.float32)
     msg = points_to_cloud(points, frame_id="f", label=np.array([0, 1, 2, 3], np.uint8))
+    assert not msg.is_dense
     got, extras = cloud_to_points(msg, skip_nans=True)
     np.testing.assert_array_equal(got, points[[0, 3]])
     np.testing.assert_array_equal(extras["label"], [0, 3])

@@ -370,7 +370,9 @@ def points_to_cloud(
     traversability: Optional[np.ndarray] = None,
     header: Optional[Header] = None,
 ) -> PointCloud2:
-    """An unorganized ``sensor_msgs/PointCloud2`` (height 1, width N, dense, little endian).
+    """An unorganized ``sensor_msgs/PointCloud2`` (height 1, width N, little endian).
+
+    ``is_dense`` is True when every coordinate is finite.
 
     Layout: FLOAT32 ``x, y, z`` at offsets 0, 4, 8, then as given FLOAT32 ``rgb`` (packed
     ``0x00RRGGBB`` bits as rviz and PCL read them), FLOAT32 ``traversability`` and UINT8/UINT16
@@ -443,7 +445,7 @@ def points_to_cloud(
     msg.is_bigendian = False
     msg.point_step = point_step
     msg.row_step = point_step * n
-    msg.is_dense = True
+    msg.is_dense = bool(np.isfinite(buf[:, :3]).all())  # True unless some point has a NaN/Inf coordinate
     msg.data = data
     return msg
 
