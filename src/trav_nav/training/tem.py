@@ -1,0 +1,255 @@
+"""TEM training with the SSM frozen (paper Sec. III-B2, PU learning after Elkan & Noto 2008).
+
+The SSM is frozen while the TEM trains, so its TEM input features (the detached 32-channel
+``NetOutput.features`` at input size) are computed once per image and cached as float16 in a
+memory-mapped file (:func:`cache_features`, 7.9 MB per 480x256 frame). The TEM (one k x k conv)
+then trains on those features only:
+
+* loss: BCE-with-logits, traversability-mask pixels = 1, all other pixels = 0 (unlabeled
+  treated as s = 0: the classifier models g(x) = p(s = 1 | x));
+* c = p(s = 1 | y = 1) ~ mean of sigmoid(logit) over the mask pixels of a held-out split
+  (frames in blocks, so that near-duplicate neighbouring frames do not straddle the split);
+  deployment uses clamp(sigmoid / c, 0, 1);
+* learning rate: the paper's cyclical schedule (Smith 2017, triangular): from ``lr`` up by
+  ``lr_factor`` (x10) over ``lr_up_epochs`` and back over ``lr_down_epochs``, repeated. The
+  paper used 10 and 20 epochs of a 200-epoch run; shorter runs scale both by epochs / 200
+  (defaults in config/training.yaml);
+* early stop when the held-out loss has not improved for ``patience`` epochs; the best epoch's
+  TEM is kept; resumable checkpoints ``last.pt`` / ``best.pt``.
+"""
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Dict, Sequence, Tuple
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from ..model.network import TEM_IN_CHANNELS, TravNet
+from .calibration import TraversabilityLikelihoodAccumulator
+from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
+from .common import predict_batches
+from .distributed import DistContext, barrier, reduce_mean
+from .masks import read_mask
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class TemConfig:
+    """Hyper-parameters of the TEM training."""
+
+    epochs: int = 60
+    batch_size: int = 8
+    lr: float = 5e-5  #: base learning rate of the cyclical schedule (paper: 5e-5)
+    lr_factor: float = 10.0  #: peak = lr * lr_factor (paper: x10)
+    lr_up_epochs: float = 3.0  #: paper: 10 of 200 epochs
+    lr_down_epochs: float = 6.0  #: paper: 20 of 200 epochs
+    patience: int = 15  #: epochs without held-out improvement before stopping; 0 = never
+    heldout_fraction: float = 0.2
+    heldout_block: int = 10  #: frames per split block
+    crop_width: int = 0  #: random crops of the cached features [px]; 0 = whole frames
+    crop_height: int = 0
+    seed: int = 0
+
+    @classmethod
+    def from_dict(cls, d: Dict) -> "TemConfig":
+        known = set(asdict(cls()).keys())
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+
+def cyclical_lr(epoch: float, base: float, factor: float, up: float, down: float) -> float:
+    """Triangular cyclical learning rate at (fractional) ``epoch``: base -> base*factor in ``up``
+    epochs, back to base in ``down`` epochs, repeated."""
+    period = up + down
+    p = epoch % period
+    peak = base * factor
+    if p < up:
+        return base + (peak - base) * p / up
+    return peak - (peak - base) * (p - up) / down
+
+
+def split_blocks(n: int, fraction: float, block: int) -> Tuple[np.ndarray, np.ndarray]:
+    """(train, held-out) frame indices: consecutive blocks of ``block`` frames, every k-th block held out."""
+    if n < 2 or fraction <= 0:
+        return np.arange(n), np.zeros(0, dtype=np.int64)
+    every = max(2, int(round(1.0 / fraction)))
+    blocks = np.arange(n) // max(1, block)
+    held = (blocks % every) == every - 1
+    if not held.any():
+        held[-max(1, int(round(n * fraction))):] = True
+    if held.all():
+        held[0] = False
+    return np.flatnonzero(~held), np.flatnonzero(held)
+
+
+@torch.no_grad()
+def cache_features(net: TravNet, images: np.ndarray, path: Path, device: torch.device, batch_size: int = 4) -> np.memmap:
+    """Compute the TEM input features of (N, H, W, 3) uint8 images once; float16 memmap (N, 32, H, W) at ``path``."""
+    n, h, w = images.shape[:3]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    feats = np.lib.format.open_memmap(str(tmp), mode="w+", dtype=np.float16, shape=(n, TEM_IN_CHANNELS, h, w))
+    for index, out in predict_batches(net, images, device, batch_size, desc="TEM features"):
+        feats[index] = out.features.to(torch.float16).cpu().numpy()
+    feats.flush()
+    del feats
+    tmp.replace(path)
+    return np.load(str(path), mmap_mode="r")
+
+
+def _crop(features: np.ndarray, masks: np.ndarray, index: np.ndarray, rng, cw: int, ch: int):
+    n, c, h, w = features.shape
+    if cw <= 0 or ch <= 0 or (cw >= w and ch >= h):
+        return np.asarray(features[np.sort(index)]), masks[np.sort(index)]
+    cw, ch = min(cw, w), min(ch, h)
+    xs = rng.integers(0, w - cw + 1, len(index))
+    ys = rng.integers(0, h - ch + 1, len(index))
+    f = np.stack([features[i, :, y:y + ch, x:x + cw] for i, x, y in zip(index, xs, ys)])
+    m = np.stack([masks[i, y:y + ch, x:x + cw] for i, x, y in zip(index, xs, ys)])
+    return f, m
+
+
+def _batches(index: np.ndarray, size: int):
+    for s in range(0, len(index), size):
+        yield index[s:s + size]
+
+
+def _tem_logits(net: TravNet, feats: np.ndarray, device: torch.device) -> torch.Tensor:
+    return net.forward_tem(torch.from_numpy(np.asarray(feats, dtype=np.float32)).to(device))
+
+
+@torch.no_grad()
+def heldout_loss(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.ndarray, cfg: TemConfig, ctx: DistContext) -> float:
+    total, count = 0.0, 0
+    for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
+        logit = _tem_logits(net, features[np.sort(b)], ctx.device)
+        y = torch.from_numpy(masks[np.sort(b)].astype(np.float32)).to(ctx.device)[:, None]
+        total += float(F.binary_cross_entropy_with_logits(logit, y, reduction="sum"))
+        count += y.numel()
+    return reduce_mean(total / max(count, 1), count, ctx)
+
+
+@torch.no_grad()
+def estimate_c(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.ndarray, device: torch.device,
+               batch_size: int = 8) -> float:
+    """c = mean sigmoid(TEM logit) over the mask pixels of frames ``index`` (Elkan & Noto's estimator e1)."""
+    total, count = 0.0, 0
+    for b in _batches(np.sort(index), batch_size):
+        g = torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy()
+        m = masks[b].astype(bool)
+        total += float(g[m].sum(dtype=np.float64))
+        count += int(m.sum())
+    if count == 0:
+        raise ValueError("c needs held-out frames with mask pixels; none of the held-out masks has any")
+    return total / count
+
+
+def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemConfig, ckpt_dir: Path, ctx: DistContext,
+              resume: bool = False) -> Dict:
+    """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8 0/1.
+
+    At the end ``net`` holds the best TEM. Returns a summary with the history, c, the split and
+    the traversability likelihood P(bin | tau) over all frames.
+    """
+    ckpt_dir = Path(ckpt_dir)
+    net.to(ctx.device)
+    net.freeze_ssm()
+    tem_params = list(net.tem_parameters())
+    for p in tem_params:
+        p.requires_grad_(True)
+    if ctx.distributed:  # average the TEM's gradients by hand (one conv; DDP would wrap the whole net)
+        import torch.distributed as dist
+    opt = torch.optim.Adam(tem_params, lr=cfg.lr)
+    train_idx, held_idx = split_blocks(len(features), cfg.heldout_fraction, cfg.heldout_block)
+    if held_idx.size == 0 or not masks[held_idx].any():
+        log.warning("TEM: the held-out split has no mask pixels; early stopping and c use the training frames")
+        held_idx = train_idx
+    history: Dict[str, list] = {"train_loss": [], "val_loss": [], "lr": []}
+    start, best_loss, best_epoch = 0, math.inf, -1
+    if resume and latest_checkpoint(ckpt_dir) is not None:
+        state = load_checkpoint(ckpt_dir / "last.pt", map_location=ctx.device)
+        try:
+            net.tem.load_state_dict(state["tem"])
+            opt.load_state_dict(state["optimizer"])
+        except (RuntimeError, KeyError, ValueError) as exc:
+            raise CheckpointError(f"{ckpt_dir / 'last.pt'} does not fit this TEM: {exc}") from None
+        start, best_loss, best_epoch = int(state["epoch"]), float(state["best_loss"]), int(state["best_epoch"])
+        history = {k: list(v) for k, v in state["history"].items()}
+        log.info("TEM: resumed at epoch %d", start)
+    steps = int(math.ceil(len(train_idx) / (cfg.batch_size * ctx.world_size)))
+    t0 = time.time()
+    bar = tqdm(range(start, cfg.epochs), desc="TEM", disable=not ctx.is_main, mininterval=2.0)
+    for epoch in bar:
+        rng = np.random.default_rng([cfg.seed, epoch])
+        order = rng.permutation(train_idx)[ctx.rank::ctx.world_size]
+        total, count = 0.0, 0
+        for s, b in enumerate(_batches(order, cfg.batch_size)):
+            lr = cyclical_lr(epoch + s / max(steps, 1), cfg.lr, cfg.lr_factor, cfg.lr_up_epochs, cfg.lr_down_epochs)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            f, m = _crop(features, masks, b, rng, cfg.crop_width, cfg.crop_height)
+            logit = _tem_logits(net, f, ctx.device)
+            y = torch.from_numpy(m.astype(np.float32)).to(ctx.device)[:, None]
+            loss = F.binary_cross_entropy_with_logits(logit, y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if ctx.distributed:
+                for p in tem_params:
+                    dist.all_reduce(p.grad)
+                    p.grad /= ctx.world_size
+            opt.step()
+            total += float(loss.detach()) * len(b)
+            count += len(b)
+        train_loss = reduce_mean(total / max(count, 1), count, ctx)
+        val_loss = heldout_loss(net, features, masks, held_idx, cfg, ctx)
+        history["train_loss"].append(train_loss)
+        history["val_loss"].append(val_loss)
+        history["lr"].append(cyclical_lr(epoch, cfg.lr, cfg.lr_factor, cfg.lr_up_epochs, cfg.lr_down_epochs))
+        improved = val_loss < best_loss
+        if improved:
+            best_loss, best_epoch = val_loss, epoch + 1
+        bar.set_postfix(train=f"{train_loss:.4f}", held_out=f"{val_loss:.4f}", best=best_epoch)
+        if ctx.is_main:
+            state = {"tem": net.tem.state_dict(), "optimizer": opt.state_dict(), "epoch": epoch + 1, "best_loss": best_loss,
+                     "best_epoch": best_epoch, "history": history}
+            save_checkpoint(ckpt_dir / "last.pt", state)
+            if improved:
+                save_checkpoint(ckpt_dir / "best.pt", state)
+        barrier(ctx)
+        if cfg.patience > 0 and epoch + 1 - best_epoch >= cfg.patience:
+            log.info("TEM: early stop after epoch %d (best %d)", epoch + 1, best_epoch)
+            break
+    if (ckpt_dir / "best.pt").is_file():
+        net.tem.load_state_dict(load_checkpoint(ckpt_dir / "best.pt", map_location=ctx.device)["tem"])
+    c = estimate_c(net, features, masks, held_idx, ctx.device, cfg.batch_size)
+    c = float(min(max(c, 1e-3), 1.0))
+    return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "c": c, "seconds": time.time() - t0,
+            "train_frames": int(len(train_idx)), "heldout_frames": int(len(held_idx)),
+            "mask_pixel_fraction": float(masks.mean()) if masks.size else 0.0}
+
+
+@torch.no_grad()
+def traversability_table(net: TravNet, features: np.ndarray, masks: np.ndarray, c: float, index: Sequence[int],
+                         device: torch.device, batch_size: int = 8, num_bins: int = 20, prior: float = 1.0) -> np.ndarray:
+    """P(z_tau | tau) (2, num_bins) of the normalised traversability clamp(sigmoid / c, 0, 1) on frames ``index``."""
+    acc = TraversabilityLikelihoodAccumulator(num_bins)
+    for b in _batches(np.sort(np.asarray(index)), batch_size):
+        g = torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy()
+        acc.add(np.clip(g / c, 0.0, 1.0), masks[b])
+    return acc.likelihood(prior)
+
+
+def load_masks(mask_dir: Path, frames: Sequence[int], width: int, height: int) -> np.ndarray:
+    """(N, H, W) uint8 0/1 masks of ``frames`` resized (nearest) to width x height."""
+    out = np.empty((len(frames), height, width), dtype=np.uint8)
+    for j, f in enumerate(frames):
+        m = read_mask(mask_dir, int(f))
+        out[j] = m if m.shape == (height, width) else cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST)
+    return out
