@@ -22,4 +22,5 @@ install(DIRECTORY config launch models
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   add_rostest(test/rostest/conversion_roundtrip.test)
+  add_rostest(test/rostest/safety_controller.test)
 endif()
