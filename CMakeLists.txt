@@ -11,6 +11,7 @@ catkin_package()
 catkin_install_python(PROGRAMS
   scripts/conversion_echo
   scripts/safety_controller
+  scripts/perception_node
   scripts/run_if_installed
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )

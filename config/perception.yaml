@@ -1,0 +1,22 @@
+# Perception node (trav_nav.ros.perception_node); keys == PerceptionParams fields.
+# RGB-D -> network (model bundle) -> semantic voxel map -> obstacle / clearing / rviz clouds.
+bundle: ""                    # model bundle file; "" = <trav_nav>/models/trav_nav_default.bundle (make model)
+device: cpu                   # torch device of the network: cpu or cuda
+threads: 2                    # torch CPU threads [-] (0 = torch's default)
+map_frame: odom               # fixed frame the voxel map lives in (REP-105); tf camera -> map_frame must exist
+clouds_in_camera_frame: true  # publish clouds in the camera optical frame, so costmap_2d ray-traces from the
+                              # camera; false = in map_frame (then set sensor_frame on the costmap sources)
+tf_timeout: 0.1               # wait for tf camera -> map_frame at the image stamp at most [s]; else the frame is skipped
+sync_slop: 0.05               # max stamp difference of a paired RGB and depth image [s]
+sync_queue_size: 1            # messages per topic held by the ApproximateTimeSynchronizer [-]
+time_jump_tolerance: 1.0      # image stamp (or ROS time) back by more than this -> map reset [s]
+voxel_size: 0.1               # voxel side [m] (paper: 0.1)
+max_range: 5.0                # depth beyond this is dropped [m]
+min_range: 0.1                # depth at or below this is dropped [m]
+stale_frames: 10              # a voxel unobserved for this many consecutive frames is removed [frames] (paper: 10)
+threshold: -1.0               # P(traversable) above which a plant voxel is free [-]; < 0 = the bundle's (0.75)
+geometry_only: false          # the paper's baseline: every voxel is an obstacle (and clears)
+min_probability: 0.001        # clamp of the class and traversability posteriors [-]; lets voxels change their mind
+likelihood_floor: 0.0001      # floor of the bundle's likelihood tables [-]; no single observation is decisive
+depth_resize: nearest         # depth -> network size: nearest (pixel under the centre) or min (nearest surface)
+diagnostics_period: 1.0       # /diagnostics period [s]

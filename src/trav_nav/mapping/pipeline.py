@@ -1,0 +1,184 @@
+"""One perception cycle without ROS: RGB-D frame -> prediction -> voxel map -> clouds.
+
+The perception node (``trav_nav.ros.perception_node``) converts messages, looks up
+``T_map_camera`` in tf and hands arrays to :meth:`PerceptionPipeline.process`; everything that
+can be decided on arrays (image sizes, time jumps, stage timing, the cloud frame) lives here so
+that it is testable with plain pytest.
+
+Clouds are expressed in the camera optical frame of the frame being processed (default), so that
+costmap_2d, which ray-traces from the cloud's frame origin unless ``sensor_frame`` is set, clears
+along the camera's rays; with ``clouds_in_camera_frame=False`` they stay in the map frame and the
+costmap needs ``sensor_frame`` set to the camera frame.
+"""
+
+import time
+from dataclasses import dataclass, field
+from typing import Dict, Optional, Tuple
+
+import numpy as np
+
+from trav_nav.camera import PinholeCamera
+from trav_nav.classes import colourize
+from trav_nav.geometry import invert, transform_points
+from trav_nav.mapping.voxel_map import IntegrationResult, VoxelMap
+
+#: Stages timed by :meth:`PerceptionPipeline.process`, in order.
+STAGES = ("network", "projection", "binning", "bayes_update", "pruning", "clouds")
+
+
+class StaleFrame(ValueError):
+    """A frame whose stamp is not newer than the last processed one (and not a time jump)."""
+
+
+def depth_camera(camera: PinholeCamera, depth_shape: Tuple[int, int]) -> Tuple[PinholeCamera, Optional[str]]:
+    """The intrinsics of the depth image, and a note if they had to be scaled.
+
+    Args:
+        camera: intrinsics from camera_info (of the RGB image that the depth is registered to).
+        depth_shape: (H, W) of the depth image.
+    Returns:
+        (camera of the depth image, None or a sentence saying what was scaled).
+    """
+    H, W = depth_shape
+    if (camera.width, camera.height) == (W, H):
+        return camera, None
+    note = (
+        f"depth image is {W}x{H} but camera_info is {camera.width}x{camera.height}: "
+        f"scaling the intrinsics to {W}x{H} (same field of view assumed)"
+    )
+    return camera.scaled(W, H), note
+
+
+def size_note(rgb_shape: Tuple[int, int], depth_shape: Tuple[int, int], input_size: Tuple[int, int]) -> Optional[str]:
+    """A sentence on how differing RGB / depth sizes are reconciled, or None if they agree."""
+    if tuple(rgb_shape) == tuple(depth_shape):
+        return None
+    w, h = input_size
+    return (
+        f"RGB is {rgb_shape[1]}x{rgb_shape[0]} and depth {depth_shape[1]}x{depth_shape[0]}: the RGB image is resized to the "
+        f"network input {w}x{h} and the depth image to {w}x{h} (nearest/min), with the intrinsics scaled accordingly"
+    )
+
+
+@dataclass
+class FrameOutput:
+    """The result of one cycle. Points are float32 (N, 3) [m] in ``frame`` ("camera" or "map").
+
+    Attributes:
+        stamp: the frame's stamp [s].
+        frame: "camera" (optical frame of this image) or "map".
+        obstacle_points, clearing_points: the two costmap clouds.
+        map_points, map_colours (M, 3) uint8, map_labels (M,) uint8, map_traversability (M,)
+            float32: every voxel, for rviz.
+        labels: (h, w) uint8 prediction; traversability: (h, w) float32, at the network size.
+        integration: what the map did.
+        timings: stage -> seconds (see :data:`STAGES`).
+        was_reset: the map was reset before this frame (time jumped backwards).
+    """
+
+    stamp: float
+    frame: str
+    obstacle_points: np.ndarray
+    clearing_points: np.ndarray
+    map_points: np.ndarray
+    map_colours: np.ndarray
+    map_labels: np.ndarray
+    map_traversability: np.ndarray
+    labels: np.ndarray
+    traversability: np.ndarray
+    integration: IntegrationResult
+    timings: Dict[str, float] = field(default_factory=dict)
+    was_reset: bool = False
+
+    def segmentation_rgb(self) -> np.ndarray:
+        """(h, w, 3) uint8 colourised prediction (paper colours)."""
+        return colourize(self.labels)
+
+
+class PerceptionPipeline:
+    """Prediction, back-projection, fusion and cloud extraction of one RGB-D frame.
+
+    Args:
+        predictor: anything with ``predict(rgb (H, W, 3) uint8) -> obj`` where ``obj.labels`` is
+            (h, w) uint8 and ``obj.traversability`` (h, w) float32 (a
+            :class:`trav_nav.model.bundle.ModelBundle`).
+        voxel_map: the map to fuse into (its config sets ranges, voxel size, threshold, mode).
+        clouds_in_camera_frame: express the clouds in the camera optical frame (else the map frame).
+        time_jump_tolerance: a stamp older than the last processed one by more than this [s]
+            is a time jump (rosbag loop, simulator restart): the map is reset. A smaller step
+            back is an out-of-order frame: :class:`StaleFrame` is raised.
+    """
+
+    def __init__(self, predictor, voxel_map: VoxelMap, clouds_in_camera_frame: bool = True, time_jump_tolerance: float = 1.0):
+        self.predictor = predictor
+        self.map = voxel_map
+        self.clouds_in_camera_frame = bool(clouds_in_camera_frame)
+        self.time_jump_tolerance = float(time_jump_tolerance)
+        self.last_stamp: Optional[float] = None
+        self.num_resets = 0
+
+    def reset(self) -> None:
+        """Forget the map and the last stamp."""
+        self.map.reset()
+        self.last_stamp = None
+
+    def check_stamp(self, stamp: float) -> bool:
+        """Return True (and reset the map) if ``stamp`` jumped back; raise :class:`StaleFrame` if merely old."""
+        if self.last_stamp is None or stamp > self.last_stamp:
+            return False
+        if self.last_stamp - stamp > self.time_jump_tolerance:
+            self.reset()
+            self.num_resets += 1
+            return True
+        raise StaleFrame(f"frame stamp {stamp:.3f} s is not newer than the last processed {self.last_stamp:.3f} s")
+
+    def process(self, rgb: np.ndarray, depth: np.ndarray, camera: PinholeCamera, T_map_camera: np.ndarray, stamp: float) -> FrameOutput:
+        """Run one cycle.
+
+        Args:
+            rgb: (H, W, 3) uint8 RGB image.
+            depth: (H', W') float32 depth [m] registered to the RGB image (0 / NaN invalid).
+            camera: intrinsics of the depth image (see :func:`depth_camera`).
+            T_map_camera: (4, 4) camera optical frame -> map frame at ``stamp``.
+            stamp: the frame's time [s].
+        Raises:
+            StaleFrame: out-of-order frame (nothing was changed).
+            ValueError: inconsistent arrays (nothing was integrated).
+        """
+        was_reset = self.check_stamp(stamp)
+        t0 = time.perf_counter()
+        pred = self.predictor.predict(rgb)
+        t1 = time.perf_counter()
+        obs = self.map.observe(depth, pred.labels, pred.traversability, camera, T_map_camera)
+        t2 = time.perf_counter()
+        result = self.map.integrate(obs)
+        self.last_stamp = stamp
+        t3 = time.perf_counter()
+        snap = self.map.snapshot()
+        points = snap.centroids
+        if self.clouds_in_camera_frame:
+            points = transform_points(invert(np.asarray(T_map_camera, dtype=np.float64)), points)
+        out = FrameOutput(
+            stamp=stamp,
+            frame="camera" if self.clouds_in_camera_frame else "map",
+            obstacle_points=points[snap.obstacle],
+            clearing_points=points[snap.clearing],
+            map_points=points,
+            map_colours=snap.colours(),
+            map_labels=snap.labels,
+            map_traversability=snap.p_traversable,
+            labels=pred.labels,
+            traversability=pred.traversability,
+            integration=result,
+            was_reset=was_reset,
+        )
+        t4 = time.perf_counter()
+        out.timings = {
+            "network": t1 - t0,
+            "projection": t2 - t1,
+            "binning": result.time_binning_s,
+            "bayes_update": result.time_update_s,
+            "pruning": result.time_prune_s,
+            "clouds": t4 - t3,
+        }
+        return out

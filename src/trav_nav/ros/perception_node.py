@@ -1,0 +1,419 @@
+"""ROS node ``perception_node``: RGB-D -> network -> semantic voxel map -> costmap clouds.
+
+Thin adapter around :class:`trav_nav.mapping.pipeline.PerceptionPipeline` (ROS-free).
+
+Subscribes (relative names; remap them in the launch file)
+  ``rgb/image_raw`` (sensor_msgs/Image): rgb8, bgr8, rgba8, bgra8 or mono8.
+  ``depth_registered/image_raw`` (sensor_msgs/Image): depth registered to the RGB image,
+  16UC1 [mm] or 32FC1 [m] (REP-118); 0 / NaN / out of range is dropped.
+  ``rgb/camera_info`` (sensor_msgs/CameraInfo): cached separately (latest wins).
+  RGB and depth are paired by a message_filters ApproximateTimeSynchronizer (queue
+  ``~sync_queue_size``, ``~sync_slop``), both with ``buff_size`` 2**24 so that stale images are
+  dropped rather than queued. A worker thread always processes the newest pair.
+Publishes (every processed frame, also when empty; stamp = image stamp)
+  ``obstacle_cloud`` (PointCloud2 x, y, z): voxels that are not traversable plant.
+  ``clearing_cloud`` (PointCloud2 x, y, z): traversable plant and ground voxels (ray-tracing only).
+  ``map_cloud`` (PointCloud2 x, y, z, rgb, traversability, label): every voxel, paper colours.
+  All three are in the camera optical frame of the image (``~clouds_in_camera_frame``: true), so
+  costmap_2d ray-traces from the camera without ``sensor_frame``; with false they are in
+  ``~map_frame`` and the costmap source needs ``sensor_frame`` = the camera frame.
+  ``segmentation`` (Image rgb8) and ``traversability`` (Image 32FC1 in [0, 1]) at the network
+  size, only while someone subscribes.
+  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``~diagnostics_period``: rate, stage
+  times, image-stamp -> publish latency, voxel count, skipped frames by reason, map resets.
+Parameters: :class:`PerceptionParams` (YAML with units: ``config/perception.yaml``).
+Bad input: no camera_info yet -> frames wait (warned once); tf missing / extrapolation -> frame
+skipped (throttled warning with the reason); stamp jumping back by more than
+``~time_jump_tolerance`` -> map reset; unknown encodings, broken messages -> frame skipped
+(throttled warning); RGB / depth / camera_info of different sizes -> intrinsics scaled and depth
+resized (said once); a bundle that fails to load -> one fatal message, exit code 1.
+"""
+
+import sys
+import threading
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Dict, List, Optional, Set, Tuple
+
+import message_filters
+import numpy as np
+import rospy
+import tf2_ros
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
+
+from trav_nav.camera import PinholeCamera
+from trav_nav.geometry import make_transform
+from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
+from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
+from trav_nav.ros.conversions import (
+    ConversionError,
+    camera_info_to_camera,
+    depth_to_metres,
+    image_to_rgb,
+    numpy_to_image,
+    points_to_cloud,
+    rgb_to_image,
+)
+
+NODE = "perception_node"
+DEFAULT_BUNDLE_NAME = "models/trav_nav_default.bundle"
+
+
+@dataclass
+class PerceptionParams:
+    """``~`` parameters of the node; YAML keys equal field names (units in config/perception.yaml)."""
+
+    bundle: str = ""  # model bundle file; "" = <trav_nav package>/models/trav_nav_default.bundle
+    device: str = "cpu"  # torch device of the network ("cpu", "cuda")
+    threads: int = 2  # torch CPU threads (0 = torch's default)
+    map_frame: str = "odom"  # fixed frame the voxel map lives in (REP-105 odom)
+    clouds_in_camera_frame: bool = True  # clouds in the camera optical frame (else map_frame)
+    tf_timeout: float = 0.1  # wait for camera -> map_frame at the image stamp at most [s]
+    sync_slop: float = 0.05  # max stamp difference of a paired RGB and depth image [s]
+    sync_queue_size: int = 1  # messages per topic held by the synchronizer
+    time_jump_tolerance: float = 1.0  # stamp back by more than this -> map reset [s]
+    voxel_size: float = 0.1  # voxel side [m]
+    max_range: float = 5.0  # depth beyond is dropped [m]
+    min_range: float = 0.1  # depth at or below is dropped [m]
+    stale_frames: int = 10  # voxel unobserved this many consecutive frames -> removed [frames]
+    threshold: float = -1.0  # P(traversable) above which plant is free; < 0 = the bundle's [-]
+    geometry_only: bool = False  # baseline: every voxel is an obstacle
+    min_probability: float = 0.001  # posterior clamp of classes and traversability [-]
+    likelihood_floor: float = 0.0001  # floor of the likelihood tables [-]
+    depth_resize: str = "nearest"  # depth -> network size: "nearest" or "min"
+    diagnostics_period: float = 1.0  # /diagnostics period [s]
+
+    @classmethod
+    def from_ros(cls, namespace: str = "~") -> "PerceptionParams":
+        """Fill from the parameter server; unknown keys are reported, bad values raise ValueError."""
+        values = {}
+        for f in fields(cls):
+            default = getattr(cls, f.name)
+            value = rospy.get_param(namespace + f.name, default)
+            values[f.name] = _coerce(f.name, value, default)
+        try:
+            present = rospy.get_param(namespace)
+        except KeyError:
+            present = {}
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(k for k in present if k not in known) if isinstance(present, dict) else []
+        if unknown:
+            rospy.logwarn("%s: ignoring unknown parameters %s", NODE, unknown)
+        return cls(**values)
+
+    def map_config(self, bundle_threshold: float, num_classes: int, trav_bins: int) -> VoxelMapConfig:
+        return VoxelMapConfig(
+            voxel_size=self.voxel_size,
+            max_range=self.max_range,
+            min_range=self.min_range,
+            stale_frames=self.stale_frames,
+            threshold=bundle_threshold if self.threshold < 0 else self.threshold,
+            geometry_only=self.geometry_only,
+            num_classes=num_classes,
+            trav_bins=trav_bins,
+            min_probability=self.min_probability,
+            likelihood_floor=self.likelihood_floor,
+            depth_resize=self.depth_resize,
+        )
+
+
+def _coerce(name: str, value, default):
+    if isinstance(default, bool):
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
+            return value.lower() in ("true", "1")
+        if isinstance(value, (bool, int)):
+            return bool(value)
+        raise ValueError(f"parameter ~{name} must be a boolean, got {value!r}")
+    try:
+        return type(default)(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"parameter ~{name} must be a {type(default).__name__}, got {value!r}") from None
+
+
+class BundleLoadFailed(RuntimeError):
+    """The model bundle could not be loaded; the message says which file and why."""
+
+
+def default_bundle_path() -> Path:
+    try:
+        import rospkg
+
+        return Path(rospkg.RosPack().get_path("trav_nav")) / DEFAULT_BUNDLE_NAME
+    except Exception:  # rospkg missing or package not on ROS_PACKAGE_PATH
+        return Path(__file__).resolve().parents[3] / DEFAULT_BUNDLE_NAME
+
+
+def load_model(params: PerceptionParams):
+    """Load the bundle, or raise :class:`BundleLoadFailed` with one clear sentence."""
+    path = Path(params.bundle) if params.bundle else default_bundle_path()
+    try:
+        from trav_nav.model.bundle import load_bundle
+
+        return load_bundle(path, device=params.device, threads=params.threads if params.threads > 0 else None)
+    except Exception as exc:  # BundleError, torch errors, a missing torch install: all fatal here
+        hint = " (build it with `make model`, or set ~bundle)" if not path.exists() else ""
+        raise BundleLoadFailed(f"cannot load the model bundle {path}: {exc}{hint}") from exc
+
+
+def transform_to_matrix(transform_stamped) -> np.ndarray:
+    """(4, 4) float64 matrix of a geometry_msgs/TransformStamped (T_target_source)."""
+    t = transform_stamped.transform.translation
+    q = transform_stamped.transform.rotation
+    return make_transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
+
+
+class _Stats:
+    """Counters and timings between two diagnostics messages."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.frames = 0
+        self.skipped: Counter = Counter()
+        self.timings: Dict[str, List[float]] = defaultdict(list)
+        self.latency: List[float] = []
+        self.last_skip = ""
+        self.voxels = 0
+        self.obstacles = 0
+        self.clearing = 0
+
+    def skip(self, reason: str, detail: str) -> None:
+        with self.lock:
+            self.skipped[reason] += 1
+            self.last_skip = f"{reason}: {detail}"
+
+    def take(self):
+        with self.lock:
+            out = (self.frames, dict(self.skipped), dict(self.timings), list(self.latency), self.last_skip)
+            self.frames = 0
+            self.skipped = Counter()
+            self.timings = defaultdict(list)
+            self.latency = []
+            return out
+
+
+class PerceptionNode:
+    """Wires subscribers, tf, the pipeline worker, publishers and diagnostics."""
+
+    def __init__(self, params: Optional[PerceptionParams] = None):
+        self.params = params or PerceptionParams.from_ros()
+        p = self.params
+        bundle = load_model(p)
+        meta = bundle.meta
+        cfg = p.map_config(float(meta.threshold), int(meta.num_classes), int(np.asarray(meta.trav_likelihood).shape[1]))
+        voxel_map = VoxelMap(cfg, meta.class_likelihood, meta.trav_likelihood)
+        self.pipeline = PerceptionPipeline(bundle, voxel_map, p.clouds_in_camera_frame, p.time_jump_tolerance)
+        self.input_size: Tuple[int, int] = tuple(bundle.input_size)
+        self.stats = _Stats()
+        self._notes: Set[str] = set()
+        self._camera_lock = threading.Lock()
+        self._camera: Optional[PinholeCamera] = None
+        self._camera_frame = ""
+        self._camera_key = None
+        self._warned_no_camera = False
+        self._pending: Optional[Tuple[Image, Image]] = None
+        self._cond = threading.Condition()
+        self._last_now: Optional[float] = None
+
+        self.tf_buffer = tf2_ros.Buffer()
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.obstacle_pub = rospy.Publisher("obstacle_cloud", PointCloud2, queue_size=1)
+        self.clearing_pub = rospy.Publisher("clearing_cloud", PointCloud2, queue_size=1)
+        self.map_pub = rospy.Publisher("map_cloud", PointCloud2, queue_size=1)
+        self.seg_pub = rospy.Publisher("segmentation", Image, queue_size=1)
+        self.trav_pub = rospy.Publisher("traversability", Image, queue_size=1)
+        self.diag_pub = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
+
+        self.info_sub = rospy.Subscriber("rgb/camera_info", CameraInfo, self._on_camera_info, queue_size=1)
+        self.rgb_sub = message_filters.Subscriber("rgb/image_raw", Image, queue_size=1, buff_size=2**24)
+        self.depth_sub = message_filters.Subscriber("depth_registered/image_raw", Image, queue_size=1, buff_size=2**24)
+        self.sync = message_filters.ApproximateTimeSynchronizer([self.rgb_sub, self.depth_sub], p.sync_queue_size, p.sync_slop, reset=True)
+        self.sync.registerCallback(self._on_images)
+
+        self.worker = threading.Thread(target=self._run, name="perception_worker", daemon=True)
+        self.worker.start()
+        self.diag_timer = rospy.Timer(rospy.Duration(p.diagnostics_period), self._on_diagnostics)
+        rospy.loginfo(
+            "%s: bundle %s (%dx%d input, threshold %.2f), map in %s, clouds in %s, %s mode",
+            NODE, bundle.path, self.input_size[0], self.input_size[1], cfg.threshold, p.map_frame,
+            "the camera frame" if p.clouds_in_camera_frame else p.map_frame, "geometry-only" if cfg.geometry_only else "semantic",
+        )
+
+    # ------------------------------------------------------------------ inputs
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        key = (msg.width, msg.height, tuple(msg.K))
+        if key == self._camera_key:
+            return
+        try:
+            camera = camera_info_to_camera(msg)
+        except ConversionError as exc:
+            rospy.logwarn_throttle(10.0, "%s: ignoring camera_info: %s", NODE, exc)
+            return
+        with self._camera_lock:
+            self._camera, self._camera_frame, self._camera_key = camera, msg.header.frame_id, key
+
+    def _on_images(self, rgb_msg: Image, depth_msg: Image) -> None:
+        with self._cond:
+            self._pending = (rgb_msg, depth_msg)  # the newest pair replaces an unprocessed older one
+            self._cond.notify()
+
+    def _note_once(self, note: Optional[str]) -> None:
+        if note and note not in self._notes:
+            self._notes.add(note)
+            rospy.loginfo("%s: %s", NODE, note)
+
+    # ------------------------------------------------------------------ worker
+    def _run(self) -> None:
+        while not rospy.is_shutdown():
+            with self._cond:
+                if self._pending is None:
+                    self._cond.wait(0.5)
+                pair, self._pending = self._pending, None
+            if pair is None:
+                continue
+            try:
+                self.process(*pair)
+            except Exception as exc:  # a node must never die of one bad frame
+                self.stats.skip("error", repr(exc))
+                rospy.logerr_throttle(5.0, "%s: frame failed: %r", NODE, exc)
+
+    def _check_clock(self) -> None:
+        """Reset when ROS time itself jumps back (rosbag --loop with use_sim_time)."""
+        now = rospy.Time.now().to_sec()
+        if self._last_now is not None and now + self.params.time_jump_tolerance < self._last_now:
+            # (tf2_ros.TransformListener clears its buffer on the same jump by itself.)
+            rospy.logwarn("%s: ROS time jumped back from %.3f to %.3f s: voxel map reset", NODE, self._last_now, now)
+            self.pipeline.reset()
+            self.pipeline.num_resets += 1
+        self._last_now = now
+
+    def process(self, rgb_msg: Image, depth_msg: Image) -> Optional[FrameOutput]:
+        """Process one synchronized pair; returns the output, or None if the frame was skipped."""
+        self._check_clock()
+        with self._camera_lock:
+            camera, info_frame = self._camera, self._camera_frame
+        if camera is None:
+            if not self._warned_no_camera:
+                rospy.logwarn("%s: waiting for camera_info on %s; frames are skipped until it arrives", NODE, self.info_sub.resolved_name)
+                self._warned_no_camera = True
+            self.stats.skip("no_camera_info", "waiting for camera_info")
+            return None
+        t_start = time.perf_counter()
+        try:
+            rgb = image_to_rgb(rgb_msg)
+            depth = depth_to_metres(depth_msg)
+        except ConversionError as exc:
+            self.stats.skip("bad_image", str(exc))
+            rospy.logwarn_throttle(5.0, "%s: skipping frame: %s", NODE, exc)
+            return None
+        t_convert = time.perf_counter() - t_start
+        cam_depth, note = depth_camera(camera, depth.shape)
+        self._note_once(note)
+        self._note_once(size_note(rgb.shape[:2], depth.shape, self.input_size))
+        frame = rgb_msg.header.frame_id or depth_msg.header.frame_id or info_frame
+        if not frame:
+            self.stats.skip("no_frame_id", "images and camera_info have no frame_id")
+            rospy.logwarn_throttle(5.0, "%s: skipping frame: the images and camera_info have no frame_id", NODE)
+            return None
+        stamp = rgb_msg.header.stamp
+        t0 = time.perf_counter()
+        try:
+            tf = self.tf_buffer.lookup_transform(self.params.map_frame, frame, stamp, rospy.Duration(self.params.tf_timeout))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException, tf2_ros.TransformException) as exc:
+            reason = type(exc).__name__
+            self.stats.skip("tf", f"{reason}: {exc}")
+            rospy.logwarn_throttle(
+                5.0, "%s: skipping frame: no transform %s -> %s at %.3f s (%s: %s)",
+                NODE, frame, self.params.map_frame, stamp.to_sec(), reason, exc,
+            )
+            return None
+        t_tf = time.perf_counter() - t0
+        try:
+            out = self.pipeline.process(rgb, depth, cam_depth, transform_to_matrix(tf), stamp.to_sec())
+        except StaleFrame as exc:
+            self.stats.skip("out_of_order", str(exc))
+            rospy.logwarn_throttle(5.0, "%s: skipping frame: %s", NODE, exc)
+            return None
+        except ValueError as exc:
+            self.stats.skip("bad_input", str(exc))
+            rospy.logwarn_throttle(5.0, "%s: skipping frame: %s", NODE, exc)
+            return None
+        if out.was_reset:
+            rospy.logwarn("%s: image stamps jumped back to %.3f s: voxel map reset", NODE, stamp.to_sec())
+        t0 = time.perf_counter()
+        cloud_frame = frame if out.frame == "camera" else self.params.map_frame
+        self.obstacle_pub.publish(points_to_cloud(out.obstacle_points, cloud_frame, stamp))
+        self.clearing_pub.publish(points_to_cloud(out.clearing_points, cloud_frame, stamp))
+        if self.map_pub.get_num_connections() > 0:
+            cloud = points_to_cloud(
+                out.map_points, cloud_frame, stamp, rgb=out.map_colours, label=out.map_labels, traversability=out.map_traversability
+            )
+            self.map_pub.publish(cloud)
+        if self.seg_pub.get_num_connections() > 0:
+            self.seg_pub.publish(rgb_to_image(out.segmentation_rgb(), stamp=stamp, frame_id=frame))
+        if self.trav_pub.get_num_connections() > 0:
+            trav = np.ascontiguousarray(out.traversability, dtype=np.float32)
+            self.trav_pub.publish(numpy_to_image(trav, "32FC1", stamp=stamp, frame_id=frame))
+        t_publish = time.perf_counter() - t0
+        latency = (rospy.Time.now() - stamp).to_sec()
+        with self.stats.lock:
+            self.stats.frames += 1
+            for name, value in out.timings.items():
+                self.stats.timings[name].append(value)
+            self.stats.timings["convert"].append(t_convert)
+            self.stats.timings["tf_lookup"].append(t_tf)
+            self.stats.timings["publish"].append(t_publish)
+            self.stats.timings["cycle"].append(time.perf_counter() - t_start)
+            self.stats.latency.append(latency)
+            self.stats.voxels = out.integration.num_voxels
+            self.stats.obstacles = int(out.obstacle_points.shape[0])
+            self.stats.clearing = int(out.clearing_points.shape[0])
+        return out
+
+    # ------------------------------------------------------------- diagnostics
+    def _on_diagnostics(self, event=None) -> None:
+        frames, skipped, timings, latency, last_skip = self.stats.take()
+        period = self.params.diagnostics_period
+        status = DiagnosticStatus()
+        status.name = f"{rospy.get_name()}: perception pipeline"
+        status.hardware_id = rospy.get_name()
+        if frames:
+            status.level = DiagnosticStatus.OK
+            status.message = f"{frames / period:.1f} Hz, {self.stats.voxels} voxels"
+        else:
+            status.level = DiagnosticStatus.WARN
+            status.message = f"no frame processed in the last {period:g} s" + (f" (last skip: {last_skip})" if last_skip else "")
+        values = [
+            ("rate_hz", f"{frames / period:.2f}"),
+            ("latency_ms", f"{1e3 * np.mean(latency):.1f}" if latency else "nan"),
+            ("latency_max_ms", f"{1e3 * np.max(latency):.1f}" if latency else "nan"),
+            ("voxels", str(self.stats.voxels)),
+            ("obstacle_points", str(self.stats.obstacles)),
+            ("clearing_points", str(self.stats.clearing)),
+            ("map_resets", str(self.pipeline.num_resets)),
+        ]
+        for name in ("convert", "tf_lookup") + STAGES + ("publish", "cycle"):
+            if name in timings:
+                values.append((f"time_{name}_ms", f"{1e3 * np.mean(timings[name]):.2f}"))
+        for reason, count in sorted(skipped.items()):
+            values.append((f"skipped_{reason}", str(count)))
+        status.values = [KeyValue(key=k, value=v) for k, v in values]
+        msg = DiagnosticArray()
+        msg.header.stamp = rospy.Time.now()
+        msg.status = [status]
+        self.diag_pub.publish(msg)
+
+
+def main() -> None:
+    rospy.init_node(NODE)
+    try:
+        PerceptionNode()
+    except BundleLoadFailed as exc:
+        rospy.logfatal("%s: %s", NODE, exc)
+        sys.exit(1)
+    except ValueError as exc:
+        rospy.logfatal("%s: bad parameters: %s", NODE, exc)
+        sys.exit(2)
+    rospy.spin()
