@@ -1,0 +1,50 @@
+"""Scene construction: the procedural greenhouse (A/B) and the source-domain stand-ins.
+
+This module is the entry point for building worlds::
+
+    from trav_nav.sim.world import GreenhouseConfig, build_greenhouse, build_source_scene
+    scene = build_greenhouse(GreenhouseConfig(seed=0, variant="B"))
+    street = build_source_scene("camvid", seed=0)
+"""
+
+from typing import Union
+
+from .greenhouse import GreenhouseConfig, build_greenhouse, greenhouse_scene, path_start_pose
+from .scene import Obstacle, PathSegment, Scene, look_pose
+from .sources import DOMAINS, SourceDomainConfig, build_source_scene
+
+#: Names accepted by :func:`build_scene`.
+SCENE_NAMES = ("greenhouse_A", "greenhouse_B") + DOMAINS
+
+
+def build_scene(name: Union[str, GreenhouseConfig, SourceDomainConfig], seed: int = 0) -> Scene:
+    """Build a scene by name ("greenhouse_A", "greenhouse_B", "A", "B" or a source domain) or config."""
+    if isinstance(name, GreenhouseConfig):
+        return build_greenhouse(name)
+    if isinstance(name, SourceDomainConfig):
+        return build_source_scene(name, seed)
+    key = str(name)
+    if key in ("A", "B"):
+        key = "greenhouse_" + key
+    if key in ("greenhouse_A", "greenhouse_B"):
+        return build_greenhouse(GreenhouseConfig(seed=seed, variant=key[-1]))
+    if key in DOMAINS:
+        return build_source_scene(key, seed)
+    raise ValueError(f"unknown scene {name!r}; expected one of {SCENE_NAMES}")
+
+
+__all__ = [
+    "DOMAINS",
+    "SCENE_NAMES",
+    "GreenhouseConfig",
+    "Obstacle",
+    "PathSegment",
+    "Scene",
+    "SourceDomainConfig",
+    "build_greenhouse",
+    "build_scene",
+    "build_source_scene",
+    "greenhouse_scene",
+    "look_pose",
+    "path_start_pose",
+]
