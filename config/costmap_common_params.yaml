@@ -9,8 +9,8 @@
 # perception node publishes both clouds every cycle (even when empty), so a stalled perception
 # node makes move_base stop with "Sensor data is out of date".
 
-# The simulated robot's rectangular body (trav_nav.sim), base_link at its centre.
-footprint: [[0.25, 0.2], [0.25, -0.2], [-0.25, -0.2], [-0.25, 0.2]]
+# The simulated robot's rectangular body (trav_nav.sim: 0.6 m x 0.5 m), base_link at its centre.
+footprint: [[0.3, 0.25], [0.3, -0.25], [-0.3, -0.25], [-0.3, 0.25]]
 footprint_padding: 0.02
 robot_base_frame: base_link
 transform_tolerance: 0.5      # [s] tf may lag this much (perception runs a few Hz on a CPU)

@@ -105,7 +105,7 @@ class SafetyControllerContract(unittest.TestCase):
         rospy.sleep(0.6)
         self.assertEqual(self.states[-1]["state"], "driving")
         # A post 0.5 m ahead: zero command, reason with the count and distance.
-        post = np.column_stack([np.full(30, 0.5), np.zeros(30), np.linspace(0.1, 1.0, 30)])
+        post = np.column_stack([np.full(30, 0.5), np.zeros(30), np.linspace(0.15, 0.95, 30)])
         self._set_cloud(post)
         _, state = self._wait_state("obstacle")
         self.assertEqual(state["points_in_box"], 30)

@@ -36,12 +36,12 @@ class SafetyConfig:
     """Parameters of :class:`SafetyController` (YAML keys of ``config/safety_controller.yaml``)."""
 
     speed: float = 0.1  # forward speed while driving [m/s]
-    x_min: float = 0.0  # box, base_link x from [m] (behind the front edge, so a close object counts)
-    x_max: float = 0.7  # box, base_link x to [m]
-    y_min: float = -0.3  # box, base_link y from [m] (right)
+    x_min: float = 0.2  # box, base_link x from [m] (just behind the body's front edge at 0.3 m)
+    x_max: float = 0.8  # box, base_link x to [m] (0.5 m ahead of the front edge)
+    y_min: float = -0.3  # box, base_link y from [m] (right; body half width 0.25 m + margin)
     y_max: float = 0.3  # box, base_link y to [m] (left)
-    z_min: float = 0.08  # box, base_link z from [m]; the ground lies below it
-    z_max: float = 1.2  # box, base_link z to [m] (above the robot's highest part)
+    z_min: float = 0.1  # box, base_link z from [m]; the ground (voxel centroids near 0) lies below it
+    z_max: float = 1.0  # box, base_link z to [m] (above the robot's highest part, the camera at 0.7 m)
     min_points: int = 3  # obstacle points in the box that block the robot [-]
     cloud_timeout: float = 0.5  # newest cloud older than this -> fail-safe stop [s]
     holdoff: float = 1.0  # box must be clear this long before the robot resumes [s]

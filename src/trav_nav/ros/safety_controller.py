@@ -41,12 +41,12 @@ class SafetyControllerParams:
     rate: float = 20.0  # cmd_vel publishing rate [Hz]
     tf_timeout: float = 0.05  # wait for the cloud -> base_frame transform at most this long [s]
     speed: float = 0.1  # forward speed while driving [m/s]
-    x_min: float = 0.0  # safety box in base_frame [m]
-    x_max: float = 0.7
+    x_min: float = 0.2  # safety box in base_frame [m]
+    x_max: float = 0.8
     y_min: float = -0.3
     y_max: float = 0.3
-    z_min: float = 0.08  # the ground lies below z_min
-    z_max: float = 1.2
+    z_min: float = 0.1  # the ground lies below z_min
+    z_max: float = 1.0
     min_points: int = 3  # obstacle points in the box that block [-]
     cloud_timeout: float = 0.5  # newest cloud older than this -> held [s]
     holdoff: float = 1.0  # box clear this long before resuming [s]
