@@ -13,6 +13,16 @@ from typing import Dict, List, Optional, Tuple
 #: name -> (module, one-line help)
 SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "evaluate": ("trav_nav.training.evaluate", "the paper's 'Performance of TEM' table, curves and baselines on Greenhouse A"),
+    "simulate-data": ("trav_nav.training.commands.simulate_data", "record Greenhouse A/B and export the source-domain stand-ins"),
+    "train-sources": ("trav_nav.training.commands.train_sources", "train one segmentation model per source dataset"),
+    "pseudo-label": ("trav_nav.training.commands.pseudo_label", "pseudo-label target images by the source models' vote"),
+    "train-ssm": ("trav_nav.training.commands.train_ssm", "train the SSM on pseudo-labels (uncertainty-weighted loss)"),
+    "make-masks": ("trav_nav.training.commands.make_masks", "traversability masks from a recorded traversal"),
+    "train-tem": ("trav_nav.training.commands.train_tem", "train the TEM on frozen SSM features and the masks (PU learning)"),
+    "calibrate": ("trav_nav.training.commands.calibrate", "likelihood tables P(z_o|l), P(z_tau|tau) of the voxel map"),
+    "bundle": ("trav_nav.training.commands.bundle", "write the model bundle from the trained network and calibration"),
+    "build-model": ("trav_nav.training.commands.build_model", "the whole training pipeline from nothing (make model)"),
+    "bag-to-recording": ("trav_nav.ros.bag_recording", "convert a robot's rosbag (RGB, depth, camera_info, tf) to a recording folder"),
 }
 
 

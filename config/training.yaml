@@ -1,0 +1,96 @@
+# Defaults of the manual-annotation-free training (`trav_nav build-model` and its steps).
+# Override any key on the command line: --set ssm.fit.epochs=2 --set device=cuda
+# Each step saves the resolved configuration as <work_dir>/config.<step>.yaml.
+#
+# Budget (this 2-core CPU, DESIGN.md costs: ~0.26 s per 240x128 training image at s=2.0,
+# ~0.15 s per 480x256 inference): ~20-25 minutes for the whole pipeline from nothing.
+
+work_dir: build/model_run        # all intermediate outputs
+device: cpu                      # cpu | cuda | cuda:N (multi-GPU: torchrun --nproc_per_node=N)
+threads: 2                       # torch CPU threads (0 = torch default)
+seed: 0
+input_width: 480                 # network input of the bundle [px]; training crops keep this pixel scale
+input_height: 256
+scale: 2.0                       # ESPNetv2 width scale s
+tem_kernel: 3                    # TEM conv kernel (paper: 3; authors' deployed model: 1)
+
+simulate:                        # stand-in data from the simulator (`trav_nav simulate-data`)
+  greenhouse_seed: 0             # the same house for A and B
+  target_frames: 200             # unlabeled Greenhouse A images (SSM training + calibration)
+  source_frames: 80              # labelled images per source domain
+  source_seed: 1
+  camera_width: 640              # recorded camera [px]
+  camera_height: 480
+  record_args: []                # extra arguments of `trav_nav record` for Greenhouse B
+
+sources:
+  domains: [camvid, cityscapes, freiburg_forest]
+  roots: {}                      # domain -> dataset folder; default <work_dir>/data/sources/<domain>
+  label_formats: {}              # camvid: colour|segnet11, cityscapes: labelIds|trainIds
+  split: train
+  limit: 0                       # images per dataset (0 = all)
+  val_fraction: 0.1
+  fit:
+    epochs: 4
+    batch_size: 8
+    lr: 1.0e-3                   # Adam, constant
+    weight_decay: 1.0e-5
+    crop_width: 240              # random crops of the 480x256 images [px]
+    crop_height: 128
+    hflip: true
+    patience: 0
+    max_steps_per_epoch: 0
+
+pseudo_labels:
+  target: ""                     # target images: a recording folder or an image folder; default <work_dir>/data/greenhouse_A
+  mode: majority                 # majority | unanimous (disagreement -> ignored)
+  heldout_fraction: 0.15         # images kept out of SSM training for P(z_o | l)
+  batch_size: 4
+
+ssm:
+  init_from: camvid              # source model whose weights start the SSM ("" = random init)
+  fit:
+    epochs: 6
+    batch_size: 8
+    lr: 5.0e-4                   # Adam, constant (paper: 5e-5 for 200 epochs at batch 64)
+    weight_decay: 1.0e-5
+    crop_width: 240
+    crop_height: 128
+    hflip: true
+    patience: 3
+    max_steps_per_epoch: 0
+
+masks:
+  recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B
+  trajectory: ""                 # optional TUM file of base_link (e.g. RTAB-Map) replacing base_poses.txt
+  voxel_size: 0.05               # [m]
+  body_length: 0.60              # [m] robot body box along base_link x
+  body_width: 0.50               # [m] along y
+  body_z_min: 0.05               # [m] above base_link: keeps the floor out of the masks
+  body_z_max: 1.10               # [m]
+  body_x_offset: 0.0             # [m] box centre ahead of base_link
+  sweep_step: 0.025              # [m] trajectory resampling
+  max_range: 6.0                 # [m]
+  map_pixel_stride: 2
+
+tem:
+  epochs: 60                     # paper: 200; the LR cycle is scaled by 60/200
+  batch_size: 8
+  lr: 5.0e-5                     # paper: 5e-5, cyclical x10 (Adam)
+  lr_factor: 10.0
+  lr_up_epochs: 3.0              # paper: 10 of 200 epochs
+  lr_down_epochs: 6.0            # paper: 20 of 200 epochs
+  patience: 15
+  heldout_fraction: 0.2          # frames (in blocks) for early stopping and c
+  heldout_block: 10
+  crop_width: 240                # random crops of the cached 480x256 features [px]
+  crop_height: 128
+
+calibration:
+  prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
+  bins: 20
+
+bundle:
+  path: models/trav_nav_default.bundle
+  threshold: 0.75                # normalised traversability above which a plant pixel is traversable
+  report: models/trav_nav_default.report.json

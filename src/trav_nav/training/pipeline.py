@@ -1,0 +1,428 @@
+"""The training pipeline, step by step, and all of it (``trav_nav build-model``):
+
+    simulate-data -> train-sources -> pseudo-label -> train-ssm -> make-masks -> train-tem
+    -> calibrate -> bundle
+
+Every step reads its inputs from and writes its outputs to ``work_dir``; a step can be rerun
+alone (``trav_nav train-tem --set tem.epochs=100``) and an interrupted training step continues
+with ``--resume``. No step reads a ground-truth label of a target (greenhouse) image; the
+simulator's ground truth is only read by :func:`~trav_nav.training.masks.evaluate_masks` and
+the pseudo-label report, which evaluate.
+
+Layout of ``work_dir``::
+
+    data/sources/<domain>/      labelled source datasets (simulator stand-ins, published formats)
+    data/greenhouse_A/          recording of Greenhouse A (its RGB = the unlabeled target images)
+    data/greenhouse_B/          recording of the traversal of Greenhouse B (TEM training)
+    source_models/<domain>/     model.pt + checkpoints/
+    pseudo_labels/              <frame>.png, split.json, stats.json
+    ssm/                        model.pt + checkpoints/
+    masks/                      <frame>.png, masks.json, report.json
+    tem/                        features.npy (cache), model.pt + checkpoints/
+    calibration.json            c, P(z_o | l), P(z_tau | tau)
+    report.json                 summaries of all steps; config.<step>.yaml: resolved configs
+"""
+
+import json
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+import numpy as np
+import torch
+
+from ..classes import IGNORE_INDEX, NUM_SSM_CLASSES
+from ..io_utils import write_json_atomic, write_text_atomic
+from .calibration import ClassLikelihoodAccumulator, TraversabilityLikelihoodAccumulator
+from .checkpoint import load_checkpoint, save_checkpoint
+from .common import FitConfig, SegmentationArrays, seed_everything, set_threads
+from .config import save_resolved
+from .distributed import DistContext, barrier, init_distributed
+from .images import load_source_arrays, load_target_images
+from .masks import MaskConfig, evaluate_masks, make_masks, mask_frames
+from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
+from .sources import MODEL_FILE, load_model_file, train_source_model
+from .ssm import train_ssm
+from .tem import TemConfig, cache_features, load_masks, split_blocks, train_tem
+
+log = logging.getLogger(__name__)
+
+Config = Dict[str, Any]
+
+
+# ----------------------------------------------------------------------------- helpers
+def work_dir(cfg: Config) -> Path:
+    return Path(cfg["work_dir"])
+
+
+def input_size(cfg: Config) -> Tuple[int, int]:
+    return int(cfg["input_width"]), int(cfg["input_height"])
+
+
+def target_dir(cfg: Config) -> Path:
+    return Path(cfg["pseudo_labels"]["target"] or work_dir(cfg) / "data" / "greenhouse_A")
+
+
+def traversal_dir(cfg: Config) -> Path:
+    return Path(cfg["masks"]["recording"] or work_dir(cfg) / "data" / "greenhouse_B")
+
+
+def source_root(cfg: Config, domain: str) -> Path:
+    return Path(cfg["sources"]["roots"].get(domain) or work_dir(cfg) / "data" / "sources" / domain)
+
+
+def _json(obj):
+    if isinstance(obj, dict):
+        return {str(k): _json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return None if not math.isfinite(float(obj)) else float(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def update_report(cfg: Config, step: str, summary: Dict) -> None:
+    """Merge ``summary`` into ``<work_dir>/report.json`` under ``step``."""
+    path = work_dir(cfg) / "report.json"
+    report = json.loads(path.read_text()) if path.is_file() else {}
+    report[step] = _json(summary)
+    write_json_atomic(path, report)
+
+
+def _start(cfg: Config, step: str) -> DistContext:
+    set_threads(int(cfg.get("threads", 0)))
+    seed_everything(int(cfg["seed"]))
+    ctx = init_distributed(str(cfg["device"]))
+    if ctx.is_main:
+        save_resolved(cfg, work_dir(cfg) / f"config.{step}.yaml")
+    return ctx
+
+
+def _fit_config(section: Dict, seed: int) -> FitConfig:
+    d = dict(section)
+    d["seed"] = seed
+    return FitConfig.from_dict(d)
+
+
+def _split(n: int, fraction: float, seed: int) -> Tuple[np.ndarray, np.ndarray]:
+    if n < 5 or fraction <= 0:
+        return np.arange(n), np.zeros(0, dtype=np.int64)
+    order = np.random.default_rng(seed).permutation(n)
+    k = max(1, int(round(fraction * n)))
+    return np.sort(order[k:]), np.sort(order[:k])
+
+
+# ----------------------------------------------------------------------------- steps
+def step_simulate(cfg: Config) -> Dict:
+    """Record Greenhouse A and B and export the source-domain stand-ins (see :mod:`trav_nav.training.simdata`)."""
+    from .simdata import simulate_training_data
+
+    _start(cfg, "simulate")
+    summary = simulate_training_data(cfg, work_dir(cfg) / "data")
+    update_report(cfg, "simulate", summary)
+    return summary
+
+
+def step_train_sources(cfg: Config, resume: bool = False) -> Dict:
+    """One source model per domain on its labelled dataset (mapped to 4 trav_nav classes)."""
+    ctx = _start(cfg, "train-sources")
+    w, h = input_size(cfg)
+    sc = cfg["sources"]
+    out: Dict[str, Any] = {}
+    for k, domain in enumerate(sc["domains"]):
+        data = load_source_arrays(domain, source_root(cfg, domain), sc["split"], w, h, sc["label_formats"].get(domain),
+                                  limit=int(sc["limit"]), show=ctx.is_main)
+        train_idx, val_idx = _split(len(data), float(sc["val_fraction"]), int(cfg["seed"]) + k)
+        fit = _fit_config(sc["fit"], int(cfg["seed"]) + 100 * k)
+        summary = train_source_model(data.subset(train_idx), data.subset(val_idx) if val_idx.size else None, fit,
+                                     work_dir(cfg) / "source_models" / domain, ctx, float(cfg["scale"]), resume, domain)
+        out[domain] = summary
+        log.info("source model %s: best held-out loss %.4f (epoch %d), %.0f s", domain, summary["best_loss"], summary["best_epoch"],
+                 summary["seconds"])
+    if ctx.is_main:
+        update_report(cfg, "train_sources", out)
+    return out
+
+
+def _source_models(cfg: Config, device: torch.device) -> List[torch.nn.Module]:
+    models = []
+    for domain in cfg["sources"]["domains"]:
+        path = work_dir(cfg) / "source_models" / domain / MODEL_FILE
+        models.append(load_model_file(path, device))
+    return models
+
+
+def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optional[Path] = None) -> Dict:
+    """Pseudo-label the target images by the source models' vote; write the SSM train/held-out split."""
+    ctx = _start(cfg, "pseudo-label")
+    w, h = input_size(cfg)
+    target = Path(target) if target is not None else target_dir(cfg)
+    out_dir = Path(out_dir) if out_dir is not None else work_dir(cfg) / "pseudo_labels"
+    names, images = load_target_images(target, w, h, show=ctx.is_main)
+    pc = cfg["pseudo_labels"]
+    stats: Dict[str, Any] = {}
+    if ctx.is_main:
+        stats = generate_pseudo_labels(_source_models(cfg, ctx.device), images, names, out_dir, ctx.device, pc["mode"],
+                                       int(pc["batch_size"]))
+        train_idx, held_idx = split_blocks(len(names), float(pc["heldout_fraction"]), 10)
+        write_json_atomic(out_dir / "split.json", {"target": str(target), "train": [names[i] for i in train_idx],
+                                                   "heldout": [names[i] for i in held_idx]})
+        stats.update(target=str(target), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)))
+        stats.update(_pseudo_label_accuracy(target, out_dir, names, w, h))
+        write_json_atomic(out_dir / "stats.json", _json(stats))
+        update_report(cfg, "pseudo_labels", stats)
+    barrier(ctx)
+    return stats
+
+
+def _pseudo_label_accuracy(target: Path, label_dir: Path, names: List[str], w: int, h: int) -> Dict:
+    """EVALUATION ONLY: agreement of the pseudo-labels with the simulator ground truth, if present."""
+    from ..data.recording import Recording
+    from .images import resize_labels
+
+    if not (target / "meta.json").is_file():
+        return {}
+    rec = Recording(target)
+    if not rec.has_ground_truth:
+        return {}
+    correct = labelled = 0
+    for name in names:
+        gt = resize_labels(rec.ground_truth(int(name))[0], w, h)
+        lab = load_pseudo_labels(label_dir, [name], w, h)[0]
+        m = (lab != IGNORE_INDEX) & (lab < NUM_SSM_CLASSES) & (gt < NUM_SSM_CLASSES)
+        correct += int((lab[m] == gt[m]).sum())
+        labelled += int(m.sum())
+    return {"eval_pseudo_label_accuracy_vs_gt": correct / max(labelled, 1)}
+
+
+def _target_arrays(cfg: Config, which: str, show: bool) -> Tuple[List[str], SegmentationArrays]:
+    w, h = input_size(cfg)
+    label_dir = work_dir(cfg) / "pseudo_labels"
+    split = json.loads((label_dir / "split.json").read_text())
+    names_all, images = load_target_images(Path(split["target"]), w, h, show=show)
+    index = {n: i for i, n in enumerate(names_all)}
+    names = split[which]
+    sel = np.array([index[n] for n in names], dtype=np.int64)
+    return names, SegmentationArrays(images[sel], load_pseudo_labels(label_dir, names, w, h))
+
+
+def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
+    """The SSM on the pseudo-labelled target images (uncertainty-weighted loss)."""
+    ctx = _start(cfg, "train-ssm")
+    _, data = _target_arrays(cfg, "train", ctx.is_main)
+    train_idx, val_idx = _split(len(data), 0.1, int(cfg["seed"]) + 7)
+    sc = cfg["ssm"]
+    init = work_dir(cfg) / "source_models" / sc["init_from"] / MODEL_FILE if sc["init_from"] else None
+    summary = train_ssm(data.subset(train_idx), data.subset(val_idx) if val_idx.size else None,
+                        _fit_config(sc["fit"], int(cfg["seed"]) + 1000), work_dir(cfg) / "ssm", ctx, float(cfg["scale"]),
+                        int(cfg["tem_kernel"]), init, resume)
+    if ctx.is_main:
+        update_report(cfg, "train_ssm", summary)
+    return summary
+
+
+def step_make_masks(cfg: Config) -> Dict:
+    """Traversability masks of the recorded traversal; coverage/precision against the simulator's GT if present."""
+    _start(cfg, "make-masks")
+    mc = dict(cfg["masks"])
+    recording, trajectory = traversal_dir(cfg), mc.pop("trajectory") or None
+    mc.pop("recording")
+    out = work_dir(cfg) / "masks"
+    t0 = time.time()
+    result = make_masks(recording, MaskConfig.from_dict(mc), out, trajectory)
+    summary: Dict[str, Any] = {"recording": str(recording), "frames": int(len(result.frames)), "map_voxels": result.num_map_voxels,
+                               "traversed_voxels": result.num_traversed_voxels, "positive_pixel_fraction": result.positive_fraction,
+                               "seconds": time.time() - t0}
+    from ..data.recording import Recording
+
+    if Recording(recording).has_ground_truth:
+        ev = evaluate_masks(recording, out)
+        summary.update({f"eval_{k}": v for k, v in ev.items()})
+        print(f"masks: {ev['frames']} frames, coverage of traversable plant pixels {100 * ev['coverage']:.1f} % "
+              f"(paper: 40-50 %), precision {100 * ev['precision']:.1f} %")
+    write_json_atomic(out / "report.json", _json(summary))
+    update_report(cfg, "masks", summary)
+    return summary
+
+
+def _tem_data(cfg: Config, net, ctx: DistContext) -> Tuple[np.ndarray, np.ndarray]:
+    """Cached TEM features and the masks of the traversal frames (features computed once)."""
+    w, h = input_size(cfg)
+    mask_dir = work_dir(cfg) / "masks"
+    frames = mask_frames(mask_dir)
+    if not frames:
+        raise FileNotFoundError(f"no masks in {mask_dir}; run `trav_nav make-masks` first")
+    masks = load_masks(mask_dir, frames, w, h)
+    path = work_dir(cfg) / "tem" / "features.npy"
+    meta_path = path.with_suffix(".json")
+    ssm_path = work_dir(cfg) / "ssm" / MODEL_FILE
+    key = {"frames": list(frames), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h]}
+    if path.is_file() and meta_path.is_file() and json.loads(meta_path.read_text()) == key:
+        return np.load(str(path), mmap_mode="r"), masks
+    if ctx.is_main:
+        from ..data.recording import Recording
+        from .images import resize_rgb
+
+        rec = Recording(traversal_dir(cfg))
+        images = np.stack([resize_rgb(rec.rgb(f), w, h) for f in frames])
+        cache_features(net, images, path, ctx.device)
+        write_json_atomic(meta_path, key)
+    barrier(ctx)
+    return np.load(str(path), mmap_mode="r"), masks
+
+
+def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
+    """TEM on cached frozen-SSM features with the traversability masks (PU learning); c from a held-out split."""
+    ctx = _start(cfg, "train-tem")
+    net = load_model_file(work_dir(cfg) / "ssm" / MODEL_FILE, ctx.device)
+    net.freeze_ssm()
+    features, masks = _tem_data(cfg, net, ctx)
+    tc = dict(cfg["tem"])
+    tc["seed"] = int(cfg["seed"]) + 2000
+    summary = train_tem(net, features, masks, TemConfig.from_dict(tc), work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
+    if ctx.is_main:
+        save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
+        print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
+        update_report(cfg, "train_tem", summary)
+    return summary
+
+
+@torch.no_grad()
+def step_calibrate(cfg: Config) -> Dict:
+    """P(z_o | l) on the held-out pseudo-labelled target images, P(z_tau | tau) over the mask frames."""
+    ctx = _start(cfg, "calibrate")
+    state = load_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, map_location=ctx.device)
+    from ..model.network import TravNet
+
+    net = TravNet(**state["net_config"])
+    net.load_state_dict(state["model"])
+    net.to(ctx.device).eval()
+    c = float(state["c"])
+    cc = cfg["calibration"]
+    prior, bins = float(cc["prior"]), int(cc["bins"])
+    names, held = _target_arrays(cfg, "heldout", ctx.is_main)
+    if not len(held):
+        raise ValueError("no held-out target images for P(z_o | l); raise pseudo_labels.heldout_fraction")
+    cls_acc = ClassLikelihoodAccumulator(NUM_SSM_CLASSES)
+    pred = predict_classes(net, held.images, ctx.device, int(cfg["pseudo_labels"]["batch_size"]), desc="calibration")
+    cls_acc.add(held.labels, pred)
+    features, masks = _tem_data(cfg, net, ctx)
+    trav_acc = TraversabilityLikelihoodAccumulator(bins)
+    for s in range(0, len(features), 8):
+        f = torch.from_numpy(np.asarray(features[s:s + 8], dtype=np.float32)).to(ctx.device)
+        g = torch.sigmoid(net.forward_tem(f))[:, 0].cpu().numpy()
+        trav_acc.add(np.clip(g / c, 0.0, 1.0), masks[s:s + 8])
+    summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts,
+               "trav_likelihood": trav_acc.likelihood(prior), "trav_counts": trav_acc.counts, "prior": prior,
+               "heldout_images": len(names), "mask_frames": int(len(features)),
+               "pseudo_label_agreement_heldout": float(np.trace(cls_acc.counts) / max(cls_acc.counts.sum(), 1))}
+    if ctx.is_main:
+        write_json_atomic(work_dir(cfg) / "calibration.json", _json(summary))
+        update_report(cfg, "calibration", {k: v for k, v in summary.items() if not k.endswith("counts")})
+    return summary
+
+
+def step_bundle(cfg: Config) -> Dict:
+    """Write the model bundle (TorchScript + c + likelihood tables + provenance) and the training report."""
+    from ..model.bundle import BundleMeta, save_bundle
+    from ..model.network import TravNet
+
+    _start(cfg, "bundle")
+    state = load_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE)
+    net = TravNet(**state["net_config"])
+    net.load_state_dict(state["model"])
+    cal = json.loads((work_dir(cfg) / "calibration.json").read_text())
+    report = json.loads((work_dir(cfg) / "report.json").read_text())
+    provenance = {
+        "data": "simulator stand-ins: Greenhouse A (unlabeled target images), Greenhouse B (traversal + masks), "
+                f"source domains {cfg['sources']['domains']}; no target ground truth used in training",
+        "seeds": {"seed": cfg["seed"], "greenhouse_seed": cfg["simulate"]["greenhouse_seed"]},
+        "training": {k: cfg[k] for k in ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
+        "report": {k: report.get(k) for k in ("masks", "pseudo_labels") if k in report},
+    }
+    meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=float(cfg["bundle"]["threshold"]),
+                      class_likelihood=np.asarray(cal["class_likelihood"]), trav_likelihood=np.asarray(cal["trav_likelihood"]),
+                      provenance=_json(provenance))
+    path = Path(cfg["bundle"]["path"])
+    save_bundle(path, net, meta)
+    size = path.stat().st_size
+    summary = {"path": str(path), "bytes": size, "c": float(cal["c"])}
+    update_report(cfg, "bundle", summary)
+    write_training_report(cfg, Path(cfg["bundle"]["report"]))
+    print(f"bundle: {path} ({size / 1e6:.1f} MB), c = {cal['c']:.4f}")
+    return summary
+
+
+def write_training_report(cfg: Config, path: Path) -> None:
+    """A compact JSON + Markdown summary of the run beside the bundle."""
+    report = json.loads((work_dir(cfg) / "report.json").read_text())
+    compact: Dict[str, Any] = {}
+    for step, s in report.items():
+        if isinstance(s, dict):
+            compact[step] = {k: v for k, v in s.items() if k not in ("history",)} if step != "train_sources" else {
+                d: {k: v for k, v in ds.items() if k != "history"} for d, ds in s.items()}
+            if "history" in s:
+                compact[step]["history"] = s["history"]
+    write_json_atomic(path, compact)
+    lines = ["# trav_nav default model: training report", "", f"Config: `{cfg['work_dir']}/config.*.yaml`.", ""]
+    m = report.get("masks", {})
+    if "eval_coverage" in m:
+        lines.append(f"- Masks: {m['frames']} frames; coverage of traversable plant pixels {100 * m['eval_coverage']:.1f} % "
+                     f"(paper: 40-50 %), precision {100 * m['eval_precision']:.1f} %.")
+    p = report.get("pseudo_labels", {})
+    if p:
+        lines.append(f"- Pseudo-labels ({p.get('mode')}): {100 * p.get('labelled_fraction', 0):.1f} % of pixels labelled"
+                     + (f", agreement with simulator GT {100 * p['eval_pseudo_label_accuracy_vs_gt']:.1f} % (evaluation only)"
+                        if "eval_pseudo_label_accuracy_vs_gt" in p else "") + ".")
+    for step in ("train_ssm", "train_tem"):
+        s = report.get(step, {})
+        if s:
+            lines.append(f"- {step}: best held-out loss {s.get('best_loss')} at epoch {s.get('best_epoch')}, {s.get('seconds', 0):.0f} s.")
+    t = report.get("train_tem", {})
+    if t:
+        lines.append(f"- c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels).")
+    for d, s in report.get("train_sources", {}).items():
+        lines.append(f"- source model {d}: best held-out loss {s.get('best_loss')}, {s.get('seconds', 0):.0f} s.")
+    b = report.get("bundle", {})
+    if b:
+        lines.append(f"- Bundle: `{b['path']}`, {b['bytes'] / 1e6:.1f} MB.")
+    write_text_atomic(path.with_suffix(".md"), "\n".join(lines) + "\n")
+
+
+STEPS: Dict[str, Callable] = {
+    "simulate-data": step_simulate,
+    "train-sources": step_train_sources,
+    "pseudo-label": step_pseudo_label,
+    "train-ssm": step_train_ssm,
+    "make-masks": step_make_masks,
+    "train-tem": step_train_tem,
+    "calibrate": step_calibrate,
+    "bundle": step_bundle,
+}
+
+
+def build_model(cfg: Config, resume: bool = False, skip_simulate: bool = False) -> Dict:
+    """Run every step; returns {step: seconds}."""
+    times: Dict[str, float] = {}
+    for name, fn in STEPS.items():
+        if name == "simulate-data" and skip_simulate:
+            continue
+        t0 = time.time()
+        if name in ("train-sources", "train-ssm", "train-tem"):
+            fn(cfg, resume=resume)
+        else:
+            fn(cfg)
+        times[name] = time.time() - t0
+        log.info("step %s: %.0f s", name, times[name])
+        print(f"== {name}: {times[name]:.0f} s", flush=True)
+    update_report(cfg, "timing_seconds", dict(times, total=sum(times.values())))
+    write_training_report(cfg, Path(cfg["bundle"]["report"]))
+    return times
