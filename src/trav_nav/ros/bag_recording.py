@@ -1,0 +1,147 @@
+"""Convert a robot's rosbag (RGB, registered depth, camera_info, tf / tf_static) into a
+:mod:`trav_nav.data.recording` folder, from which ``trav_nav make-masks`` builds the
+traversability masks (``trav_nav bag-to-recording --bag run.bag --out rec/``).
+
+- RGB and depth are paired by stamp (nearest within ``--max-dt``, streaming, each used once);
+  depth must be registered to the RGB camera (same size; 16UC1 mm or 32FC1 m, REP-118).
+- Poses come from tf at the RGB stamp: ``T_map_base`` = ``--map-frame`` <- ``--base-frame``
+  (e.g. odom or map <- base_link) and ``T_base_camera`` = base <- the RGB header's frame.
+  Frames whose transforms cannot be looked up are skipped (counted in the summary).
+- A TUM trajectory (e.g. RTAB-Map's optimised poses) can replace the tf trajectory later:
+  ``trav_nav make-masks --trajectory poses.txt``.
+"""
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, Optional
+
+import numpy as np
+
+from ..data.recording import RecordedFrame, RecordingWriter
+from ..geometry import make_transform
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class BagTopics:
+    rgb: str = "/camera/rgb/image_raw"
+    depth: str = "/camera/depth_registered/image_raw"
+    camera_info: str = "/camera/rgb/camera_info"
+    tf: str = "/tf"
+    tf_static: str = "/tf_static"
+
+
+def _as_transform_stamped(t):
+    """A geometry_msgs TransformStamped from a bag's deserialised (duck-typed) one: tf2 checks types."""
+    from geometry_msgs.msg import Quaternion, TransformStamped, Vector3
+
+    out = TransformStamped()
+    out.header.frame_id, out.header.stamp, out.child_frame_id = t.header.frame_id, t.header.stamp, t.child_frame_id
+    tr, q = t.transform.translation, t.transform.rotation
+    out.transform.translation = Vector3(tr.x, tr.y, tr.z)
+    out.transform.rotation = Quaternion(q.x, q.y, q.z, q.w)
+    return out
+
+
+def _transform_matrix(t) -> np.ndarray:
+    tr, q = t.transform.translation, t.transform.rotation
+    return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+
+
+def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame: str = "odom", base_frame: str = "base_link",
+                max_dt: float = 0.03, every: int = 1) -> Dict:
+    """Write the frames of ``bag_path`` into a recording folder ``out_dir``. Returns a summary dict."""
+    import rosbag
+    import rospy
+    import tf2_py
+
+    from .conversions import camera_info_to_camera, depth_to_metres, image_to_rgb
+
+    topics = topics or BagTopics()
+    bag = rosbag.Bag(str(bag_path))
+    try:
+        info = bag.get_type_and_topic_info().topics
+        for name in (topics.rgb, topics.depth, topics.camera_info):
+            if name not in info:
+                raise ValueError(f"{bag_path}: topic {name} not in the bag (has {sorted(info)})")
+        duration = max(1.0, bag.get_end_time() - bag.get_start_time() + 10.0)
+        buf = tf2_py.BufferCore(rospy.Duration(duration))
+        for topic, msg, _ in bag.read_messages(topics=[topics.tf, topics.tf_static]):
+            for t in map(_as_transform_stamped, msg.transforms):
+                if topic == topics.tf_static:
+                    buf.set_transform_static(t, "bag")
+                else:
+                    buf.set_transform(t, "bag")
+        camera = None
+        for _, msg, _ in bag.read_messages(topics=[topics.camera_info]):
+            camera = camera_info_to_camera(msg)
+            break
+        writer = None
+        pending = {"rgb": None, "depth": None}
+        pairs = skipped_tf = skipped_size = 0
+        for topic, msg, _ in bag.read_messages(topics=[topics.rgb, topics.depth]):
+            pending["rgb" if topic == topics.rgb else "depth"] = msg
+            rgb_msg, depth_msg = pending["rgb"], pending["depth"]
+            if rgb_msg is None or depth_msg is None:
+                continue
+            dt = rgb_msg.header.stamp.to_sec() - depth_msg.header.stamp.to_sec()
+            if abs(dt) > max_dt:  # drop the older one, wait for its partner
+                pending["depth" if dt > 0 else "rgb"] = None
+                continue
+            pending = {"rgb": None, "depth": None}
+            pairs += 1
+            if (pairs - 1) % max(1, every):
+                continue
+            stamp = rgb_msg.header.stamp
+            try:
+                T_map_base = _transform_matrix(buf.lookup_transform_core(map_frame, base_frame, stamp))
+                T_base_camera = _transform_matrix(buf.lookup_transform_core(base_frame, rgb_msg.header.frame_id, stamp))
+            except (tf2_py.LookupException, tf2_py.ExtrapolationException, tf2_py.ConnectivityException) as exc:
+                skipped_tf += 1
+                log.debug("frame at %.3f skipped: %s", stamp.to_sec(), exc)
+                continue
+            rgb = image_to_rgb(rgb_msg)
+            depth = depth_to_metres(depth_msg)
+            if depth.shape != rgb.shape[:2] or camera is None or camera.size != (rgb.shape[1], rgb.shape[0]):
+                skipped_size += 1
+                continue
+            if writer is None:
+                writer = RecordingWriter(out_dir, camera, T_base_camera, source=f"rosbag {Path(bag_path).name}",
+                                         frame_ids={"map": map_frame, "base": base_frame, "camera": rgb_msg.header.frame_id})
+            depth = np.nan_to_num(depth, nan=0.0, posinf=0.0)
+            writer.add(RecordedFrame(stamp.to_sec(), rgb, depth, T_map_base @ T_base_camera, T_map_base))
+        if writer is None:
+            raise ValueError(f"{bag_path}: no usable frame (pairs {pairs}, no tf {skipped_tf}, size mismatch {skipped_size})")
+        writer.close()
+        summary = {"frames": len(writer), "pairs": pairs, "skipped_no_tf": skipped_tf, "skipped_size_mismatch": skipped_size}
+        log.info("bag %s -> %s: %s", bag_path, out_dir, summary)
+        return summary
+    finally:
+        bag.close()
+
+
+def add_arguments(parser) -> None:
+    d = BagTopics()
+    parser.add_argument("--bag", required=True, help="input rosbag")
+    parser.add_argument("--out", required=True, help="output recording folder")
+    parser.add_argument("--rgb-topic", default=d.rgb)
+    parser.add_argument("--depth-topic", default=d.depth, help="depth registered to the RGB camera (16UC1 mm or 32FC1 m)")
+    parser.add_argument("--camera-info-topic", default=d.camera_info)
+    parser.add_argument("--map-frame", default="odom", help="fixed frame of the trajectory (odom or map)")
+    parser.add_argument("--base-frame", default="base_link")
+    parser.add_argument("--max-dt", type=float, default=0.03, help="max RGB/depth stamp difference [s]")
+    parser.add_argument("--every", type=int, default=1, help="keep every n-th RGB-D pair")
+
+
+def run(args) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    topics = BagTopics(rgb=args.rgb_topic, depth=args.depth_topic, camera_info=args.camera_info_topic)
+    try:
+        summary = convert_bag(args.bag, args.out, topics, args.map_frame, args.base_frame, args.max_dt, args.every)
+    except (OSError, ValueError) as exc:
+        print(f"trav_nav bag-to-recording: {exc}")
+        return 1
+    print(f"{args.out}: {summary['frames']} frames ({summary})")
+    return 0
