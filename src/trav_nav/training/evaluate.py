@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-import cv2
 import numpy as np
 
 from ..classes import ARTIFICIAL, GROUND, PLANT
@@ -47,7 +46,7 @@ PAPER_TABLE: Dict[str, Dict[str, float]] = {
 PAPER_THRESHOLD = 0.75
 ROW_ORDER = ("Raw", "Refined", "Refined (GT classes)", "PU without c", "Segmentation", "Kim et al.")
 METRIC_KEYS = ("iou", "accuracy", "precision", "recall")
-EVAL_SIZE = (480, 256)  #: (W, H) of evaluation, the network's input size
+EVAL_SIZE = (480, 256)  #: default (W, H) of evaluation; the run uses the bundle's input size
 
 #: Classes that the refinement sets non-traversable (the paper: artificial objects and ground).
 REFINE_CLASSES = (ARTIFICIAL, GROUND)
@@ -99,6 +98,7 @@ class EvalImage:
 def load_test_set(root: PathLike, size: Tuple[int, int] = EVAL_SIZE, max_frames: Optional[int] = None) -> List[EvalImage]:
     """Read a recording folder with ground truth and resize every frame to ``size`` (W, H)."""
     from ..data.recording import Recording, RecordingError
+    from .images import resize_labels, resize_rgb
 
     rec = Recording(root)
     if not rec.has_ground_truth:
@@ -111,10 +111,10 @@ def load_test_set(root: PathLike, size: Tuple[int, int] = EVAL_SIZE, max_frames:
     for i in range(n):
         rgb = rec.rgb(i)
         cls, trav = rec.ground_truth(i)
-        if rgb.shape[:2] != (h, w):
-            rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-            cls = cv2.resize(cls, (w, h), interpolation=cv2.INTER_NEAREST)
-            trav = cv2.resize(trav.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+        # the training pipeline's resizing (INTER_AREA for RGB), nearest neighbour for labels
+        rgb = resize_rgb(rgb, w, h)
+        cls = resize_labels(cls, w, h)
+        trav = resize_labels(trav.astype(np.uint8), w, h).astype(bool)
         images.append(EvalImage(rgb, trav, cls, i))
     return images
 
@@ -407,3 +407,175 @@ def write_report(results: Dict[str, MethodResult], out_dir: PathLike, provenance
     write_json_atomic(out_dir / "curves.json", _finite(curves))
     pr, iou = plot_curves(results, out_dir)
     return {"table.md": out_dir / "table.md", "table.json": out_dir / "table.json", "pr_curve.png": pr, "iou_recall.png": iou}
+
+
+# ----------------------------------------------------------------------------------------------
+# Predictors from bundles
+
+
+class BundleNetwork:
+    """The network of a model bundle for batch evaluation: eager, CPU or GPU, on images at its input size.
+
+    Evaluates the bundle's weights with :class:`~trav_nav.model.network.DeployModel` at c = 1,
+    i.e. (softmax of the fused logits, sigmoid of the TEM logit). The deployed traversability
+    is ``clamp(sigmoid / c, 0, 1)`` with the bundle's c (``BundleMeta.c``). Eager execution
+    avoids the TorchScript executor's slow first calls, which dominate a run over ~40 images.
+    """
+
+    def __init__(self, path: PathLike, device: str = "cpu") -> None:
+        import torch
+
+        from ..model.bundle import load_network
+        from ..model.network import DeployModel
+
+        net, self.meta = load_network(path)
+        self.device = torch.device(device)
+        self._module = DeployModel(net, c=1.0, mean=self.meta.mean, std=self.meta.std).to(self.device).eval()
+
+    @property
+    def c(self) -> float:
+        return float(self.meta.c)
+
+    @property
+    def classes(self) -> List[str]:
+        return list(self.meta.classes)
+
+    def forward(self, rgb: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """rgb (H, W, 3) uint8 at the input size -> (class_probs (C, H, W), sigmoid (H, W)) float32."""
+        import torch
+
+        w, h = self.meta.input_size
+        if rgb.shape != (h, w, 3) or rgb.dtype != np.uint8:
+            raise ValueError(f"evaluation images must be ({h}, {w}, 3) uint8 (the network input size), got {rgb.shape} {rgb.dtype}")
+        x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].to(self.device)
+        with torch.inference_mode():
+            probs, sig = self._module(x)
+        return probs[0].cpu().numpy(), sig[0, 0].cpu().numpy()
+
+
+class BundleTemPredictor:
+    """TEM rows from a model bundle: SSM labels, calibrated traversability and the sigmoid without c."""
+
+    def __init__(self, path: PathLike, device: str = "cpu") -> None:
+        self.network = BundleNetwork(path, device)
+        self.c = self.network.c
+
+    def __call__(self, rgb: np.ndarray) -> TemMaps:
+        probs, sigmoid = self.network.forward(rgb)
+        labels = np.argmax(probs, axis=0).astype(np.uint8)
+        return TemMaps(labels, np.clip(sigmoid / np.float32(self.c), 0.0, 1.0).astype(np.float32), sigmoid)
+
+
+def evaluate_segmentation_bundle(path: PathLike, images: Sequence[EvalImage], thresholds: np.ndarray = DEFAULT_THRESHOLDS,
+                                 keep: Sequence[int] = (), device: str = "cpu") -> Tuple[MethodResult, Dict[int, np.ndarray]]:
+    """Row "Segmentation": traversable where the 4-class argmax is "traversable plant".
+
+    The curves use the softmax probability of "traversable plant" as the score.
+    """
+    from tqdm import tqdm
+
+    from ..model.bundle import BundleError
+    from .baselines.segmentation import SEGMENTATION_CLASSES, TRAVERSABLE_PLANT
+
+    network = BundleNetwork(path, device)
+    if network.classes != list(SEGMENTATION_CLASSES):
+        raise BundleError(f"{path} is not a segmentation-baseline bundle: classes {network.classes}, expected {list(SEGMENTATION_CLASSES)}")
+    counts = BinaryCounts()
+    sweep = ThresholdSweep(thresholds)
+    kept = {}
+    for pos, im in enumerate(tqdm(images, desc="segmentation baseline", unit="img")):
+        probs, _ = network.forward(im.rgb)
+        binary = np.argmax(probs, axis=0) == TRAVERSABLE_PLANT
+        counts = counts + BinaryCounts.from_masks(binary, im.gt_trav)
+        sweep.add(probs[TRAVERSABLE_PLANT], im.gt_trav)
+        if pos in keep:
+            kept[pos] = binary
+    note = "argmax of the 4-class network == traversable plant (curve: its softmax probability)"
+    return MethodResult("Segmentation", None, counts, sweep.result(), note=note), kept
+
+
+# ----------------------------------------------------------------------------------------------
+# Command line: trav_nav evaluate
+
+DEFAULT_BUNDLE = "models/trav_nav_default.bundle"
+DEFAULT_SEGMENTATION = "models/baseline_segmentation.bundle"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--bundle", default=DEFAULT_BUNDLE, help="TEM model bundle (default %(default)s)")
+    parser.add_argument("--test-set", default="out/test_A",
+                        help="recording folder with ground truth (Greenhouse A); rendered if missing (default %(default)s)")
+    parser.add_argument("--out", default="out/eval", help="output folder for table.md/json and plots (default %(default)s)")
+    parser.add_argument("--frames", type=int, default=40, help="frames of a newly rendered test set (default %(default)s)")
+    parser.add_argument("--test-seed", type=int, default=1000, help="seed of a newly rendered test set (default %(default)s)")
+    parser.add_argument("--threshold", type=float, default=PAPER_THRESHOLD, help="operating threshold (default %(default)s)")
+    parser.add_argument("--segmentation", default=DEFAULT_SEGMENTATION,
+                        help="segmentation-baseline bundle; trained if missing (or with --retrain); 'none' skips the row")
+    parser.add_argument("--retrain", action="store_true", help="retrain the segmentation baseline even if its bundle exists")
+    parser.add_argument("--work", default="out/work", help="training pipeline's work folder (for --retrain) (default %(default)s)")
+    parser.add_argument("--kim-folds", type=int, default=10, help="cross-validation folds of Kim et al. (default %(default)s)")
+    parser.add_argument("--kim-segments", type=int, default=300, help="SLIC superpixels per image (default %(default)s)")
+    parser.add_argument("--kim-classifier", default="forest", choices=("forest", "logistic"))
+    parser.add_argument("--no-kim", action="store_true", help="skip the Kim et al. row")
+    parser.add_argument("--qualitative", type=int, default=5, help="columns (test images) of the qualitative figure")
+    parser.add_argument("--device", default="cpu", help="torch device (default %(default)s)")
+
+
+def _qualitative_positions(n: int, k: int) -> List[int]:
+    if k <= 0 or n == 0:
+        return []
+    return sorted(set(np.linspace(0, n - 1, min(k, n)).round().astype(int).tolist()))
+
+
+def run(args) -> int:
+    from .baselines.kim import KimConfig
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    out = Path(args.out)
+    test_root = Path(args.test_set)
+    if not (test_root / "meta.json").is_file():
+        log.info("test set %s not found: rendering %d frames of Greenhouse A", test_root, args.frames)
+        from .test_set import make_test_set
+
+        make_test_set(test_root, frames=args.frames, seed=args.test_seed)
+    predictor = BundleTemPredictor(args.bundle, device=args.device)
+    size = tuple(predictor.network.meta.input_size)
+    images = load_test_set(test_root, size=size)
+    log.info("test set %s: %d images at %dx%d", test_root, len(images), *size)
+    keep = _qualitative_positions(len(images), args.qualitative)
+
+    results, kept_tem = evaluate_tem(predictor, images, threshold=args.threshold, keep=keep)
+
+    kept_seg: Dict[int, np.ndarray] = {}
+    if args.segmentation.lower() != "none":
+        seg_path = Path(args.segmentation)
+        if args.retrain or not seg_path.is_file():
+            from .baselines.segmentation_data import train_from_pipeline
+
+            train_from_pipeline(args.bundle, seg_path, Path(args.work), device=args.device, resume=not args.retrain)
+        results["Segmentation"], kept_seg = evaluate_segmentation_bundle(seg_path, images, keep=keep, device=args.device)
+
+    kept_kim: Dict[int, np.ndarray] = {}
+    if not args.no_kim:
+        config = KimConfig(n_segments=args.kim_segments, classifier=args.kim_classifier, folds=args.kim_folds)
+        results["Kim et al."], kept_kim = evaluate_kim(images, config, keep=keep)
+
+    provenance = {
+        "bundle": str(args.bundle),
+        "c": predictor.c,
+        "test set": f"{test_root} ({len(images)} images, simulator ground truth)",
+        "segmentation baseline": args.segmentation,
+        "command": "trav_nav evaluate " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(vars(args).items())
+                                                   if k not in ("command",) and not isinstance(v, bool)),
+    }
+    paths = write_report(results, out, provenance)
+    rows = {"Raw (0.75)": {p: kept_tem[p]["Raw"] for p in keep}, "Refined (0.75)": {p: kept_tem[p]["Refined"] for p in keep}}
+    if kept_seg:
+        rows["Segmentation"] = kept_seg
+    if kept_kim:
+        rows["Kim et al."] = kept_kim
+    paths["qualitative.png"] = plot_qualitative(images, rows, out / "qualitative.png")
+    print((out / "table.md").read_text())
+    for p in paths.values():
+        print(f"wrote {p}")
+    return 0
