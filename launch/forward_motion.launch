@@ -1,0 +1,41 @@
+<launch>
+  <!-- The paper's first navigation experiment on a robot: perception + the forward safety
+       controller (constant 0.1 m/s; stops for obstacle points in a box in front of the robot,
+       for a stale obstacle cloud and for missing tf). Remap the topics to your robot's. -->
+  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic"/>
+  <arg name="depth" default="camera/depth_registered/image_raw" doc="registered depth topic (16UC1 mm or 32FC1 m)"/>
+  <arg name="camera_info" default="camera/rgb/camera_info" doc="camera_info of the RGB image"/>
+  <arg name="obstacle_cloud" default="obstacle_cloud" doc="obstacle cloud between perception and the controller"/>
+  <arg name="clearing_cloud" default="clearing_cloud" doc="clearing cloud of the perception node"/>
+  <arg name="cmd_vel" default="cmd_vel" doc="velocity command output (geometry_msgs/Twist)"/>
+  <arg name="map_frame" default="odom" doc="fixed frame of the voxel map"/>
+  <arg name="base_frame" default="base_link" doc="frame of the safety box"/>
+  <arg name="geometry_only" default="false" doc="true: the geometry-only baseline (all voxels are obstacles)"/>
+  <arg name="speed" default="0.1" doc="forward speed [m/s]"/>
+  <arg name="device" default="cpu" doc="torch device for the network"/>
+  <arg name="use_sim_time" default="false" doc="true when a simulator or a bag publishes /clock"/>
+  <arg name="safety_params" default="$(find trav_nav)/config/safety_controller.yaml" doc="safety controller parameters"/>
+
+  <param name="/use_sim_time" value="$(arg use_sim_time)"/>
+
+  <include file="$(find trav_nav)/launch/perception.launch">
+    <arg name="bundle" value="$(arg bundle)"/>
+    <arg name="rgb" value="$(arg rgb)"/>
+    <arg name="depth" value="$(arg depth)"/>
+    <arg name="camera_info" value="$(arg camera_info)"/>
+    <arg name="obstacle_cloud" value="$(arg obstacle_cloud)"/>
+    <arg name="clearing_cloud" value="$(arg clearing_cloud)"/>
+    <arg name="map_frame" value="$(arg map_frame)"/>
+    <arg name="geometry_only" value="$(arg geometry_only)"/>
+    <arg name="device" value="$(arg device)"/>
+  </include>
+
+  <node pkg="trav_nav" type="safety_controller" name="safety_controller" output="screen">
+    <rosparam file="$(arg safety_params)" command="load"/>
+    <param name="base_frame" value="$(arg base_frame)"/>
+    <param name="speed" value="$(arg speed)"/>
+    <remap from="obstacle_cloud" to="$(arg obstacle_cloud)"/>
+    <remap from="cmd_vel" to="$(arg cmd_vel)"/>
+  </node>
+</launch>
