@@ -358,35 +358,31 @@ def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
 
 
 class _World:
-    """The simulated greenhouse of one trial: scene, robot, camera rig and renderer."""
+    """The simulated greenhouse of one trial (:class:`trav_nav.sim.simulator.Simulator`)."""
 
     def __init__(self, cfg: TrialConfig):
-        from trav_nav.sim.render import Renderer, SensorRig
-        from trav_nav.sim.robot import DiffDriveRobot
-        from trav_nav.sim.world import GreenhouseConfig, Obstacle, build_greenhouse, path_start_pose
+        from trav_nav.sim.simulator import Simulator, SimulatorConfig
+        from trav_nav.sim.world import GreenhouseConfig, Obstacle, build_greenhouse
 
-        obstacles = []
         house = GreenhouseConfig(seed=cfg.house_seed, variant=cfg.variant, path_length=cfg.path_length)
         if cfg.scenario == "post":
-            y_path = house.path_y(cfg.path_index)
-            obstacles.append(Obstacle("post", x=cfg.post_distance, y=y_path, size=cfg.post_radius, height=1.5))
-        house.obstacles = obstacles
-        self.scene = build_greenhouse(house)
-        self.rig = SensorRig()
-        rig = self.rig
-        self.renderer = Renderer(self.scene, rig.width, rig.height, depth_noise=rig.depth_noise, image_noise=rig.image_noise)
-        x, y, yaw = path_start_pose(self.scene, cfg.path_index, cfg.start_offset)
-        rng = np.random.default_rng(cfg.seed)
-        y += float(rng.normal(0.0, cfg.start_jitter)) if cfg.start_jitter > 0 else 0.0
-        self.robot = DiffDriveRobot(self.scene, x=x, y=y, yaw=yaw)
-        self.rng = rng
-        path = self.scene.paths[cfg.path_index]
-        self.path = path
+            house.obstacles = [Obstacle("post", x=cfg.post_distance, y=house.path_y(cfg.path_index), size=cfg.post_radius, height=1.5)]
+        scene = build_greenhouse(house)
+        # The trial seed drives the sensor noise; the house is the same for every seed.
+        sim_cfg = SimulatorConfig(seed=cfg.seed, greenhouse=cfg.variant, start_path=cfg.path_index, start_offset=cfg.start_offset)
+        self.sim = Simulator(sim_cfg, scene=scene)
+        self.scene = scene
+        self.robot = self.sim.robot
+        self.path = scene.paths[cfg.path_index]
+        if cfg.start_jitter > 0:
+            x, y, yaw = self.robot.pose
+            jitter = float(np.random.default_rng([cfg.seed, 77]).normal(0.0, cfg.start_jitter))
+            self.sim.reset(x - math.sin(yaw) * jitter, y + math.cos(yaw) * jitter, yaw)
         self.outline = SceneOutline(
-            path_start=np.asarray(path.start[:2], float),
-            path_end=np.asarray(path.end[:2], float),
-            path_width=float(path.width),
-            posts=[(o.x, o.y, o.size) for o in self.scene.obstacles],
+            path_start=np.asarray(self.path.start[:2], float),
+            path_end=np.asarray(self.path.end[:2], float),
+            path_width=float(self.path.width),
+            posts=[(o.x, o.y, o.size) for o in scene.obstacles],
             robot_half_length=self.robot.config.length / 2,
             robot_half_width=self.robot.config.width / 2,
         )
@@ -397,9 +393,12 @@ class _World:
         d = d / np.linalg.norm(d)
         return float(np.dot(np.array([self.robot.x, self.robot.y]) - self.path.start[:2], d))
 
-    def render(self, stamp: float):
-        T_world_camera = self.robot.T_world_base @ self.rig.T_base_camera
-        return self.renderer.render(T_world_camera, self.rng, stamp)
+    def render(self):
+        """The camera frame at the current pose and sim time (world-frame pose in the frame)."""
+        return self.sim.render_camera()
+
+    def step(self, v: float, w: float, dt: float):
+        return self.sim.step(v, w, dt)
 
     def post_gap(self) -> Optional[float]:
         """Ground-truth gap between the body's front edge and the nearest post surface [m]."""
@@ -415,7 +414,7 @@ class _World:
         return min(gaps)
 
     def close(self) -> None:
-        self.renderer.close()
+        self.sim.close()
 
 
 def run_trial(cfg: TrialConfig, perception, progress: bool = False) -> TrialResult:
@@ -462,7 +461,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
             x_at_kill = world.progress()
         # Perception: a frame every perception_period, its cloud usable after the latency.
         if k % steps_per_frame == 0 and not killed:
-            frame = world.render(t)
+            frame = world.render()
             if hasattr(perception, "set_frame"):
                 perception.set_frame(frame)
             labels, trav = perception.predict(frame.rgb)
@@ -489,7 +488,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
             res.time_held += dt
         if killed and res.kill_stop_delay is None and cmd.v == 0.0:
             res.kill_stop_delay = round(t - cfg.kill_time, 3)
-        event = world.robot.step(cmd.v, cmd.w, dt, stamp=t + dt)
+        event = world.step(cmd.v, cmd.w, dt)
         if event is not None and not in_collision:
             res.collisions += 1
             log.info("collision at t=%.2f s with %s", t, event.part)
@@ -561,3 +560,98 @@ class _MapHistory:
 
     def arrays(self):
         return self.points, self.labels, self.free
+
+
+# ----------------------------------------------------------------------------------------------
+# Experiment sets (the CLI's `demo` and `navigation-report`)
+# ----------------------------------------------------------------------------------------------
+
+
+def run_experiments(
+    plan: List[TrialConfig],
+    perception,
+    out_dir,
+    title: str,
+    progress: bool = True,
+) -> Dict[str, Any]:
+    """Run ``plan`` in order; write ``report.md``, ``report.json`` and ``topdown.png`` to ``out_dir``.
+
+    The figure shows the first trial of every (scenario, mode). Returns the JSON report.
+    """
+    from pathlib import Path
+
+    from trav_nav.io_utils import write_json_atomic, write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results: List[TrialResult] = []
+    panels = []
+    seen = set()
+    iterator = plan
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(plan, desc="trials", unit="trial")
+        iterator = bar
+    for cfg in iterator:
+        res = run_trial(cfg, perception)
+        results.append(res)
+        log.info("%s/%s seed %d: %s", cfg.scenario, cfg.mode, cfg.seed, res.summary())
+        if (cfg.scenario, cfg.mode) not in seen:
+            seen.add((cfg.scenario, cfg.mode))
+            world = _World(cfg)
+            outline = world.outline
+            world.close()
+            panels.append((res, outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]} (seed {cfg.seed})"))
+        if bar is not None:
+            bar.set_postfix_str(f"{cfg.scenario}/{cfg.mode}: {'traversed' if res.traversed else res.final_state}")
+    rows = summarize(results)
+    cloud_timeout = plan[0].safety.cloud_timeout if plan else None
+    table = markdown_table(rows, cloud_timeout)
+    first = plan[0] if plan else TrialConfig()
+    setup = {
+        "perception": getattr(perception, "name", "?"),
+        "model": str(getattr(getattr(perception, "bundle", None), "path", "ground truth")),
+        "variant": first.variant,
+        "house_seed": first.house_seed,
+        "path_length_m": first.path_length,
+        "speed_mps": first.safety.speed,
+        "perception_period_s": first.perception_period,
+        "perception_latency_s": first.perception_latency,
+        "stuck_time_s": first.stuck_time,
+        "max_interventions": first.max_interventions,
+        "safety": asdict(first.safety),
+        "voxel_map": asdict(first.voxel_map),
+    }
+    report = {"title": title, "setup": setup, "rows": rows, "trials": [r.summary() for r in results]}
+    write_json_atomic(out / "report.json", report)
+    md = [f"# {title}", "", table, "", "Setup: " + ", ".join(f"{k} {v}" for k, v in setup.items() if k not in ("safety", "voxel_map")), ""]
+    md.append("Definitions: traversed = base_link reached the path end minus the end margin; a stop = a transition from driving "
+              "to held; an intervention = the voxel map is cleared after the robot was held for the stuck time (at most "
+              f"{first.max_interventions}, as the paper's costmap reset); stuck = held again for the stuck time afterwards.")
+    write_text_atomic(out / "report.md", "\n".join(md) + "\n")
+    plot_topdown(panels, out / "topdown.png", title)
+    return report
+
+
+def forward_motion_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, baseline_trials: Optional[int] = None,
+                        **overrides) -> List[TrialConfig]:
+    """The paper's forward-motion experiment: ``trials`` runs with the traversability-aware map and
+    ``baseline_trials`` (default: the same number) with the geometry-only baseline."""
+    base = trials if baseline_trials is None else baseline_trials
+    plan = [TrialConfig(scenario="leaves", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+            for i in range(trials)]
+    plan += [TrialConfig(scenario="leaves", mode="geometry", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+             for i in range(base)]
+    return plan
+
+
+def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, **overrides) -> List[TrialConfig]:
+    """Forward motion (both modes) + a post in the path + perception killed mid-run."""
+    plan = forward_motion_plan(trials, seed, variant, path_length, **overrides)
+    plan += [TrialConfig(scenario="post", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+             for i in range(trials)]
+    plan += [TrialConfig(scenario="kill", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+             for i in range(trials)]
+    return plan

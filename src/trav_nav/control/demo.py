@@ -1,0 +1,59 @@
+"""``trav_nav demo``: the closed-loop forward-motion demo, headless on the simulated greenhouse.
+
+The paper's first navigation experiment: the robot drives a leaf-covered path at 0.1 m/s and
+stops for obstacle points in front of it. The traversability-aware map lets it drive through the
+leaves; the geometry-only baseline stops. Prints the table and writes ``report.md``,
+``report.json`` and ``topdown.png`` (map, trajectory, stops) to ``--out``.
+"""
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[3] / "models" / "trav_nav_default.bundle"
+
+
+def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str) -> None:
+    parser.add_argument("--model", default=str(DEFAULT_MODEL),
+                        help="model bundle, or 'ground_truth' for perfect perception from the simulator (default: %(default)s)")
+    parser.add_argument("--trials", type=int, default=trials, help="trials per method (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (sensor noise, start jitter)")
+    parser.add_argument("--variant", default="A", choices=("A", "B"), help="greenhouse variant (default: %(default)s)")
+    parser.add_argument("--path-length", type=float, default=7.5, help="path length [m] (default: %(default)s, as in the paper)")
+    parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_common_arguments(parser, trials=3, out="out/demo")
+    parser.add_argument("--baseline-trials", type=int, default=1, help="trials of the geometry-only baseline (default: %(default)s)")
+
+
+def load(args):
+    """The perception of ``--model`` (exits with a clear message when the bundle is missing)."""
+    from trav_nav.control.closed_loop import load_perception
+
+    if args.model != "ground_truth" and not Path(args.model).is_file():
+        sys.stderr.write(f"trav_nav: model bundle {args.model} not found; build it with `make model` "
+                         "or pass --model ground_truth for perfect perception\n")
+        return None
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    return load_perception(args.model)
+
+
+def run(args) -> int:
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    from trav_nav.control.closed_loop import forward_motion_plan, markdown_table, run_experiments
+
+    perception = load(args)
+    if perception is None:
+        return 2
+    plan = forward_motion_plan(args.trials, args.seed, args.variant, args.path_length, baseline_trials=args.baseline_trials)
+    report = run_experiments(plan, perception, args.out, f"Forward motion through leaf-covered paths (greenhouse {args.variant})")
+    print(markdown_table(report["rows"], plan[0].safety.cloud_timeout))
+    print(f"report: {Path(args.out) / 'report.md'}, figure: {Path(args.out) / 'topdown.png'}")
+    return 0
