@@ -5,6 +5,7 @@ metric (metres, float32); invalid depth is 0 or NaN.
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Tuple
 
 import numpy as np
@@ -66,10 +67,11 @@ class PinholeCamera:
         return self.width, self.height
 
     def ray_grid(self) -> Tuple[np.ndarray, np.ndarray]:
-        """Per-pixel (x/z, y/z) of the viewing rays, each (H, W) float32. Cache it for speed."""
-        u = (np.arange(self.width, dtype=np.float32) - np.float32(self.cx)) / np.float32(self.fx)
-        v = (np.arange(self.height, dtype=np.float32) - np.float32(self.cy)) / np.float32(self.fy)
-        return np.broadcast_to(u[None, :], (self.height, self.width)), np.broadcast_to(v[:, None], (self.height, self.width))
+        """Per-pixel (x/z, y/z) of the viewing rays, each (H, W) float32, read-only.
+
+        Cached per camera, since a node back-projects every frame with the same camera.
+        """
+        return _ray_grid(self)
 
     def backproject(self, depth: np.ndarray, max_range: float = np.inf, min_range: float = 0.0):
         """Back-project a metric depth image into the optical frame.
@@ -91,8 +93,8 @@ class PinholeCamera:
         zv = z[index]
         xr, yr = self.ray_grid()
         points = np.empty((index.size, 3), dtype=np.float32)
-        points[:, 0] = xr.ravel()[index] * zv
-        points[:, 1] = yr.ravel()[index] * zv
+        points[:, 0] = xr.reshape(-1)[index] * zv
+        points[:, 1] = yr.reshape(-1)[index] * zv
         points[:, 2] = zv
         return points, index
 
@@ -109,3 +111,14 @@ class PinholeCamera:
             u = self.fx * points[:, 0] / z + self.cx
             v = self.fy * points[:, 1] / z + self.cy
         return np.stack([u, v], axis=1), z
+
+
+@lru_cache(maxsize=8)
+def _ray_grid(camera: PinholeCamera) -> Tuple[np.ndarray, np.ndarray]:
+    u = (np.arange(camera.width, dtype=np.float32) - np.float32(camera.cx)) / np.float32(camera.fx)
+    v = (np.arange(camera.height, dtype=np.float32) - np.float32(camera.cy)) / np.float32(camera.fy)
+    xr = np.ascontiguousarray(np.broadcast_to(u[None, :], (camera.height, camera.width)))
+    yr = np.ascontiguousarray(np.broadcast_to(v[:, None], (camera.height, camera.width)))
+    xr.flags.writeable = False
+    yr.flags.writeable = False
+    return xr, yr
