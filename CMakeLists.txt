@@ -13,6 +13,7 @@ catkin_install_python(PROGRAMS
   scripts/safety_controller
   scripts/perception_node
   scripts/run_if_installed
+  scripts/trav_nav
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
