@@ -6,12 +6,14 @@
 2. The whole pipeline with the model bundle (``models/trav_nav_default.bundle`` if present,
    else a freshly initialised bundle in a temp file): predict, project, integrate, clouds and
    PointCloud2 packing; the image -> cloud latency.
-3. Memory (VmRSS) and voxel count over a long drive (default 10 simulated minutes at 10 Hz).
+3. Memory (VmRSS) and voxel count over a long drive (default 10 simulated minutes at 10 Hz):
+   the simulator core driving the greenhouse traversal, with ground-truth classes and
+   traversability as the predictions (``--drive-source synthetic`` for the analytic corridor).
 
-Frames come from an analytic greenhouse corridor (floor, two plant rows, posts every 3 m),
-ray-cast per pixel, with a moving camera: no simulator is needed.
+Timing frames come from an analytic greenhouse corridor (floor, two plant rows, posts every
+3 m), ray-cast per pixel at 640x480, with a moving camera.
 
-    .venv/bin/python bench/bench_mapping.py [--frames 60] [--drive-minutes 10] [--no-network]
+    .venv/bin/python bench/bench_mapping.py [--frames 60] [--drive-minutes 10] [--no-network] [--drive-source sim]
 """
 
 import argparse
@@ -27,6 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from trav_nav import geometry  # noqa: E402
 from trav_nav.camera import PinholeCamera  # noqa: E402
 from trav_nav.classes import ARTIFICIAL, GROUND, PLANT  # noqa: E402
 from trav_nav.geometry import R_BODY_OPTICAL, planar_transform  # noqa: E402
@@ -214,22 +217,70 @@ def rss_mib() -> float:
     return float("nan")
 
 
-def bench_drive(minutes: float, rate_hz: float = 10.0) -> None:
+def _sim_drive_frames(n: int, rate_hz: float):
+    """Frames of the simulator core driving the greenhouse traversal (looped), with ground-truth
+    classes and traversability standing in for the network (the map sees the same arrays)."""
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    from trav_nav.sim.simulator import Simulator, SimulatorConfig, traversal_waypoints, waypoint_command
+
+    sim = Simulator(SimulatorConfig(seed=0))
+    waypoints = traversal_waypoints(sim.scene)
+    k = 0
+    try:
+        for _ in range(n):
+            for _ in range(5):  # 50 Hz control between 10 Hz frames
+                x, y, yaw = sim.robot.pose
+                tx, ty = waypoints[k % len(waypoints)]
+                if np.hypot(tx - x, ty - y) < 0.15:
+                    k += 1
+                v, w = waypoint_command((x, y, yaw), waypoints[k % len(waypoints)], speed=0.5)
+                sim.step(v, w, 1.0 / (5 * rate_hz))
+            f = sim.render_camera()
+            T_odom_camera = geometry.invert(sim.T_world_odom) @ f.T_world_camera
+            yield f.depth, f.cls, f.trav.astype(np.float32), f.camera, T_odom_camera
+    finally:
+        sim.close()
+
+
+def _synthetic_drive_frames(n: int, rate_hz: float):
+    cam = PinholeCamera.from_fov(640, 480, 70.0).scaled(480, 256)  # rendered directly at the prediction grid
+    scene = Corridor(cam, seed=2)
+    for i in range(n):
+        T = scene.pose(i / rate_hz)
+        depth, lab, trav = scene.render(T)
+        yield depth, lab, trav, cam, T
+
+
+def bench_drive(minutes: float, source: str, rate_hz: float = 10.0) -> None:
     from tqdm import tqdm
 
-    cam = PinholeCamera.from_fov(640, 480, 70.0).scaled(480, 256)  # render directly at the prediction grid
-    scene = Corridor(cam, seed=2)
-    m = VoxelMap(VoxelMapConfig(), *demo_likelihoods())
     n = int(minutes * 60 * rate_hz)
-    print(f"\n== long drive: {minutes:g} simulated minutes at {rate_hz:g} Hz ({n} frames, synthetic corridor, 0.5 m/s)")
+    if source == "sim":
+        try:
+            frames = _sim_drive_frames(n, rate_hz)
+            what = "simulator core, greenhouse A traversal looped, 320x240 RGB-D, ground-truth labels as predictions"
+            first = next(frames)
+        except Exception as e:  # no MuJoCo / GL here
+            print(f"\n(simulator unavailable: {e!r}; using the synthetic corridor)")
+            source = "synthetic"
+    if source == "synthetic":
+        frames = _synthetic_drive_frames(n, rate_hz)
+        what = "synthetic corridor, 0.5 m/s, 480x256 prediction grid"
+        first = next(frames)
+    m = VoxelMap(VoxelMapConfig(), *demo_likelihoods())
+    print(f"\n== long drive: {minutes:g} simulated minutes at {rate_hz:g} Hz ({n} frames; {what})")
     print("  minute  voxels  map MiB  RSS MiB  update ms (mean over the minute)")
     per_minute = int(60 * rate_hz)
     upd: List[float] = []
-    for i in tqdm(range(n), desc="drive", unit="frame", mininterval=5.0, leave=False):
-        T = scene.pose(i / rate_hz)
-        depth, lab, trav = scene.render(T)
-        # The node sees a 640x480 depth image; here depth is rendered at the prediction size and
-        # the camera passed as is, which is what the projector reduces a VGA frame to.
+    voxels: List[int] = []
+    rss: List[float] = []
+
+    def all_frames():
+        yield first
+        yield from frames
+
+    for i, (depth, lab, trav, cam, T) in enumerate(tqdm(all_frames(), total=n, desc="drive", unit="frame", mininterval=5.0, leave=False)):
         t0 = time.perf_counter()
         m.integrate(m.observe(depth, lab, trav, cam, T))
         snap = m.snapshot()
@@ -237,8 +288,12 @@ def bench_drive(minutes: float, rate_hz: float = 10.0) -> None:
         upd.append(time.perf_counter() - t0)
         if (i + 1) % per_minute == 0 or i == 0:
             minute = (i + 1) / rate_hz / 60
-            tqdm.write(f"  {minute:6.1f}  {len(m):6d}  {m.nbytes / 2**20:7.2f}  {rss_mib():7.1f}  {np.mean(upd) * 1e3:6.2f}")
+            voxels.append(len(m))
+            rss.append(rss_mib())
+            tqdm.write(f"  {minute:6.1f}  {len(m):6d}  {m.nbytes / 2**20:7.2f}  {rss[-1]:7.1f}  {np.mean(upd) * 1e3:6.2f}")
             upd = []
+    if len(rss) > 2:
+        print(f"  RSS from minute 1 to the end: {rss[1]:.1f} -> {rss[-1]:.1f} MiB; voxels max {max(voxels)}")
 
 
 def main() -> int:
@@ -246,6 +301,7 @@ def main() -> int:
     p.add_argument("--frames", type=int, default=60, help="frames per timing run")
     p.add_argument("--drive-minutes", type=float, default=10.0, help="simulated minutes of the long drive (0: skip)")
     p.add_argument("--no-network", action="store_true", help="skip the whole-pipeline run with the bundle")
+    p.add_argument("--drive-source", choices=("sim", "synthetic"), default="sim", help="frames of the long drive")
     args = p.parse_args()
     print(f"numpy {np.__version__}, {os.cpu_count()} CPUs")
     bench_map_update(args.frames, (640, 480))
@@ -253,7 +309,7 @@ def main() -> int:
     if not args.no_network:
         bench_pipeline(args.frames)
     if args.drive_minutes > 0:
-        bench_drive(args.drive_minutes)
+        bench_drive(args.drive_minutes, args.drive_source)
     return 0
 
 

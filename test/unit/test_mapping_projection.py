@@ -106,3 +106,15 @@ def test_projection_input_errors_are_specific():
     bad_T[0, 3] = np.nan
     with pytest.raises(ValueError, match="T_map_camera"):
         backproject_prediction(good, good.astype(np.uint8), good, cam, bad_T)
+
+
+def test_prediction_larger_than_depth_is_sampled_at_the_depth_pixels():
+    cam = camera(32, 24)
+    depth = np.full((24, 32), 2.0, np.float32)
+    labels = np.zeros((48, 64), np.uint8)
+    labels[:, 32:] = GROUND  # right half
+    trav = np.zeros((48, 64), np.float32)
+    o = backproject_prediction(depth, labels, trav, cam, np.eye(4))
+    assert o.num_points == 24 * 32  # one point per depth pixel, no invented depth
+    uv, _ = cam.project(o.points_map)
+    np.testing.assert_array_equal(o.labels == GROUND, uv[:, 0] > 15.5)

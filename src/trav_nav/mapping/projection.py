@@ -4,7 +4,8 @@ The network predicts at its own input size (480x256 by default) while the depth 
 camera's size (e.g. 640x480). Instead of up-sampling the predictions, the depth image is resized
 to the prediction size (nearest pixel, or the minimum depth of the covered block) and the camera
 intrinsics are scaled with :meth:`PinholeCamera.scaled`, so every predicted pixel gives at most
-one point.
+one point. When the prediction has more pixels than the depth image (e.g. a 320x240 camera), the
+prediction is sampled at the depth pixels instead (nearest), so no depth is invented.
 
 Frames: the camera frame is the optical frame (REP-103: z forward, x right, y down); the map
 frame is whatever ``T_map_camera`` maps into (``odom`` in the perception node).
@@ -149,7 +150,8 @@ class DepthProjector:
         Args:
             depth: (H, W) depth [m] along the optical axis, registered to the RGB image;
                 0, NaN, inf and values outside (min_range, max_range] are dropped.
-            labels: (h, w) uint8 predicted classes; values >= num_classes are dropped.
+            labels: (h, w) uint8 predicted classes; values >= num_classes are dropped. Any size
+                with the image's field of view: the coarser of depth and prediction sets the grid.
             traversability: (h, w) float32 normalised traversability in [0, 1]; NaN is dropped.
             camera: intrinsics of the depth image (H, W).
             T_map_camera: (4, 4) transform from the camera optical frame to the map frame.
@@ -167,6 +169,15 @@ class DepthProjector:
         if T_map_camera.shape != (4, 4) or not np.all(np.isfinite(T_map_camera)):
             raise ValueError("T_map_camera must be a finite (4, 4) transform")
         h, w = labels.shape
+        H, W = depth.shape
+        if h * w > H * W:
+            # Predictions finer than the depth image: sample them at the depth pixels instead of
+            # inventing depth (each depth pixel gives at most one point).
+            rows = np.minimum(((np.arange(H) + 0.5) * (h / H)).astype(np.int64), h - 1)
+            cols = np.minimum(((np.arange(W) + 0.5) * (w / W)).astype(np.int64), w - 1)
+            labels = labels[rows[:, None], cols[None, :]]
+            traversability = traversability[rows[:, None], cols[None, :]]
+            h, w = H, W
         cam = self.prediction_camera(camera, (h, w))
         if depth.shape != (h, w):
             depth = resize_depth(depth, w, h, self.depth_resize)
