@@ -30,3 +30,13 @@ def test_init_from_ssm_copies_weights_and_splits_plant():
     assert torch.allclose(b.fused[:, TRAVERSABLE_PLANT], a.fused[:, PLANT], atol=1e-5)
     with pytest.raises(ValueError, match="3-class"):
         init_from_ssm(TravNet(num_classes=4, scale=0.5))
+
+
+def test_baseline_schedule_keeps_the_papers_ratios_to_the_ssm():
+    from trav_nav.training.baselines.segmentation_data import baseline_fit_config
+
+    cfg = {"seed": 0, "ssm": {"fit": {"epochs": 12, "lr": 5e-4, "batch_size": 8, "patience": 3}}}
+    fit = baseline_fit_config(cfg)
+    assert fit.lr == pytest.approx(1e-3) and fit.epochs == 3 and fit.patience == 0 and fit.batch_size == 8
+    cfg["ssm"]["fit"]["epochs"] = 2
+    assert baseline_fit_config(cfg).epochs == 2  # at least 2 epochs

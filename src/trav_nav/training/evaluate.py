@@ -511,8 +511,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--threshold", type=float, default=PAPER_THRESHOLD, help="operating threshold (default %(default)s)")
     parser.add_argument("--segmentation", default=DEFAULT_SEGMENTATION,
                         help="segmentation-baseline bundle; trained if missing (or with --retrain); 'none' skips the row")
-    parser.add_argument("--retrain", action="store_true", help="retrain the segmentation baseline even if its bundle exists")
-    parser.add_argument("--work", default="out/work", help="training pipeline's work folder (for --retrain) (default %(default)s)")
+    parser.add_argument("--retrain", action="store_true",
+                        help="retrain the segmentation baseline from the training pipeline's work folder even if its bundle exists")
+    parser.add_argument("--training-config", default=None, help="training pipeline YAML (default: config/training.yaml)")
+    parser.add_argument("--work-dir", default=None, help="training pipeline work folder (default: the config's work_dir)")
     parser.add_argument("--kim-folds", type=int, default=10, help="cross-validation folds of Kim et al. (default %(default)s)")
     parser.add_argument("--kim-segments", type=int, default=300, help="SLIC superpixels per image (default %(default)s)")
     parser.add_argument("--kim-classifier", default="forest", choices=("forest", "logistic"))
@@ -533,12 +535,15 @@ def run(args) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     out = Path(args.out)
     test_root = Path(args.test_set)
+    predictor = BundleTemPredictor(args.bundle, device=args.device)
     if not (test_root / "meta.json").is_file():
-        log.info("test set %s not found: rendering %d frames of Greenhouse A", test_root, args.frames)
         from .test_set import make_test_set
 
-        make_test_set(test_root, frames=args.frames, seed=args.test_seed)
-    predictor = BundleTemPredictor(args.bundle, device=args.device)
+        seeds = predictor.network.meta.provenance.get("seeds", {})
+        house = int(seeds.get("greenhouse_seed", 0)) if isinstance(seeds, dict) else 0
+        log.info("test set %s not found: rendering %d views of Greenhouse A (house seed %d, view seed %d)", test_root, args.frames,
+                 house, args.test_seed)
+        make_test_set(test_root, frames=args.frames, seed=args.test_seed, greenhouse_seed=house)
     size = tuple(predictor.network.meta.input_size)
     images = load_test_set(test_root, size=size)
     log.info("test set %s: %d images at %dx%d", test_root, len(images), *size)
@@ -551,8 +556,13 @@ def run(args) -> int:
         seg_path = Path(args.segmentation)
         if args.retrain or not seg_path.is_file():
             from .baselines.segmentation_data import train_from_pipeline
+            from .config import load_config
 
-            train_from_pipeline(args.bundle, seg_path, Path(args.work), device=args.device, resume=not args.retrain)
+            overrides = [f"work_dir={args.work_dir}"] if args.work_dir else []
+            overrides.append(f"device={args.device}")
+            cfg = load_config(args.training_config, overrides)
+            log.info("training the segmentation baseline into %s (work folder %s)", seg_path, cfg["work_dir"])
+            train_from_pipeline(args.bundle, seg_path, cfg, device=args.device, resume=not args.retrain)
         results["Segmentation"], kept_seg = evaluate_segmentation_bundle(seg_path, images, keep=keep, device=args.device)
 
     kept_kim: Dict[int, np.ndarray] = {}
@@ -566,10 +576,12 @@ def run(args) -> int:
         "test set": f"{test_root} ({len(images)} images, simulator ground truth)",
         "segmentation baseline": args.segmentation,
         "command": "trav_nav evaluate " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(vars(args).items())
-                                                   if k not in ("command",) and not isinstance(v, bool)),
+                                                   if k != "command" and v is not None and not isinstance(v, bool))
+                   + (" --retrain" if args.retrain else ""),
     }
     paths = write_report(results, out, provenance)
-    rows = {"Raw (0.75)": {p: kept_tem[p]["Raw"] for p in keep}, "Refined (0.75)": {p: kept_tem[p]["Refined"] for p in keep}}
+    t = f"{args.threshold:.2f}"
+    rows = {f"Raw ({t})": {p: kept_tem[p]["Raw"] for p in keep}, f"Refined ({t})": {p: kept_tem[p]["Refined"] for p in keep}}
     if kept_seg:
         rows["Segmentation"] = kept_seg
     if kept_kim:
