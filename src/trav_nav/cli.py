@@ -25,6 +25,8 @@ SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "bundle": ("trav_nav.training.commands.bundle", "write the model bundle from the trained network and calibration"),
     "build-model": ("trav_nav.training.commands.build_model", "the whole training pipeline from nothing (make model)"),
     "bag-to-recording": ("trav_nav.ros.bag_recording", "convert a robot's rosbag (RGB, depth, camera_info, tf) to a recording folder"),
+    "record": ("trav_nav.sim.record", "drive the simulated robot through every path once; write a recording folder and/or a rosbag"),
+    "sim-sheet": ("trav_nav.sim.contact_sheet", "contact sheet (RGB, depth, class, traversability) of the simulated scenes"),
 }
 
 

@@ -325,15 +325,15 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
         _box(b, "roof_glass", lo, hi, material="glass", collide=False, textured=True)
 
     # structure: columns on a grid, gutters and trusses at eave height, a Venlo glass roof
-    span = 4.0
     col_x = np.arange(x_min + 0.3, x_max, 3.0)
-    col_y = np.arange(y_min + 0.2, y_max, span)
+    col_y = np.array(sorted({y_min + 0.2, y_max - 0.2} | {cfg.row_y(j) for j in range(0, cfg.num_paths + 1, 2)}))
     for cx in col_x:
         for cy in col_y:
             b.solid("post", "steel", "box", (0.04, 0.04, 0.5 * H_house), pos=(cx, cy, 0.5 * H_house))
         _box(b, "roof_frame", (cx - 0.03, y_min, H_house - 0.12), (cx + 0.03, y_max, H_house), material="steel", collide=False)
         truss = MeshAccumulator()
-        for cy in col_y[:-1]:
+        for cy, cy_next in zip(col_y[:-1], col_y[1:]):
+            span = cy_next - cy
             for t in np.linspace(0.1, 0.9, 5):  # diagonals of the truss
                 yy = cy + t * span
                 zz = H_house - 0.12 - 0.35 * math.sin(math.pi * t)
@@ -343,7 +343,8 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
     for cy in col_y:
         _box(b, "roof_frame", (x_min, cy - 0.08, H_house - 0.1), (x_max, cy + 0.08, H_house), material="steel", collide=False)
     ridge = 0.8
-    for cy in col_y[:-1]:
+    for cy, cy_next in zip(col_y[:-1], col_y[1:]):
+        span = cy_next - cy
         half = 0.5 * span
         slope = math.atan2(ridge, half)
         plen = math.hypot(ridge, half)
@@ -402,8 +403,8 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
     for j in range(cfg.num_paths + 1):
         ry = cfg.row_y(j)
         for px in plant_x:
-            if abs(px - 0.5 * L) < 0.12:
-                continue  # the middle post stands here
+            if abs(px - 0.5 * L) < 0.12 or np.min(np.abs(col_x - px)) < 0.12:
+                continue  # a post or column stands here
             jitter = layout_rng.normal(0.0, 0.02, 2)  # planting position: the same on both dates
             leaf_accs = [MeshAccumulator() for _ in leaf_mats]
             yellow_acc = MeshAccumulator()

@@ -416,7 +416,8 @@ class MjcfBuilder:
                 "<worldbody>",
                 *self._light_lines,
                 *self._geom_lines,
-                '<body name="robot" mocap="true" pos="0 0 -10">',
+                '<body name="robot" pos="0 0 -10">',
+                '<freejoint name="robot"/>',
                 f'<geom name="robot_body" type="box" size="{_f(robot_half_size)}" group="{ROBOT_GROUP}" '
                 f'contype="{ROBOT_CONTYPE}" conaffinity="0" rgba="0.2 0.2 0.8 1"/>',
                 "</body>",

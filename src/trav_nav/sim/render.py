@@ -199,6 +199,10 @@ class Renderer:
         self._closed = False
         self._reverse_z = self._detect_reverse_z()
 
+    @staticmethod
+    def default_camera(width: int, height: int) -> PinholeCamera:
+        return kinect_v2_camera(width, height)
+
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
         """Free the OpenGL context (explicitly, before interpreter shutdown)."""

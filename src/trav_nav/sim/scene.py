@@ -78,7 +78,7 @@ class Scene:
         paths: straight paths (greenhouse: one per path between rows; sources: road / trail).
         obstacles: the extra obstacles that were placed.
         bounds: (xmin, ymin, xmax, ymax) of the floor [m].
-        robot_body: body id of the mocap robot; robot_geom: geom id of its box (visual group 3,
+        robot_body: body id of the robot (a free body, posed kinematically); robot_geom: geom id of its box (visual group 3,
             never rendered, excluded from laser rays).
         camera_height: (min, max) camera height [m] used when sampling random views.
     """

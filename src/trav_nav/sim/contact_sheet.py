@@ -1,0 +1,73 @@
+"""`trav_nav sim-sheet`: a contact sheet of the simulated scenes (RGB, depth, class, traversability).
+
+One row per frame: greenhouse A, greenhouse B and every source domain, a few random views
+each; class colours as in the paper (plant blue, artificial red, ground yellow), traversable
+pixels white on black, depth in a colour map (black = missing).
+"""
+
+import argparse
+from typing import List, Sequence
+
+import cv2
+import numpy as np
+
+from ..classes import colourize
+from ..io_utils import atomic_path
+from .sampling import sample_frames
+from .world import SCENE_NAMES, build_scene
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    out = img.copy()
+    cv2.putText(out, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(out, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def depth_colour(depth: np.ndarray, max_depth: float = 8.0) -> np.ndarray:
+    """(H, W, 3) uint8 RGB visualisation of depth [m]; missing depth (0) is black."""
+    d8 = np.clip(depth / max_depth * 255.0, 0, 255).astype(np.uint8)
+    rgb = cv2.cvtColor(cv2.applyColorMap(d8, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
+    rgb[depth <= 0] = 0
+    return rgb
+
+
+def contact_sheet(
+    scenes: Sequence[str] = SCENE_NAMES, per_scene: int = 2, width: int = 320, height: int = 240, seed: int = 0
+) -> np.ndarray:
+    """(rows * H, 4 * W, 3) uint8 RGB sheet."""
+    rows: List[np.ndarray] = []
+    for name in scenes:
+        scene = build_scene(name, seed=seed)
+        rng = np.random.default_rng([seed, 77])
+        for i, f in enumerate(sample_frames(scene, per_scene, rng, width, height)):
+            trav = np.repeat((f.trav * 255).astype(np.uint8)[..., None], 3, axis=2)
+            rows.append(
+                np.hstack(
+                    [
+                        _label(f.rgb, f"{scene.name} #{i}"),
+                        _label(depth_colour(f.depth), "depth (noisy)"),
+                        _label(colourize(f.cls), "class"),
+                        _label(trav, "traversable"),
+                    ]
+                )
+            )
+    return np.vstack(rows)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="out/sim_contact_sheet.png", help="PNG to write (default out/sim_contact_sheet.png)")
+    parser.add_argument("--per-scene", type=int, default=2, help="frames per scene (default 2)")
+    parser.add_argument("--width", type=int, default=320)
+    parser.add_argument("--height", type=int, default=240)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--scenes", nargs="+", default=list(SCENE_NAMES), choices=list(SCENE_NAMES))
+
+
+def run(args: argparse.Namespace) -> int:
+    sheet = contact_sheet(args.scenes, args.per_scene, args.width, args.height, args.seed)
+    with atomic_path(args.out, suffix=".png") as tmp:
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+            raise SystemExit(f"could not write {args.out}")
+    print(f"wrote {args.out} ({sheet.shape[1]}x{sheet.shape[0]})")
+    return 0
