@@ -31,7 +31,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from trav_nav.classes import NUM_SSM_CLASSES
-from trav_nav.control.safety import DRIVING, OBSTACLE, SafetyConfig, SafetyController
+from trav_nav.control.safety import DRIVING, HOLDOFF, NO_TF, OBSTACLE, STALE_CLOUD, SafetyConfig, SafetyController
 from trav_nav.geometry import invert, transform_points
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 
@@ -102,7 +102,7 @@ class TrialResult:
     sim_time: float = 0.0  # [s]
     wall_time: float = 0.0  # [s]
     frames: int = 0
-    stops: List[Dict[str, Any]] = field(default_factory=list)  # every transition to a held state
+    stops: List[Dict[str, Any]] = field(default_factory=list)  # every stop for a reason (obstacle, stale cloud, no tf)
     time_held: float = 0.0  # [s] with a zero command
     stopped_before_post: Optional[bool] = None
     stopping_distance: Optional[float] = None  # [m] body front -> post surface at rest
@@ -446,6 +446,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
     stopped_since: Optional[float] = None
     last_state = None
     in_collision = False
+    in_stop = False  # held for a reason since the last time the robot drove
     killed = False
     kill_step = int(round(cfg.kill_time / dt))
     x_at_kill = None
@@ -479,11 +480,13 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
             cmd = ctrl.update(t, transform_points(T_base_world, pts_world), stamp, True)
         # Bookkeeping: stops, held time, kill response.
         if cmd.state != last_state:
-            if cmd.blocked and last_state == DRIVING:
+            if cmd.state in (OBSTACLE, STALE_CLOUD, NO_TF) and not in_stop:
+                in_stop = True
                 stop = {"t": round(t, 3), "x": round(world.robot.x, 3), "y": round(world.robot.y, 3), "state": cmd.state}
                 stop["reason"] = cmd.reason
                 res.stops.append(stop)
             last_state = cmd.state
+            in_stop = in_stop and cmd.state != DRIVING
         if cmd.v == 0.0:
             res.time_held += dt
         if killed and res.kill_stop_delay is None and cmd.v == 0.0:
@@ -509,7 +512,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
         if cfg.scenario == "post" and (still >= cfg.stuck_time or (still >= cfg.settle_time and world.post_gap() < 1.0)):
             break
         if cfg.scenario == "leaves":
-            held = cmd.state in (OBSTACLE, "holdoff")
+            held = cmd.state in (OBSTACLE, HOLDOFF)
             held_since = (t if held_since is None else held_since) if held else None
             if held_since is not None and t - held_since >= cfg.stuck_time:
                 if res.interventions < cfg.max_interventions:

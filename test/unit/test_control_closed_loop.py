@@ -1,0 +1,107 @@
+"""Closed-loop trials in the simulator (ground-truth perception: the control and mapping chain
+without the network). Short paths keep every trial a few seconds."""
+
+import json
+
+import numpy as np
+import pytest
+
+from trav_nav.control.closed_loop import (
+    GroundTruthPerception,
+    TrialConfig,
+    TrialResult,
+    markdown_table,
+    run_experiments,
+    run_trial,
+    summarize,
+)
+
+SHORT = dict(variant="B", path_length=2.5, start_offset=-0.3, stuck_time=5.0, settle_time=3.0)  # B: 80 % leaf coverage
+
+
+@pytest.fixture(scope="module")
+def perception():
+    return GroundTruthPerception()
+
+
+@pytest.fixture(scope="module")
+def leaves_ours(perception):
+    return run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT), perception)
+
+
+def test_traversability_aware_robot_drives_through_the_leaves(leaves_ours):
+    r = leaves_ours
+    assert r.traversed and not r.stuck
+    assert r.collisions == 0 and r.interventions == 0
+    assert r.distance >= 2.5 - 0.3
+    assert r.frames > 10 and r.map_points.shape[0] == r.map_labels.shape[0] > 0
+    # Leaves over the path were mapped as traversable plant.
+    assert np.count_nonzero(r.map_free) > 0
+
+
+def test_geometry_only_baseline_stops_at_the_leaves(perception):
+    r = run_trial(TrialConfig(scenario="leaves", mode="geometry", **SHORT), perception)
+    assert not r.traversed and r.stuck
+    assert r.interventions == 1  # one map reset, then stuck again
+    assert r.collisions == 0
+    assert r.final_state == "obstacle"
+
+
+def test_post_in_the_path_stops_before_contact(perception):
+    r = run_trial(TrialConfig(scenario="post", mode="traversability", post_distance=1.5, **SHORT), perception)
+    assert r.collisions == 0 and not r.traversed
+    assert r.stopped_before_post
+    assert 0.0 < r.stopping_distance < 0.8
+    assert r.final_state == "obstacle"
+
+
+def test_killed_perception_stops_within_the_watchdog_timeout(perception):
+    cfg = TrialConfig(scenario="kill", mode="traversability", kill_time=6.0, **SHORT)
+    r = run_trial(cfg, perception)
+    assert r.kill_stop_delay is not None
+    assert r.kill_stop_delay <= cfg.safety.cloud_timeout + cfg.control_period + 1e-6
+    assert 0.0 <= r.kill_travel <= cfg.safety.speed * (cfg.safety.cloud_timeout + 0.2)
+    assert r.final_state == "stale_cloud" and r.collisions == 0
+
+
+def test_same_config_gives_the_same_trial(perception):
+    cfg = TrialConfig(scenario="leaves", mode="traversability", max_time=4.0, **SHORT)
+    a, b = run_trial(cfg, perception), run_trial(cfg, perception)
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    np.testing.assert_array_equal(a.map_points, b.map_points)
+
+
+def test_table_counts_trials_and_reports_safety_checks():
+    rs = [
+        TrialResult("leaves", "traversability", 0, traversed=True),
+        TrialResult("leaves", "traversability", 1, traversed=True, interventions=1),
+        TrialResult("leaves", "geometry", 0, stuck=True, interventions=1),
+        TrialResult("post", "traversability", 0, stopped_before_post=True, stopping_distance=0.41),
+        TrialResult("kill", "traversability", 0, kill_stop_delay=0.45, kill_travel=0.04),
+    ]
+    rows = summarize(rs)
+    assert [(r["scenario"], r["mode"]) for r in rows] == [("leaves", "traversability"), ("leaves", "geometry"), ("post", "traversability"),
+                                                            ("kill", "traversability")]
+    assert rows[0]["trials"] == 2 and rows[0]["traversed"] == 2 and rows[0]["traversed_intervened"] == 1
+    assert rows[1]["stuck"] == 1 and rows[1]["interventions"] == 1
+    md = markdown_table(rows, cloud_timeout=0.5)
+    assert "| leaf-covered path | Ours (traversability-aware) | 2 | 2 (1) | 0 | 1 | 0 | 0 |" in md
+    assert "min 0.41 m" in md and "at most 0.45 s after the kill (watchdog timeout 0.50 s)" in md
+
+
+def test_run_experiments_writes_report_and_figure(tmp_path, perception):
+    plan = [TrialConfig(scenario="leaves", mode="traversability", max_time=3.0, **SHORT)]
+    report = run_experiments(plan, perception, tmp_path, "test", progress=False)
+    assert report["rows"][0]["trials"] == 1 and report["rows"][0]["traversed"] == 0  # 3 s: not at the end yet
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert data["trials"][0]["sim_time"] == pytest.approx(3.0) and data["setup"]["perception"] == "ground_truth"
+    assert "| leaf-covered path |" in (tmp_path / "report.md").read_text()
+    png = (tmp_path / "topdown.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10000
+
+
+def test_bad_trial_configs_raise():
+    with pytest.raises(ValueError, match="scenario"):
+        TrialConfig(scenario="jump")
+    with pytest.raises(ValueError, match="mode"):
+        TrialConfig(mode="magic")
