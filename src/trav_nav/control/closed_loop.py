@@ -2,9 +2,12 @@
 
 One trial couples, in simulated time and deterministically:
 
-    Simulator (robot, RGB-D camera) --frame--> perception (model bundle, or ground truth)
-        --> VoxelMap (semantic, or geometry-only baseline) --obstacle cloud-->
-        SafetyController --(v, w)--> Simulator.step
+    Simulator (robot, RGB-D camera) --frame--> PerceptionPipeline (model bundle, or ground
+        truth; VoxelMap semantic or geometry-only baseline) --obstacle cloud (camera frame)-->
+        base_link --> SafetyController --(v, w)--> Simulator.step
+
+This is the same chain as ``demo.launch`` (greenhouse_sim, perception_node, safety_controller)
+without ROS: the perception node wraps the same :class:`PerceptionPipeline`.
 
 The perception chain runs every ``perception_period`` seconds of sim time and its cloud becomes
 available ``perception_latency`` later (stamped with the frame time, transformed into base_link
@@ -26,13 +29,14 @@ import math
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, NamedTuple, Optional
 
 import numpy as np
 
 from trav_nav.classes import NUM_SSM_CLASSES
 from trav_nav.control.safety import DRIVING, HOLDOFF, NO_TF, OBSTACLE, STALE_CLOUD, SafetyConfig, SafetyController
 from trav_nav.geometry import invert, transform_points
+from trav_nav.mapping.pipeline import PerceptionPipeline
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 
 log = logging.getLogger(__name__)
@@ -140,9 +144,13 @@ class BundlePerception:
         self.threshold = float(bundle.meta.threshold)
 
     def predict(self, rgb: np.ndarray):
-        """(h, w) uint8 labels and (h, w) float32 traversability at the bundle's input size."""
-        pred = self.bundle.predict(rgb)
-        return pred.labels, pred.traversability
+        """The bundle's :class:`~trav_nav.model.bundle.Prediction` (labels, traversability) at its input size."""
+        return self.bundle.predict(rgb)
+
+
+class GroundTruthPrediction(NamedTuple):
+    labels: np.ndarray  # (h, w) uint8 classes
+    traversability: np.ndarray  # (h, w) float32 in {0, 1}
 
 
 class GroundTruthPerception:
@@ -171,12 +179,13 @@ class GroundTruthPerception:
     def set_frame(self, frame) -> None:
         self._frame = frame
 
-    def predict(self, rgb: np.ndarray):
+    def predict(self, rgb: np.ndarray) -> GroundTruthPrediction:
+        """Labels and traversability of the frame given to :meth:`set_frame` (``rgb`` is unused)."""
         f = self._frame
         s = self.stride
         labels = np.ascontiguousarray(f.cls[::s, ::s])  # OTHER (3) >= num_classes: dropped by the map
         trav = np.ascontiguousarray(f.trav[::s, ::s], dtype=np.float32)
-        return labels, trav
+        return GroundTruthPrediction(labels, trav)
 
 
 def load_perception(model: str):
@@ -430,6 +439,9 @@ def run_trial(cfg: TrialConfig, perception, progress: bool = False) -> TrialResu
 def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: bool) -> TrialResult:
     mcfg = VoxelMapConfig(**{**asdict(cfg.voxel_map), "geometry_only": cfg.mode == "geometry", "threshold": perception.threshold})
     vmap = VoxelMap(mcfg, perception.class_likelihood, perception.trav_likelihood)
+    # The perception node's pipeline: clouds in the camera optical frame, as published.
+    pipeline = PerceptionPipeline(perception, vmap, clouds_in_camera_frame=True)
+    T_base_camera = world.sim.rig.T_base_camera  # what tf gives the node for the rigid camera mount
     ctrl = SafetyController(cfg.safety)
     res = TrialResult(cfg.scenario, cfg.mode, cfg.seed)
     dt = cfg.control_period
@@ -439,7 +451,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
     limit = cfg.time_limit()
     n_steps = int(math.ceil(limit / dt))
     history = _MapHistory()
-    pending: deque = deque()  # (available step, stamp, obstacle points world, T_base_world at stamp)
+    pending: deque = deque()  # (available step, stamp, obstacle points in base_link at the stamp)
     cloud = None
     traj = []
     held_since: Optional[float] = None
@@ -465,19 +477,17 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
             frame = world.render()
             if hasattr(perception, "set_frame"):
                 perception.set_frame(frame)
-            labels, trav = perception.predict(frame.rgb)
-            obs = vmap.observe(frame.depth, labels, trav, frame.camera, frame.T_world_camera)
-            vmap.integrate(obs)
+            out = pipeline.process(frame.rgb, frame.depth, frame.camera, frame.T_world_camera, t)
             res.frames += 1
             history.add(vmap.snapshot())
-            pending.append((k + latency_steps, t, vmap.snapshot().obstacle_points, invert(world.robot.T_world_base)))
+            pending.append((k + latency_steps, t, transform_points(T_base_camera, out.obstacle_points)))
         while pending and pending[0][0] <= k:
             cloud = pending.popleft()
         if cloud is None:
             cmd = ctrl.update(t, None, None, True)
         else:
-            _, stamp, pts_world, T_base_world = cloud
-            cmd = ctrl.update(t, transform_points(T_base_world, pts_world), stamp, True)
+            _, stamp, points_base = cloud
+            cmd = ctrl.update(t, points_base, stamp, True)
         # Bookkeeping: stops, held time, kill response.
         if cmd.state != last_state:
             if cmd.state in (OBSTACLE, STALE_CLOUD, NO_TF) and not in_stop:
@@ -517,7 +527,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
             if held_since is not None and t - held_since >= cfg.stuck_time:
                 if res.interventions < cfg.max_interventions:
                     res.interventions += 1  # a person clears the map (the paper restarts move_base)
-                    vmap.reset()
+                    pipeline.reset()
                     pending.clear()
                     cloud = None
                     ctrl.reset()
