@@ -14,6 +14,7 @@ catkin_install_python(PROGRAMS
   scripts/perception_node
   scripts/run_if_installed
   scripts/trav_nav
+  scripts/greenhouse_sim
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 
@@ -26,4 +27,5 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest(test/rostest/conversion_roundtrip.test)
   add_rostest(test/rostest/safety_controller.test)
   add_rostest(test/rostest/perception_time_jump.test)
+  add_rostest(test/rostest/greenhouse_sim.test)
 endif()
