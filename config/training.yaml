@@ -71,7 +71,7 @@ masks:
   body_x_offset: 0.0             # [m] box centre ahead of base_link
   sweep_step: 0.025              # [m] trajectory resampling
   max_range: 6.0                 # [m]
-  map_pixel_stride: 2
+  map_pixel_stride: 1            # 1 = every pixel (larger strides miss thin leaves)
 
 tem:
   epochs: 60                     # paper: 200; the LR cycle is scaled by 60/200

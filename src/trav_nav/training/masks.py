@@ -49,7 +49,7 @@ class MaskConfig:
     body_x_offset: float = 0.0  #: [m] box centre ahead of base_link
     sweep_step: float = 0.025  #: [m] max distance between resampled base poses
     max_range: float = 6.0  #: [m] depth beyond this is not mapped nor labelled
-    map_pixel_stride: int = 2  #: back-project every n-th pixel row/column when building the map
+    map_pixel_stride: int = 1  #: back-project every n-th pixel row/column when building the map (1: all; >1 may miss thin leaves)
 
     @classmethod
     def from_dict(cls, d: Dict) -> "MaskConfig":

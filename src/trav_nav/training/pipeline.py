@@ -320,7 +320,8 @@ def step_calibrate(cfg: Config) -> Dict:
         f = torch.from_numpy(np.asarray(features[s:s + 8], dtype=np.float32)).to(ctx.device)
         g = torch.sigmoid(net.forward_tem(f))[:, 0].cpu().numpy()
         trav_acc.add(np.clip(g / c, 0.0, 1.0), masks[s:s + 8])
-    summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts,
+    ev = _ssm_accuracy(cfg, names, pred)
+    summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
                "trav_likelihood": trav_acc.likelihood(prior), "trav_counts": trav_acc.counts, "prior": prior,
                "heldout_images": len(names), "mask_frames": int(len(features)),
                "pseudo_label_agreement_heldout": float(np.trace(cls_acc.counts) / max(cls_acc.counts.sum(), 1))}
@@ -328,6 +329,25 @@ def step_calibrate(cfg: Config) -> Dict:
         write_json_atomic(work_dir(cfg) / "calibration.json", _json(summary))
         update_report(cfg, "calibration", {k: v for k, v in summary.items() if not k.endswith("counts")})
     return summary
+
+
+def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
+    """EVALUATION ONLY: pixel accuracy of the SSM on the held-out target images against the simulator GT, if present."""
+    from ..data.recording import Recording
+    from .images import resize_labels
+
+    target = Path(json.loads((work_dir(cfg) / "pseudo_labels" / "split.json").read_text())["target"])
+    if not (target / "meta.json").is_file() or not Recording(target).has_ground_truth:
+        return {}
+    rec = Recording(target)
+    w, h = input_size(cfg)
+    correct = total = 0
+    for name, p in zip(names, pred):
+        gt = resize_labels(rec.ground_truth(int(name))[0], w, h)
+        m = gt < NUM_SSM_CLASSES
+        correct += int((p[m] == gt[m]).sum())
+        total += int(m.sum())
+    return {"eval_ssm_accuracy_vs_gt_heldout": correct / max(total, 1)}
 
 
 def step_bundle(cfg: Config) -> Dict:
@@ -389,6 +409,11 @@ def write_training_report(cfg: Config, path: Path) -> None:
     t = report.get("train_tem", {})
     if t:
         lines.append(f"- c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels).")
+    cal = report.get("calibration", {})
+    if "eval_ssm_accuracy_vs_gt_heldout" in cal:
+        lines.append(f"- SSM pixel accuracy on held-out Greenhouse A views vs simulator GT: "
+                     f"{100 * cal['eval_ssm_accuracy_vs_gt_heldout']:.1f} % (evaluation only); "
+                     f"agreement with pseudo-labels {100 * cal.get('pseudo_label_agreement_heldout', 0):.1f} %.")
     for d, s in report.get("train_sources", {}).items():
         lines.append(f"- source model {d}: best held-out loss {s.get('best_loss')}, {s.get('seconds', 0):.0f} s.")
     b = report.get("bundle", {})

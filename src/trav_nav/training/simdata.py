@@ -1,0 +1,117 @@
+"""Training data from the simulator, standing in for the real data of the paper:
+
+- ``sources/<domain>/``: labelled source datasets (CamVid, Cityscapes, Freiburg Forest
+  stand-ins) written in each dataset's published label format by
+  :func:`trav_nav.data.sources.write_source_sample`, so that training reads them with the same
+  readers as the real datasets;
+- ``greenhouse_A/``: unlabeled target images from random plausible camera poses in Greenhouse A
+  (a recording folder; its ground truth is stored apart and used only to evaluate);
+- ``greenhouse_B/``: the recorded traversal of Greenhouse B (``trav_nav record``), from which the
+  traversability masks are built.
+"""
+
+import logging
+from pathlib import Path
+from typing import Dict
+
+import numpy as np
+from tqdm import tqdm
+
+from ..data.recording import RecordedFrame, RecordingWriter
+from ..data.sources import write_source_sample
+from ..geometry import invert
+
+log = logging.getLogger(__name__)
+
+
+def export_source_domain(domain: str, root: Path, n: int, seed: int, width: int, height: int, split: str = "train") -> int:
+    """Render ``n`` labelled frames of a source-domain scene into ``root`` in the dataset's format."""
+    from ..sim.sampling import sample_frames
+    from ..sim.world import build_source_scene
+
+    scene = build_source_scene(domain, seed=seed)
+    rng = np.random.default_rng([seed, 17])
+    for i, f in enumerate(tqdm(sample_frames(scene, n, rng, width, height), total=n, desc=f"source {domain}", mininterval=2.0)):
+        write_source_sample(domain, root, split, f"{i:06d}", f.rgb, f.part)
+    return n
+
+
+def record_random_views(variant: str, out: Path, n: int, seed: int, width: int, height: int) -> int:
+    """Unlabeled target images: ``n`` random views of the greenhouse as a recording folder.
+
+    Poses are the sampled camera poses (not a trajectory); ground truth goes into gt_class/,
+    gt_trav/ for evaluation only.
+    """
+    from ..sim.render import SensorRig
+    from ..sim.sampling import sample_frames
+    from ..sim.world import GreenhouseConfig, build_greenhouse
+
+    scene = build_greenhouse(GreenhouseConfig(seed=seed, variant=variant))
+    rig = SensorRig(width=width, height=height)
+    T_camera_base = invert(rig.T_base_camera)
+    rng = np.random.default_rng([seed, 23, ord(variant)])
+    with RecordingWriter(out, rig.camera, rig.T_base_camera, source=f"simulator: random views of greenhouse {variant}",
+                         greenhouse=dict(seed=seed, variant=variant)) as writer:
+        for i, f in enumerate(tqdm(sample_frames(scene, n, rng, width, height), total=n, desc=f"greenhouse {variant}", mininterval=2.0)):
+            writer.add(RecordedFrame(float(i), f.rgb, f.depth, f.T_world_camera, f.T_world_camera @ T_camera_base),
+                       gt_class=f.cls, gt_trav=f.trav)
+    return n
+
+
+def record_straight_drive(variant: str, out: Path, seed: int, width: int, height: int, step: float = 0.1,
+                          paths: int = 0, start: float = -0.8, stop: float = 0.3) -> int:
+    """A kinematic drive along the centre line of each path of the greenhouse (a simple traversal).
+
+    Frames every ``step`` metres from ``start`` before the path's start to ``stop`` past its end;
+    ``paths`` = 0: all paths. Used by tests; the pipeline uses ``trav_nav record``.
+    """
+    from ..geometry import planar_transform
+    from ..sim.render import Renderer, SensorRig
+    from ..sim.world import GreenhouseConfig, build_greenhouse
+
+    scene = build_greenhouse(GreenhouseConfig(seed=seed, variant=variant))
+    rig = SensorRig(width=width, height=height)
+    rng = np.random.default_rng([seed, 29])
+    n = 0
+    with Renderer(scene, width, height, rig.camera) as renderer, RecordingWriter(
+            out, rig.camera, rig.T_base_camera, source=f"simulator: straight drive through greenhouse {variant}",
+            greenhouse=dict(seed=seed, variant=variant)) as writer:
+        for path in scene.paths[: paths or len(scene.paths)]:
+            for s in np.arange(start, path.length + stop, step):
+                p = path.point(float(s))
+                T_map_base = planar_transform(float(p[0]), float(p[1]), path.heading)
+                f = renderer.render(T_map_base @ rig.T_base_camera, rng, stamp=0.1 * n)
+                writer.add(RecordedFrame(0.1 * n, f.rgb, f.depth, f.T_world_camera, T_map_base), gt_class=f.cls, gt_trav=f.trav)
+                n += 1
+    return n
+
+
+def record_traversal(variant: str, out: Path, seed: int, width: int, height: int, extra_args) -> None:
+    """The robot's traversal of the greenhouse: ``trav_nav record --greenhouse <variant> --out <out>``."""
+    from ..cli import SUBCOMMANDS, main
+
+    if "record" not in SUBCOMMANDS:
+        log.warning("no `trav_nav record` subcommand; recording a straight drive along the paths instead")
+        record_straight_drive(variant, out, seed, width, height)
+        return
+
+    argv = ["record", "--greenhouse", variant, "--out", str(out), "--seed", str(seed),
+            "--width", str(width), "--height", str(height)] + [str(a) for a in extra_args]
+    rc = main(argv)
+    if rc != 0:
+        raise RuntimeError(f"trav_nav {' '.join(argv)} failed with exit code {rc}")
+
+
+def simulate_training_data(cfg: Dict, data_dir: Path) -> Dict:
+    """All simulator data of the pipeline into ``data_dir`` (see the module docstring)."""
+    sc = cfg["simulate"]
+    w, h = int(cfg["input_width"]), int(cfg["input_height"])
+    summary: Dict = {}
+    for k, domain in enumerate(cfg["sources"]["domains"]):
+        summary[f"source_{domain}"] = export_source_domain(domain, data_dir / "sources" / domain, int(sc["source_frames"]),
+                                                           int(sc["source_seed"]) + k, w, h)
+    cw, ch = int(sc["camera_width"]), int(sc["camera_height"])
+    seed = int(sc["greenhouse_seed"])
+    summary["greenhouse_A"] = record_random_views("A", data_dir / "greenhouse_A", int(sc["target_frames"]), seed, cw, ch)
+    record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, sc.get("record_args") or [])
+    return summary

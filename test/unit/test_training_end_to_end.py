@@ -1,0 +1,61 @@
+"""The whole training pipeline on a few tiny simulator frames (about a minute on 2 cores).
+
+Duration: ~30-60 s on the 2-core CI machine (rendering ~5 s, training steps the rest).
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from trav_nav.model.bundle import load_bundle
+from trav_nav.training import pipeline
+from trav_nav.training.config import load_config
+from trav_nav.training.simdata import export_source_domain, record_random_views, record_straight_drive
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    work = tmp_path_factory.mktemp("model_run")
+    data = work / "data"
+    w, h = 96, 64
+    for k, domain in enumerate(("camvid", "cityscapes", "freiburg_forest")):
+        export_source_domain(domain, data / "sources" / domain, 3, 1 + k, w, h)
+    record_random_views("A", data / "greenhouse_A", 8, 0, 128, 96)
+    record_straight_drive("B", data / "greenhouse_B", 0, 128, 96, step=0.6, paths=1)
+    fit = "{epochs: 1, batch_size: 4, crop_width: 64, crop_height: 48}"
+    cfg = load_config(overrides=[
+        f"work_dir={work}", "threads=2", f"input_width={w}", f"input_height={h}", "scale=0.5",
+        f"sources.fit={fit}", "sources.fit.epochs=3", f"ssm.fit={fit}", "ssm.fit.patience=0", "sources.val_fraction=0",
+        "pseudo_labels.heldout_fraction=0.25", "tem.epochs=3", "tem.crop_width=0", "tem.heldout_fraction=0.3",
+        "tem.heldout_block=2", "masks.voxel_size=0.1", f"bundle.path={work / 'test.bundle'}",
+        f"bundle.report={work / 'test.report.json'}",
+    ])
+    times = pipeline.build_model(cfg, skip_simulate=True)
+    return cfg, times
+
+
+def test_pipeline_writes_a_loadable_bundle(run):
+    cfg, times = run
+    work = pipeline.work_dir(cfg)
+    assert set(times) == set(pipeline.STEPS) - {"simulate-data"}
+    bundle = load_bundle(cfg["bundle"]["path"])
+    assert bundle.input_size == (96, 64)
+    pred = bundle.predict(np.zeros((96, 128, 3), np.uint8))
+    assert pred.labels.shape == (64, 96) and pred.traversability.shape == (64, 96)
+    assert 0.0 < bundle.meta.c <= 1.0
+    assert bundle.meta.class_likelihood.shape == (3, 3) and (bundle.meta.class_likelihood > 0).all()
+    report = json.loads((work / "report.json").read_text())
+    for key in ("train_sources", "pseudo_labels", "train_ssm", "masks", "train_tem", "calibration", "bundle"):
+        assert key in report
+    assert 0.0 <= report["masks"]["eval_coverage"] <= 1.0
+    assert (work / "config.train-tem.yaml").is_file()
+    assert (work / "test.report.md").is_file()
+
+
+def test_resume_continues_from_the_last_checkpoint(run):
+    cfg, _ = run
+    cfg = json.loads(json.dumps(cfg))
+    cfg["tem"]["epochs"] = 4
+    summary = pipeline.step_train_tem(cfg, resume=True)
+    assert len(summary["history"]["train_loss"]) == 4  # 3 epochs from the first run + 1
