@@ -24,6 +24,8 @@ Every feature is computed for all superpixels at once with ``np.bincount``; noth
 pixels or superpixels in Python.
 """
 
+import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import List, Optional, Sequence, Tuple
 
@@ -54,7 +56,7 @@ class KimConfig:
     min_samples_leaf: int = 2
     folds: int = 10  #: cross-validation folds over the test images
     seed: int = 0
-    n_jobs: int = 2
+    n_jobs: int = 1  #: classifier threads (this machine's 2 cores are shared)
 
 
 def superpixels(rgb: np.ndarray, config: KimConfig) -> np.ndarray:
@@ -158,6 +160,15 @@ def prepare_image(rgb: np.ndarray, config: KimConfig, gt_traversable: Optional[n
     return SuperpixelImage(labels, feats, frac)
 
 
+@contextmanager
+def _quiet_joblib():
+    """Silence scikit-learn's per-task warning about joblib's Parallel (emitted thousands of times
+    by forest fit/predict in some scikit-learn/joblib combinations; harmless here)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*sklearn.utils.parallel.delayed.*")
+        yield
+
+
 class KimClassifier:
     """Superpixel traversability classifier: fit on labelled images, predict per-pixel probabilities."""
 
@@ -192,17 +203,20 @@ class KimClassifier:
             raise ValueError("training superpixels are all of one class; need traversable and non-traversable regions")
         self._model = self._make_model()
         weight = size / size.mean()
-        if self.config.classifier == "forest":
-            self._model.fit(x, y, sample_weight=weight)
-        else:
-            self._model.fit(x, y, logisticregression__sample_weight=weight)
+        with _quiet_joblib():
+            if self.config.classifier == "forest":
+                self._model.fit(x, y, sample_weight=weight)
+            else:
+                self._model.fit(x, y, logisticregression__sample_weight=weight)
         return self
 
     def predict_superpixels(self, image: SuperpixelImage) -> np.ndarray:
         """(K,) float64 probability that each superpixel is traversable."""
         if self._model is None:
             raise RuntimeError("KimClassifier.fit() must be called before predicting")
-        return self._model.predict_proba(image.features)[:, list(self._model.classes_).index(True)]
+        with _quiet_joblib():
+            proba = self._model.predict_proba(image.features)
+        return proba[:, list(self._model.classes_).index(True)]
 
     def predict(self, image: SuperpixelImage) -> np.ndarray:
         """(H, W) float32 per-pixel traversable probability (the superpixel's)."""
