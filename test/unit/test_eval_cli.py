@@ -2,6 +2,7 @@
 
 import json
 
+import cv2
 import numpy as np
 import torch
 
@@ -9,10 +10,13 @@ from trav_nav.camera import PinholeCamera
 from trav_nav.classes import ARTIFICIAL, GROUND, PLANT
 from trav_nav.cli import main
 from trav_nav.data.recording import RecordedFrame, RecordingWriter
-from trav_nav.model.bundle import BundleMeta, init_bundle, save_bundle
+from trav_nav.model.bundle import init_bundle, read_meta
 from trav_nav.model.network import TravNet
-from trav_nav.training.baselines.segmentation import SEGMENTATION_CLASSES, SEGMENTATION_COLOURS, init_from_ssm
+from trav_nav.training.baselines.segmentation import SEGMENTATION_CLASSES
+from trav_nav.training.checkpoint import save_checkpoint
 from trav_nav.training.evaluate import ROW_ORDER, load_test_set
+
+W, H = 96, 64  # small network input: plumbing only
 
 
 def _write_recording(root, n=4, width=320, height=240):
@@ -31,25 +35,44 @@ def _write_recording(root, n=4, width=320, height=240):
             w.add(frame, gt_class=cls, gt_trav=trav)
 
 
-def test_evaluate_command_writes_table_and_plots(tmp_path):
+def _write_pipeline_work_dir(work):
+    """What the training pipeline leaves behind that the segmentation baseline needs: the Greenhouse B
+    traversal, its masks, and (untrained) source models; plus a config for a tiny run."""
+    _write_recording(work / "data" / "greenhouse_B", n=3)
+    (work / "masks").mkdir(parents=True)
+    for i in range(3):
+        m = np.zeros((240, 320), np.uint8)
+        m[60:120, :100] = 1
+        cv2.imwrite(str(work / "masks" / f"{i:06d}.png"), m)
+    torch.manual_seed(0)
+    for domain in ("camvid", "cityscapes", "freiburg_forest"):
+        net = TravNet(num_classes=4, scale=0.5)
+        save_checkpoint(work / "source_models" / domain / "model.pt", {"model": net.state_dict(), "net_config": net.config()})
+    cfg = work / "training.yaml"
+    cfg.write_text(f"work_dir: {work}\ninput_width: {W}\ninput_height: {H}\nscale: 0.5\n"
+                   "ssm:\n  fit:\n    epochs: 1\n    batch_size: 2\n    crop_width: 48\n    crop_height: 32\n    max_steps_per_epoch: 1\n")
+    return cfg
+
+
+def test_evaluate_command_trains_baseline_and_writes_table_and_plots(tmp_path):
     test_set = tmp_path / "test_A"
     _write_recording(test_set)
     images = load_test_set(test_set)
     assert images[0].rgb.shape == (256, 480, 3) and images[0].gt_trav.shape == (256, 480)
     assert images[0].gt_trav[100, 10] and not images[0].gt_trav[200, 10]
-    assert load_test_set(test_set, size=(96, 64))[0].gt_class.shape == (64, 96)
+    assert load_test_set(test_set, size=(W, H))[0].gt_class.shape == (H, W)
 
     tem = tmp_path / "tem.bundle"
-    init_bundle(tem, scale=0.5, input_size=(96, 64))  # small input: plumbing only
-    torch.manual_seed(0)
-    seg = tmp_path / "seg.bundle"
-    save_bundle(seg, init_from_ssm(TravNet(3, scale=0.5)), BundleMeta(classes=list(SEGMENTATION_CLASSES), colours=SEGMENTATION_COLOURS,
-                                                                      input_size=(96, 64)))
-
+    init_bundle(tem, scale=0.5, input_size=(W, H))
+    cfg = _write_pipeline_work_dir(tmp_path / "work")
+    seg = tmp_path / "seg.bundle"  # missing: evaluate trains it from the work folder
     out = tmp_path / "eval"
     rc = main(["evaluate", "--bundle", str(tem), "--test-set", str(test_set), "--out", str(out), "--segmentation", str(seg),
-               "--kim-folds", "2", "--kim-segments", "20", "--qualitative", "2"])
+               "--training-config", str(cfg), "--kim-folds", "2", "--kim-segments", "20", "--qualitative", "2"])
     assert rc == 0
+    meta = read_meta(seg)
+    assert meta.classes == list(SEGMENTATION_CLASSES) and meta.input_size == (W, H)
+    assert (tmp_path / "work" / "baseline_segmentation" / "pseudo_labels_B" / "000002.png").is_file()
     for name in ("table.md", "table.json", "curves.json", "pr_curve.png", "iou_recall.png", "qualitative.png"):
         assert (out / name).is_file(), name
     doc = json.loads((out / "table.json").read_text())
