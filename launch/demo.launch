@@ -1,0 +1,37 @@
+<launch>
+  <!-- The closed-loop forward-motion demo with ROS: simulated greenhouse + perception + the
+       forward safety controller (the paper's first navigation experiment), rviz optional.
+       roslaunch trav_nav demo.launch rviz:=true
+       roslaunch trav_nav demo.launch geometry_only:=true     (the baseline: stops at the leaves)
+       roslaunch trav_nav demo.launch obstacles:="[{kind: post, x: 3.0, y: 0.0}]"  (stops before it) -->
+  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
+  <arg name="greenhouse" default="A" doc="greenhouse variant A or B"/>
+  <arg name="seed" default="0" doc="house layout and sensor-noise seed"/>
+  <arg name="obstacles" default="[]" doc="extra obstacles, YAML list"/>
+  <arg name="start_offset" default="-0.8" doc="start along the path [m]"/>
+  <arg name="real_time_factor" default="1.0" doc="sim seconds per wall second"/>
+  <arg name="camera_rate" default="5.0" doc="RGB-D rate [Hz]"/>
+  <arg name="speed" default="0.1" doc="forward speed [m/s]"/>
+  <arg name="device" default="cpu" doc="torch device for the network"/>
+  <arg name="rviz" default="false" doc="start rviz with config/trav_nav.rviz"/>
+
+  <include file="$(find trav_nav)/launch/sim.launch">
+    <arg name="seed" value="$(arg seed)"/>
+    <arg name="greenhouse" value="$(arg greenhouse)"/>
+    <arg name="obstacles" value="$(arg obstacles)"/>
+    <arg name="start_offset" value="$(arg start_offset)"/>
+    <arg name="real_time_factor" value="$(arg real_time_factor)"/>
+    <arg name="camera_rate" value="$(arg camera_rate)"/>
+  </include>
+
+  <include file="$(find trav_nav)/launch/forward_motion.launch">
+    <arg name="bundle" value="$(arg bundle)"/>
+    <arg name="geometry_only" value="$(arg geometry_only)"/>
+    <arg name="speed" value="$(arg speed)"/>
+    <arg name="device" value="$(arg device)"/>
+    <arg name="use_sim_time" value="true"/>
+  </include>
+
+  <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find trav_nav)/config/trav_nav.rviz"/>
+</launch>

@@ -1,0 +1,178 @@
+#!/usr/bin/env python3
+"""rostest check of subgoal navigation with move_base (the paper's second navigation experiment).
+
+greenhouse_sim + perception_node + move_base (config/ costmaps: obstacle cloud, clearing cloud,
+1.0 m laser). A subgoal is sent on /move_base_simple/goal, as rviz's 2D Nav Goal does, through a
+leaf-covered stretch of the path; a post stands further along the path. Checks:
+  * the subgoal is reached (ground-truth base_link within ``goal_tolerance``);
+  * no lethal cell in the path corridor between the start and the subgoal, in both costmaps,
+    although the map saw leaves there (traversable-plant voxels of map_cloud in the corridor);
+  * lethal cells at the post.
+Skips with a clear reason where move_base is not installed (Debian 12 packages no navigation).
+
+Parameters (``~``, world frame = the simulator's; odom = the start pose):
+  goal_x [m] world x of the subgoal on the path centre line (y = ``path_y``);
+  post_x, post_radius [m]; path_y [m]; corridor_half_width [m] (checked |y - path_y| band);
+  goal_tolerance [m]; timeout [s] sim time; min_leaf_voxels: traversable voxels the corridor must hold.
+"""
+
+import sys
+import threading
+import unittest
+
+import numpy as np
+import rospkg
+import rospy
+import rostest
+import tf2_ros
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from sensor_msgs.msg import PointCloud2
+
+from trav_nav.classes import TRAVERSABLE_PLANT_COLOUR
+from trav_nav.geometry import make_transform
+from trav_nav.ros.conversions import cloud_to_points
+
+LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid
+SKIP_REASON = "move_base not installed (Debian 12 does not package navigation)"
+
+
+def move_base_installed() -> bool:
+    try:
+        rospkg.RosPack().get_path("move_base")
+        return True
+    except rospkg.ResourceNotFound:
+        return False
+
+
+def grid_cells_world(grid: OccupancyGrid, T_world_grid: np.ndarray):
+    """(N, 2) world x, y of every cell centre and the (N,) int8 values (grid frame -> world)."""
+    info = grid.info
+    w, h, res = info.width, info.height, info.resolution
+    j, i = np.meshgrid(np.arange(w), np.arange(h))
+    x = info.origin.position.x + (j.ravel() + 0.5) * res
+    y = info.origin.position.y + (i.ravel() + 0.5) * res
+    pts = np.column_stack([x, y, np.zeros_like(x), np.ones_like(x)]) @ T_world_grid.T
+    return pts[:, :2], np.asarray(grid.data, dtype=np.int8)
+
+
+class MoveBaseSubgoal(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        rospy.init_node("move_base_check")
+        cls.installed = move_base_installed()
+        if not cls.installed:
+            return
+        g = lambda name, default: float(rospy.get_param("~" + name, default))  # noqa: E731
+        cls.p = {
+            "goal_x": g("goal_x", 2.5),
+            "post_x": g("post_x", 3.6),
+            "post_radius": g("post_radius", 0.05),
+            "path_y": g("path_y", 0.0),
+            "corridor_half_width": g("corridor_half_width", 0.3),
+            "goal_tolerance": g("goal_tolerance", 0.3),
+            "timeout": g("timeout", 240.0),
+            "min_leaf_voxels": int(rospy.get_param("~min_leaf_voxels", 5)),
+        }
+        cls.lock = threading.Lock()
+        cls.gt = None  # (x, y) world
+        cls.odom = None  # (x, y) odom
+        cls.grids = {}
+        cls.leaf_xy = []  # world (x, y) of traversable-plant voxels seen
+        cls.tf_buffer = tf2_ros.Buffer()
+        cls.tf_listener = tf2_ros.TransformListener(cls.tf_buffer)
+        rospy.Subscriber("ground_truth/odom", Odometry, cls._on_gt, queue_size=5)
+        rospy.Subscriber("odom", Odometry, cls._on_odom, queue_size=5)
+        for name in ("global", "local"):
+            rospy.Subscriber(f"move_base/{name}_costmap/costmap", OccupancyGrid, cls._on_grid, callback_args=name, queue_size=1)
+        rospy.Subscriber("map_cloud", PointCloud2, cls._on_map_cloud, queue_size=1, buff_size=2**24)
+        cls.goal_pub = rospy.Publisher("move_base_simple/goal", PoseStamped, queue_size=1, latch=True)
+
+    @classmethod
+    def _on_gt(cls, msg):
+        with cls.lock:
+            cls.gt = (msg.pose.pose.position.x, msg.pose.pose.position.y)
+
+    @classmethod
+    def _on_odom(cls, msg):
+        with cls.lock:
+            cls.odom = (msg.pose.pose.position.x, msg.pose.pose.position.y)
+
+    @classmethod
+    def _on_grid(cls, msg, name):
+        with cls.lock:
+            cls.grids[name] = msg
+
+    @classmethod
+    def _on_map_cloud(cls, msg):
+        points, extras = cloud_to_points(msg)
+        T = cls.T_world_frame(msg.header.frame_id, msg.header.stamp)
+        if "rgb" not in extras or T is None:
+            return
+        free = np.all(extras["rgb"] == np.array(TRAVERSABLE_PLANT_COLOUR, np.uint8), axis=1)  # the map's colour of free voxels
+        world = np.column_stack([points[free], np.ones(int(free.sum()))]) @ T.T
+        with cls.lock:
+            cls.leaf_xy.extend(world[:, :2].tolist())
+
+    @classmethod
+    def T_world_frame(cls, frame, stamp):
+        """(4, 4) world <- frame from tf (the simulator publishes world -> odom), or None."""
+        try:
+            t = cls.tf_buffer.lookup_transform("world", frame, stamp, rospy.Duration(0.5))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+            return None
+        tr, q = t.transform.translation, t.transform.rotation
+        return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+
+    def _wait(self, predicate, timeout, what):
+        deadline = rospy.get_time() + timeout
+        while not rospy.is_shutdown() and not predicate():
+            if rospy.get_time() > deadline:
+                self.fail(f"{what} not within {timeout:.0f} s sim time (ground truth {self.gt})")
+            rospy.sleep(0.1)
+
+    def test_subgoal_through_leaves(self):
+        if not self.installed:
+            self.skipTest(SKIP_REASON)
+        p = self.p
+        self._wait(lambda: self.gt is not None and self.odom is not None and "global" in self.grids, 60.0, "simulator and move_base up")
+        # The subgoal in odom, as rviz's 2D Nav Goal would send it (fixed frame odom).
+        self._wait(lambda: self.T_world_frame("odom", rospy.Time(0)) is not None, 20.0, "tf world -> odom")
+        T_world_odom = self.T_world_frame("odom", rospy.Time(0))
+        goal_odom = np.linalg.inv(T_world_odom) @ np.array([p["goal_x"], p["path_y"], 0.0, 1.0])
+        goal = PoseStamped()
+        goal.header.frame_id = "odom"
+        goal.header.stamp = rospy.Time.now()
+        goal.pose.position.x, goal.pose.position.y = float(goal_odom[0]), float(goal_odom[1])
+        goal.pose.orientation.w = 1.0
+        self.goal_pub.publish(goal)
+        start_x = self.gt[0]
+
+        def reached():
+            with self.lock:
+                return np.hypot(self.gt[0] - p["goal_x"], self.gt[1] - p["path_y"]) <= p["goal_tolerance"]
+
+        self._wait(reached, p["timeout"], f"reaching the subgoal x = {p['goal_x']:.2f} m")
+        rospy.sleep(2.0)  # one more costmap publication with the post in view
+
+        with self.lock:
+            leaves = np.asarray(self.leaf_xy).reshape(-1, 2)
+            grids = dict(self.grids)
+        lo, hi = start_x + 0.4, p["goal_x"]
+        in_corridor = lambda xy: (xy[:, 0] > lo) & (xy[:, 0] < hi) & (np.abs(xy[:, 1] - p["path_y"]) < p["corridor_half_width"])  # noqa: E731
+        self.assertGreaterEqual(int(np.count_nonzero(in_corridor(leaves))), p["min_leaf_voxels"],
+                                "no traversable leaves were mapped over the path: the check would be vacuous")
+        for name, grid in grids.items():
+            T = self.T_world_frame(grid.header.frame_id, rospy.Time(0))
+            self.assertIsNotNone(T, f"no tf world -> {grid.header.frame_id}")
+            xy, values = grid_cells_world(grid, T)
+            corridor = in_corridor(xy)
+            lethal = corridor & (values == LETHAL)
+            self.assertEqual(int(np.count_nonzero(lethal)), 0,
+                             f"{name} costmap: lethal cells over the leaf-covered path at {xy[lethal][:5].round(2).tolist()}")
+            near_post = np.hypot(xy[:, 0] - p["post_x"], xy[:, 1] - p["path_y"]) <= p["post_radius"] + 2 * grid.info.resolution
+            self.assertGreater(int(np.count_nonzero(near_post & (values == LETHAL))), 0, f"{name} costmap: no lethal cell at the post")
+
+
+if __name__ == "__main__":
+    rostest.rosrun("trav_nav", "move_base_subgoal", MoveBaseSubgoal, sys.argv)
