@@ -112,7 +112,7 @@ def test_watchdog_stale_cloud_stops_then_fresh_clouds_resume_after_holdoff():
     assert ctrl.update(stamp + 0.5, empty, stamp, True).state == safety.DRIVING  # exactly at the timeout
     cmd = ctrl.update(stamp + 0.8, empty, stamp, True)
     assert cmd.state == safety.STALE_CLOUD and cmd.v == 0.0
-    assert cmd.reason.startswith("stale cloud: 0.8 s old")
+    assert cmd.reason.startswith("stale cloud: 0.80 s old")
     # Fresh clouds again: the hold-off applies before the robot moves.
     t = stamp + 1.0
     assert ctrl.update(t, empty, t, True).state == safety.HOLDOFF

@@ -145,9 +145,9 @@ class SafetyController:
             return self._held(NO_CLOUD, "no obstacle cloud received yet")
         age = now - cloud_stamp
         if age > cfg.cloud_timeout:
-            return self._held(STALE_CLOUD, f"stale cloud: {age:.1f} s old (timeout {cfg.cloud_timeout:.1f} s)")
+            return self._held(STALE_CLOUD, f"stale cloud: {age:.2f} s old (timeout {cfg.cloud_timeout:.2f} s)")
         if age < -cfg.cloud_timeout:
-            return self._held(STALE_CLOUD, "cloud stamped %.1f s in the future: clocks disagree" % -age)
+            return self._held(STALE_CLOUD, f"cloud stamped {-age:.2f} s in the future: clocks disagree")
         if not tf_ok or points_base is None:
             return self._held(NO_TF, "no tf: cloud could not be transformed into base_link")
 
