@@ -21,7 +21,18 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from .mjcf import PROXY_GROUP, MeshAccumulator, MjcfBuilder, lens_leaflet, low_poly_sphere, noise_texture, quat_from_z_to, quat_yaw, tube
+from .mjcf import (
+    PROXY_GROUP,
+    MeshAccumulator,
+    MjcfBuilder,
+    cross3,
+    lens_leaflet,
+    low_poly_sphere,
+    noise_texture,
+    quat_from_z_to,
+    quat_yaw,
+    tube,
+)
 from .scene import Obstacle, PathSegment, Scene, compile_scene, look_pose
 
 #: Variant defaults for the fields left as None in GreenhouseConfig.
@@ -57,7 +68,7 @@ class GreenhouseConfig:
     path_length: float = 7.5
     path_width: float = 1.0
     row_width: float = 0.5
-    plant_spacing: float = 0.5
+    plant_spacing: float = 0.4
     plant_height: Optional[float] = None
     leaf_density: Optional[float] = None
     path_coverage: Optional[float] = None
@@ -115,8 +126,8 @@ def _palette(variant: str):
         )
     return dict(
         leaf=[(0.15, 0.33, 0.10), (0.19, 0.38, 0.11), (0.13, 0.29, 0.09)],
-        yellow=(0.50, 0.46, 0.15),
-        yellow_frac=0.14,
+        yellow=(0.48, 0.47, 0.2),
+        yellow_frac=0.08,
         branch=(0.33, 0.45, 0.18),
         stem=(0.36, 0.40, 0.19),
         ripe_frac=0.6,
@@ -176,7 +187,7 @@ def _plant(
         return np.array([np.interp(z, zs, pts[:, 0]), np.interp(z, zs, pts[:, 1]), z])
 
     # compound leaves, alternating towards the two paths beside the row
-    n_leaves = int(round(cfg.leaf_density * (H - cfg.lowest_leaf) / 0.15))
+    n_leaves = int(round(cfg.leaf_density * (H - cfg.lowest_leaf) / 0.1))
     heights = np.sort(rng.uniform(cfg.lowest_leaf, H - 0.05, max(n_leaves, 0)))
     side = 1.0 if rng.random() < 0.5 else -1.0
     reach = 0.35 + 0.45 * cfg.path_coverage  # leaf length scale [m]
@@ -201,24 +212,24 @@ def _plant(
         perp = np.array([-direction[1], direction[0], 0.0])
         size = rng.uniform(0.85, 1.2) * (0.8 + 0.4 * cfg.path_coverage)
         for k, sk in enumerate((0.22, 0.38, 0.54, 0.7, 0.86)):
-            p = np.array([np.interp(sk, s, curve[:, i]) for i in range(3)])
-            tang = np.array([np.interp(min(sk + 0.1, 1.0), s, curve[:, i]) for i in range(3)]) - p
+            p = _lerp_curve(curve, sk)
+            tang = _lerp_curve(curve, min(sk + 0.1, 1.0)) - p
             tang /= np.linalg.norm(tang) + 1e-9
             ll = 0.13 * size * (1.0 - 0.08 * k)
             for sgn in (-1.0, 1.0):
                 axis = 0.6 * sgn * perp + 0.8 * direction
                 axis[2] = -0.35 + rng.normal(0.0, 0.15)
                 axis /= np.linalg.norm(axis)
-                sideax = np.cross(np.array([0.0, 0.0, 1.0]), axis)
+                sideax = cross3(np.array([0.0, 0.0, 1.0]), axis)
                 sideax /= np.linalg.norm(sideax) + 1e-9
                 roll = rng.normal(0.0, 0.35)
-                sideax = math.cos(roll) * sideax + math.sin(roll) * np.cross(axis, sideax)
+                sideax = math.cos(roll) * sideax + math.sin(roll) * cross3(axis, sideax)
                 c = p + axis * 0.5 * ll
-                v, f = lens_leaflet(c, axis, sideax, ll, ll * rng.uniform(0.45, 0.6), droop=0.015, rim=6)
+                v, f = lens_leaflet(c, axis, sideax, ll, ll * rng.uniform(0.45, 0.6), droop=0.015, rim=5)
                 acc.add(v, f)
         tip_axis = tang + np.array([0.0, 0.0, -0.2])
         tip_axis /= np.linalg.norm(tip_axis)
-        side_tip = np.cross(np.array([0.0, 0.0, 1.0]), tip_axis)
+        side_tip = cross3(np.array([0.0, 0.0, 1.0]), tip_axis)
         side_tip /= np.linalg.norm(side_tip) + 1e-9
         v, f = lens_leaflet(curve[-1] + tip_axis * 0.05 * size, tip_axis, side_tip, 0.12 * size, 0.065 * size, droop=0.01)
         acc.add(v, f)
@@ -235,6 +246,14 @@ def _plant(
             acc.add(v, f)
         # the fruit is drawn as a merged mesh; an invisible sphere makes the truss an obstacle
         b.geom("fruit", "sphere", (0.08,), pos=centre, collide=True, group=PROXY_GROUP)
+
+
+def _lerp_curve(curve: np.ndarray, s: float) -> np.ndarray:
+    """Point at parameter s in [0, 1] of a polyline with uniformly spaced parameters."""
+    f = s * (len(curve) - 1)
+    i = min(int(f), len(curve) - 2)
+    t = f - i
+    return curve[i] * (1.0 - t) + curve[i + 1] * t
 
 
 def _box(b: MjcfBuilder, part: str, lo, hi, material: str, collide: bool = True, quat=None, textured: bool = False) -> None:

@@ -40,12 +40,30 @@ def _fmt_int_array(a: np.ndarray) -> str:
     return " ".join(map(str, np.asarray(a, dtype=np.int64).ravel().tolist()))
 
 
+def cross3(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross is slow for single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+_RIM_ANGLES = {}
+
+
+def _rim_trig(rim: int):
+    if rim not in _RIM_ANGLES:
+        t = np.linspace(0.0, 2.0 * np.pi, rim, endpoint=False)
+        i = np.arange(rim)
+        j = (i + 1) % rim
+        faces = np.vstack([np.stack([np.zeros(rim, int), 2 + i, 2 + j], axis=1), np.stack([np.ones(rim, int), 2 + j, 2 + i], axis=1)])
+        _RIM_ANGLES[rim] = (np.cos(t), np.sin(t), faces)
+    return _RIM_ANGLES[rim]
+
+
 def quat_from_z_to(direction: Sequence[float]) -> Tuple[float, float, float, float]:
     """MuJoCo quaternion (w, x, y, z) rotating +z onto ``direction``."""
     d = np.asarray(direction, dtype=np.float64)
     d = d / np.linalg.norm(d)
     z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(z, d)
+    axis = cross3(z, d)
     s = np.linalg.norm(axis)
     c = float(np.dot(z, d))
     if s < 1e-9:
@@ -126,21 +144,19 @@ def lens_leaflet(centre, axis_long, axis_side, length: float, width: float, thic
     centre = np.asarray(centre, np.float64)
     a = np.asarray(axis_long, np.float64)
     b = np.asarray(axis_side, np.float64)
-    n = np.cross(a, b)
+    n = cross3(a, b)
     n /= np.linalg.norm(n) + 1e-12
-    t = np.linspace(0.0, 2.0 * np.pi, rim, endpoint=False)
-    x = 0.5 * length * np.cos(t)
-    y = 0.5 * width * np.sin(t)
+    cos_t, sin_t, faces = _rim_trig(rim)
+    x = 0.5 * length * cos_t
+    y = 0.5 * width * sin_t
     bend = -droop * ((x / (0.5 * length) + 1.0) * 0.5) ** 2
-    rim_pts = centre + x[:, None] * a + y[:, None] * b + bend[:, None] * np.array([0.0, 0.0, 1.0])
-    top = centre + 0.5 * thickness * n - 0.25 * droop * np.array([0.0, 0.0, 1.0])
-    bottom = centre - 0.5 * thickness * n - 0.25 * droop * np.array([0.0, 0.0, 1.0])
-    verts = np.vstack([top, bottom, rim_pts])
-    i = np.arange(rim)
-    j = (i + 1) % rim
-    faces_top = np.stack([np.zeros(rim, int), 2 + i, 2 + j], axis=1)
-    faces_bot = np.stack([np.ones(rim, int), 2 + j, 2 + i], axis=1)
-    return verts, np.vstack([faces_top, faces_bot])
+    verts = np.empty((rim + 2, 3))
+    verts[0] = centre + 0.5 * thickness * n
+    verts[1] = centre - 0.5 * thickness * n
+    verts[:2, 2] -= 0.25 * droop
+    verts[2:] = centre + x[:, None] * a + y[:, None] * b
+    verts[2:, 2] += bend
+    return verts, faces
 
 
 def tube(points: np.ndarray, radius: float, sides: int = 4):

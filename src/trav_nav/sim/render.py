@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
+import cv2
 import mujoco
 import numpy as np
 
@@ -25,6 +26,7 @@ from .parts import PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE
 from .scene import Scene
 
 KINECT_V2_HFOV_DEG = 70.6
+CULL_GROUP = 5  #: geoms outside the view frustum are moved here for the duration of one scene update
 
 
 def kinect_v2_camera(width: int = 320, height: int = 240) -> PinholeCamera:
@@ -194,6 +196,9 @@ class Renderer:
         self._seg = np.empty((self.height, self.width, 3), np.uint8)
         self._zbuf = np.empty((self.height, self.width), np.float32)
         self._segid_part: Optional[np.ndarray] = None
+        # geoms that may be culled: finite bounding spheres (planes have rbound 0), visible group 0
+        self._cullable = np.flatnonzero((model.geom_rbound > 0) & (model.geom_group == 0))
+        self._opt.geomgroup[CULL_GROUP] = 0
         self._near = 0.05
         self._far = 80.0
         self._closed = False
@@ -243,6 +248,25 @@ class Renderer:
             gl_cam.frustum_far = self._far
             gl_cam.orthographic = 0
 
+    def _outside_view(self, T_world_camera: np.ndarray) -> np.ndarray:
+        """(K,) geom ids in group 0 whose bounding spheres are entirely outside the view frustum."""
+        model, data = self.scene.model, self.scene.data
+        cand = self._cullable
+        if cand.size == 0:
+            return cand
+        R = T_world_camera[:3, :3]
+        p = (data.geom_xpos[cand] - T_world_camera[:3, 3]) @ R  # centres in the optical frame
+        r = model.geom_rbound[cand]
+        c = self.camera
+        out = p[:, 2] < -r
+        for lo, hi, f, axis in ((-(c.cx + 0.5), c.width - c.cx - 0.5, c.fx, 0), (-(c.cy + 0.5), c.height - c.cy - 0.5, c.fy, 1)):
+            for edge, sign in ((hi / f, 1.0), (lo / f, -1.0)):
+                # plane through the optical centre: sign * (x - edge * z) > r * |n| means outside
+                n = np.hypot(1.0, edge)
+                out |= sign * (p[:, axis] - edge * p[:, 2]) > r * n
+        out |= p[:, 2] > self._far + r
+        return cand[out]
+
     def _segid_table(self) -> np.ndarray:
         scn = self._scn
         n = scn.ngeom
@@ -275,7 +299,16 @@ class Renderer:
     def _render_passes(self, T_world_camera: np.ndarray) -> None:
         self._gl.make_current()
         model, data = self.scene.model, self.scene.data
-        mujoco.mjv_updateScene(model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        # frustum culling: geoms whose bounding sphere lies outside the view are moved to a hidden
+        # group while the scene is updated (MuJoCo draws every geom otherwise), then restored
+        hidden = self._outside_view(T_world_camera)
+        saved = model.geom_group[hidden].copy()
+        model.geom_group[hidden] = CULL_GROUP
+        try:
+            mujoco.mjv_updateScene(model, data, self._opt, self._pert, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        finally:
+            model.geom_group[hidden] = saved
+        self._segid_part = None
         self._set_camera(T_world_camera)
         flags = self._scn.flags
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 0
@@ -354,36 +387,73 @@ def _looking_down_from(position: np.ndarray) -> np.ndarray:
     return T
 
 
+class NoiseBank:
+    """A fixed bank of standard-normal float32 samples; each frame reads a window at a random offset.
+
+    Drawing millions of fresh normal samples per frame costs more than rendering; a window of
+    a 4x larger bank, at an offset drawn from the frame's generator, stays deterministic per
+    seed and looks the same to a network.
+    """
+
+    def __init__(self, size: int, seed: int = 20220101) -> None:
+        self.values = np.random.default_rng(seed).standard_normal(int(size), dtype=np.float32)
+
+    def take(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if n > self.values.size:
+            return rng.standard_normal(n, dtype=np.float32)
+        start = int(rng.integers(0, self.values.size - n + 1))
+        return self.values[start : start + n]
+
+
+_BANKS = {}
+
+
+def _bank(n: int) -> NoiseBank:
+    size = 1 << max(16, int(np.ceil(np.log2(4 * n))))
+    if size not in _BANKS:
+        _BANKS[size] = NoiseBank(size)
+    return _BANKS[size]
+
+
 def apply_image_noise(rgb: np.ndarray, rng: np.random.Generator, noise: ImageNoise) -> np.ndarray:
     """(H, W, 3) uint8 image with exposure gain, white balance, shot and read noise."""
     gain = np.exp(rng.normal(0.0, noise.exposure_sigma) + rng.normal(0.0, noise.white_balance_sigma, 3)).astype(np.float32)
-    img = rgb.astype(np.float32) * gain
-    std = np.sqrt(noise.read_sigma**2 + noise.shot * np.maximum(img, 0.0))
-    img += std * rng.standard_normal(img.shape, dtype=np.float32)
-    np.clip(img, 0.0, 255.0, out=img)
-    return (img + 0.5).astype(np.uint8)
+    levels = np.arange(256, dtype=np.float32)
+    # per-channel lookup tables: the value after gain and the noise std at that value
+    mean_lut = (levels[:, None] * gain[None, :]).reshape(1, 256, 3)
+    std_lut = np.sqrt(np.float32(noise.read_sigma**2) + np.float32(noise.shot) * mean_lut)
+    src = np.ascontiguousarray(rgb)
+    img = cv2.LUT(src, mean_lut)
+    img += cv2.LUT(src, std_lut) * _bank(img.size).take(rng, img.size).reshape(img.shape)
+    np.maximum(img, 0.0, out=img)
+    return cv2.convertScaleAbs(img)  # rounds and saturates to 0..255
 
 
 def apply_depth_noise(depth_gt: np.ndarray, rng: np.random.Generator, noise: DepthNoise) -> np.ndarray:
     """(H, W) float32 noisy depth [m] with 0 where missing (range, edges, dropout)."""
     z = depth_gt
     finite = np.isfinite(z)
-    zf = np.where(finite, z, 0.0).astype(np.float32)
-    sigma = noise.sigma0 + noise.k * (zf - noise.z0) ** 2
-    out = zf + sigma * rng.standard_normal(z.shape, dtype=np.float32)
-    valid = finite & (z >= noise.min_range) & (z <= noise.max_range)
+    zf = np.where(finite, z, np.float32(1e4)).astype(np.float32)
+    sigma = np.float32(noise.sigma0) + np.float32(noise.k) * (zf - np.float32(noise.z0)) ** 2
+    bank = _bank(z.size)
+    out = zf + sigma * bank.take(rng, z.size).reshape(z.shape)
+    valid = (zf >= noise.min_range) & (zf <= noise.max_range)
     # depth edges: a relative jump to any 4-neighbour (the far side of a jump is a flying pixel)
-    zpad = np.pad(np.where(finite, z, 1e4).astype(np.float32), 1, mode="edge")
-    centre = zpad[1:-1, 1:-1]
-    jump = np.zeros(z.shape, bool)
-    for dy, dx in ((0, 1), (2, 1), (1, 0), (1, 2)):
-        nb = zpad[dy : dy + z.shape[0], dx : dx + z.shape[1]]
-        jump |= np.abs(nb - centre) > noise.edge_jump * np.minimum(nb, centre)
-    valid &= ~jump
+    thr = np.float32(noise.edge_jump)
+    dx = np.abs(np.diff(zf, axis=1)) > thr * np.minimum(zf[:, 1:], zf[:, :-1])
+    dy = np.abs(np.diff(zf, axis=0)) > thr * np.minimum(zf[1:, :], zf[:-1, :])
+    valid[:, 1:] &= ~dx
+    valid[:, :-1] &= ~dx
+    valid[1:, :] &= ~dy
+    valid[:-1, :] &= ~dy
     if noise.dropout > 0:
-        valid &= rng.random(z.shape, dtype=np.float32) >= noise.dropout
+        # a normal sample beyond the (1 - dropout) quantile drops the pixel
+        from statistics import NormalDist
+
+        cut = np.float32(NormalDist().inv_cdf(1.0 - noise.dropout))
+        valid &= bank.take(rng, z.size).reshape(z.shape) < cut
     out[~valid] = 0.0
-    return out.astype(np.float32, copy=False)
+    return out
 
 
 @dataclass
