@@ -6,7 +6,7 @@ import torch
 from trav_nav.model.decoder import EffPWConv, EffPyrPool, PyramidStage, SegmentationDecoder
 from trav_nav.model.eesp import EESP, StridedEESP, branch_dilations
 from trav_nav.model.espnetv2 import SCALES, ESPNetv2Encoder, scale_kwargs
-from trav_nav.model.layers import BR, CB, CBR, ChannelShuffle
+from trav_nav.model.layers import BR, CB, CBR
 
 
 def test_conv_helpers_shapes_and_grouping():
@@ -20,9 +20,16 @@ def test_conv_helpers_shapes_and_grouping():
         CBR(6, 8, 1, groups=4)
 
 
-def test_channel_shuffle_interleaves_groups():
-    x = torch.arange(6.0).view(1, 6, 1, 1)
-    assert ChannelShuffle(2)(x).flatten().tolist() == [0.0, 3.0, 1.0, 4.0, 2.0, 5.0]
+def test_pyramid_merge_order_is_concat_then_channel_shuffle():
+    pyr = EffPyrPool(8, 4, projection=3, scales=(2.0, 1.0), last=True)
+    seen = {}
+    pyr.merge.register_forward_pre_hook(lambda m, args: seen.setdefault("x", args[0]))
+    x = torch.randn(1, 8, 6, 7)
+    pyr(x)
+    stages = [s(pyr.project(x)) for s in pyr.stages]
+    # ShuffleNet's shuffle of cat(stages) with 2 groups: view (2, 3) -> transpose -> (3, 2)
+    reference = torch.cat(stages, 1).view(1, 2, 3, 6, 7).transpose(1, 2).reshape(1, 6, 6, 7)
+    torch.testing.assert_close(seen["x"], reference)
 
 
 @pytest.mark.parametrize("limit, expected", [(13, [1, 2, 3, 4]), (11, [1, 2, 3, 4]), (9, [1, 2, 3, 4]), (7, [1, 1, 2, 3]),
@@ -72,10 +79,10 @@ def test_effpwconv_and_effpyrpool_shapes():
 @pytest.mark.parametrize("scale", sorted(SCALES))
 def test_encoder_levels_strides_and_channels(scale):
     enc = ESPNetv2Encoder.from_scale(scale)
-    feats = enc(torch.randn(1, 3, 64, 96))
+    feats = enc(torch.randn(1, 3, 32, 48))
     channels = scale_kwargs(scale)["channels"]
     for level, stride, ch in zip(feats, (2, 4, 8, 16), channels):
-        assert level.shape == (1, ch, 64 // stride, 96 // stride)
+        assert level.shape == (1, ch, 32 // stride, 48 // stride)
 
 
 def test_encoder_at_s2_matches_the_authors_configuration():

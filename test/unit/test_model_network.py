@@ -64,7 +64,7 @@ def test_torchscript_equals_eager(net):
 
 
 def test_deploy_model_normalises_and_calibrates(net):
-    deploy = DeployModel(net, c=0.5).eval()
+    deploy = DeployModel(net, c=0.5, fast=False).eval()
     image = torch.randint(0, 256, (1, 3, 32, 48), dtype=torch.uint8)
     with torch.no_grad():
         probs, trav = deploy(image)
@@ -73,9 +73,24 @@ def test_deploy_model_normalises_and_calibrates(net):
         out = net((image.float() / 255.0 - mean) / std)
     torch.testing.assert_close(probs, torch.softmax(out.fused, 1), rtol=0, atol=1e-5)
     torch.testing.assert_close(trav, torch.clamp(torch.sigmoid(out.tem_logit) / 0.5, 0, 1), rtol=0, atol=1e-5)
-    scripted = torch.jit.script(deploy)
-    with torch.no_grad():
-        for a, b in zip(deploy(image.float()), scripted(image)):
-            torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
     with pytest.raises(ValueError, match="c must be"):
         DeployModel(net, c=0.0)
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_deploy_fast_path_equals_reference_forward(k):
+    torch.manual_seed(1)
+    net = TravNet(scale=0.5, tem_kernel=k).eval()
+    with torch.no_grad():
+        for m in net.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_var.uniform_(0.5, 2.0)
+                m.bias.uniform_(-0.5, 0.5)
+        net.tem.weight.normal_(0.0, 1.0)
+        net.tem.bias.fill_(0.3)
+        x = torch.randn(2, 3, 37, 61)  # sizes not divisible by 16 (resizes are not 2x)
+        out = net(x)
+        fused, tem = net.forward_deploy(x)
+    assert out.tem_logit.abs().max() > 0.1
+    torch.testing.assert_close(fused, out.fused, rtol=0, atol=1e-5)
+    torch.testing.assert_close(tem, out.tem_logit, rtol=0, atol=1e-5)

@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from trav_nav.model.layers import BR, CBR, ChannelShuffle
+from trav_nav.model.layers import BR, CBR
 
 PYRAMID_SCALES: Tuple[float, ...] = (2.0, 1.5, 1.0, 0.5, 0.1)
 PROJECTION_WIDTH = 16
@@ -65,21 +65,34 @@ class PyramidStage(nn.Module):
         hs = max(int(math.ceil(h * self.scale)), self.min_size)
         ws = max(int(math.ceil(w * self.scale)), self.min_size)
         if self.scale < 1.0:
-            y = self.conv(F.adaptive_avg_pool2d(x, (hs, ws)))
+            y = self.conv(pool_to(x, hs, ws))
             return F.interpolate(y, size=(h, w), mode="bilinear", align_corners=True)
         if self.scale > 1.0:
             y = self.conv(F.interpolate(x, size=(hs, ws), mode="bilinear", align_corners=True))
-            return F.adaptive_avg_pool2d(y, (h, w))
+            return pool_to(y, h, w)
         return self.conv(x)
+
+
+def pool_to(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
+    """Adaptive average pooling of (B, C, H, W) to (B, C, h, w); a plain (faster) average
+    pooling with the same result where H, W are multiples of h, w."""
+    if x.shape[2] % h == 0 and x.shape[3] % w == 0:
+        k = [x.shape[2] // h, x.shape[3] // w]
+        return F.avg_pool2d(x, k, k)
+    return F.adaptive_avg_pool2d(x, (h, w))
 
 
 class EffPyrPool(nn.Module):
     """Efficient pyramid pooling. (B, in, H, W) -> (B, out, H, W).
 
-    1x1 CBR projection to ``projection`` channels, :data:`PYRAMID_SCALES` depth-wise pyramid
-    stages, concat, BR, channel shuffle, grouped 3x3 CBR back to ``projection`` channels
-    (the *features*), then a 1x1 conv to ``out`` channels (followed by BR unless ``last``:
-    a classifier head has a biased 1x1 conv and nothing after it).
+    1x1 CBR projection to ``projection`` (P) channels, :data:`PYRAMID_SCALES` depth-wise
+    pyramid stages, concatenation + channel shuffle, BR, grouped 3x3 CBR (P groups) back to P
+    channels (the *features*), then a 1x1 conv to ``out`` channels (followed by BR unless
+    ``last``: a classifier head has a biased 1x1 conv and nothing after it).
+
+    ESPNetv2 applies BR before the shuffle; a per-channel BR commutes with a channel
+    permutation, so we build the shuffled order directly (channel p * n + j = stage j's
+    channel p, one copy instead of two) and apply BR after it: the same function family.
     """
 
     def __init__(self, in_channels: int, out_channels: int, projection: int = PROJECTION_WIDTH,
@@ -88,18 +101,23 @@ class EffPyrPool(nn.Module):
         n = len(scales)
         self.project = CBR(in_channels, projection, 1)
         self.stages = nn.ModuleList(PyramidStage(projection, s) for s in scales)
-        self.merge = nn.Sequential(BR(projection * n), ChannelShuffle(n), CBR(projection * n, projection, 3, groups=projection))
+        self.merge = nn.Sequential(BR(projection * n), CBR(projection * n, projection, 3, groups=projection))
         self.classify = nn.Conv2d(projection, out_channels, 1, bias=last)
         self.br = nn.Identity() if last else BR(out_channels)
         self.feature_channels = projection
 
-    def forward_features(self, x: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-        """Return (output (B, out, H, W), features (B, projection, H, W))."""
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """The pre-classifier features (B, projection, H, W)."""
         x = self.project(x)
         pyramid: List[torch.Tensor] = []
         for stage in self.stages:
             pyramid.append(stage(x))
-        features = self.merge(torch.cat(pyramid, 1))
+        shuffled = torch.stack(pyramid, 2).flatten(1, 2)  # (B, P * n, H, W), stage index fastest
+        return self.merge(shuffled)
+
+    def forward_features(self, x: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Return (output (B, out, H, W), features (B, projection, H, W))."""
+        features = self.features(x)
         return self.br(self.classify(features)), features
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -142,11 +160,18 @@ class SegmentationDecoder(nn.Module):
         self.head = EffPyrPool(w4, num_classes, projection, last=True)
         self.aux_head = EffPyrPool(w4, num_classes, projection, last=True)
 
-    def forward(self, l1: torch.Tensor, l2: torch.Tensor, l3: torch.Tensor, l4: torch.Tensor) -> DecoderOutput:
+    def stride4_output(self, l2: torch.Tensor, l3: torch.Tensor, l4: torch.Tensor) -> torch.Tensor:
+        """The 32-channel decoder output at stride 4 (input of the auxiliary head)."""
         x = self.pyr16(l4)
         x = self.pyr8(self.br8(upsample_to(x, l3) + self.merge8(l3)))
-        x4 = self.pyr4(self.br4(upsample_to(x, l2) + self.merge4(l2)))
-        x = self.br2(upsample_to(x4, l1) + self.merge2(l1))
-        main_logits, main_features = self.head.forward_features(x)
+        return self.pyr4(self.br4(upsample_to(x, l2) + self.merge4(l2)))
+
+    def pyramid_input(self, l1: torch.Tensor, x4: torch.Tensor) -> torch.Tensor:
+        """The stride-2 input of the main head: stride-4 output upsampled + EffPWConv(level1), BR."""
+        return self.br2(upsample_to(x4, l1) + self.merge2(l1))
+
+    def forward(self, l1: torch.Tensor, l2: torch.Tensor, l3: torch.Tensor, l4: torch.Tensor) -> DecoderOutput:
+        x4 = self.stride4_output(l2, l3, l4)
+        main_logits, main_features = self.head.forward_features(self.pyramid_input(l1, x4))
         aux_logits, aux_features = self.aux_head.forward_features(x4)
         return DecoderOutput(main_logits, main_features, aux_logits, aux_features)

@@ -7,10 +7,8 @@ norm follows; batch norms use eps = 1e-3 as in ESPNetv2; activations are channel
 - :class:`CBR`: conv -> batch norm -> PReLU
 - :class:`CB`: conv -> batch norm
 - :class:`BR`: batch norm -> PReLU
-- :class:`ChannelShuffle`: the channel shuffle of ShuffleNet, used after grouped convolutions
 """
 
-import torch
 from torch import nn
 
 BN_EPS = 1e-3
@@ -58,15 +56,3 @@ class BR(nn.Sequential):
 
     def __init__(self, channels: int) -> None:
         super().__init__(nn.BatchNorm2d(channels, eps=BN_EPS), nn.PReLU(channels))
-
-
-class ChannelShuffle(nn.Module):
-    """Interleave the channels of ``groups`` groups: (B, g*n, H, W) -> (B, n*g, H, W)."""
-
-    def __init__(self, groups: int) -> None:
-        super().__init__()
-        self.groups = groups
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, c, h, w = x.shape
-        return x.view(b, self.groups, c // self.groups, h, w).transpose(1, 2).reshape(b, c, h, w)

@@ -12,7 +12,7 @@ segmentation module, SSM) and the traversability estimation module (TEM).
   inside, class probabilities and calibrated traversability ``clamp(sigmoid(logit) / c, 0, 1)`` out.
 """
 
-from typing import Any, Dict, Iterator, NamedTuple, Sequence, Tuple
+from typing import Any, Dict, Iterator, NamedTuple, Optional, Sequence, Tuple
 
 import torch
 import torch.nn.functional as F
@@ -45,6 +45,12 @@ def _resize(x: torch.Tensor, h: int, w: int) -> torch.Tensor:
     return F.interpolate(x, size=(h, w), mode="bilinear", align_corners=True)
 
 
+def _bias(bias: Optional[torch.Tensor], n: int) -> torch.Tensor:
+    if bias is None:
+        return torch.zeros(n)
+    return bias
+
+
 class TravNet(nn.Module):
     """SSM + TEM. ``forward(x)`` with x (B, 3, H, W) float32, ImageNet-normalised RGB, returns
     :class:`NetOutput`. Any H, W >= 16 work; 480x256 (W x H) is the deployed size.
@@ -66,6 +72,7 @@ class TravNet(nn.Module):
         self.scale = float(scale)
         self.tem_kernel = int(tem_kernel)
         self.aux_weight = AUX_WEIGHT
+        self.feature_width = PROJECTION_WIDTH
         self.encoder = ESPNetv2Encoder(**kwargs)
         self.decoder = SegmentationDecoder(kwargs["channels"], num_classes)
         self.tem = nn.Conv2d(TEM_IN_CHANNELS, 1, tem_kernel, padding=tem_kernel // 2, bias=True)
@@ -82,6 +89,34 @@ class TravNet(nn.Module):
         aux = _resize(dec.aux_logits, h, w)
         features = torch.cat([_resize(dec.main_features, h, w), _resize(dec.aux_features, h, w)], 1).detach()
         return NetOutput(main, aux, main + self.aux_weight * aux, self.tem(features), features)
+
+    def forward_deploy(self, x: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """(fused (B, C, H, W), tem_logit (B, 1, H, W)) equal to :meth:`forward`'s, computed
+        without the full-resolution 32-channel features.
+
+        TEM's k x k conv of the upsampled features is a sum over its k*k taps of shifted maps
+        ``w_tap . up(f)``; channel projection commutes with bilinear resizing, so each branch
+        projects its 16 features to k*k tap maps at its own resolution (together with its
+        classifier, one 1x1 conv), upsamples those, and one one-hot k x k conv sums the shifted taps.
+        """
+        h, w = x.shape[2], x.shape[3]
+        enc = self.encoder(x)
+        x4 = self.decoder.stride4_output(enc.level2, enc.level3, enc.level4)
+        main_features = self.decoder.head.features(self.decoder.pyramid_input(enc.level1, x4))
+        aux_features = self.decoder.aux_head.features(x4)
+        c = self.num_classes
+        taps = self.tem.weight[0].flatten(1).t()  # (k*k, 32): tap t = (dy * k + dx)
+        head, aux_head = self.decoder.head.classify, self.decoder.aux_head.classify
+        zeros = torch.zeros(taps.shape[0], dtype=x.dtype, device=x.device)
+        main_w = torch.cat([head.weight.flatten(1), taps[:, :self.feature_width]], 0)[:, :, None, None]
+        aux_w = torch.cat([self.aux_weight * aux_head.weight.flatten(1), taps[:, self.feature_width:]], 0)[:, :, None, None]
+        main_b = torch.cat([_bias(head.bias, c), zeros], 0)
+        aux_b = torch.cat([self.aux_weight * _bias(aux_head.bias, c), zeros], 0)
+        combined = _resize(F.conv2d(main_features, main_w, main_b), h, w) + _resize(F.conv2d(aux_features, aux_w, aux_b), h, w)
+        k = self.tem_kernel
+        onehot = torch.eye(k * k, dtype=x.dtype, device=x.device).view(1, k * k, k, k)
+        tem = F.conv2d(combined[:, c:], onehot, self.tem.bias, padding=k // 2)
+        return combined[:, :c], tem
 
     def forward_tem(self, features: torch.Tensor) -> torch.Tensor:
         """TEM alone: features (B, 32, H, W) (``NetOutput.features``) -> logit (B, 1, H, W)."""
@@ -119,15 +154,18 @@ class DeployModel(nn.Module):
         net: the trained network (kept as a submodule ``net``: its state_dict keys match TravNet's).
         c: the PU-learning constant, 0 < c <= 1 (mean sigmoid over held-out mask pixels).
         mean, std: per-channel normalisation of RGB in [0, 1].
+        fast: use :meth:`TravNet.forward_deploy` (same outputs, less full-resolution work);
+            False runs :meth:`TravNet.forward`, the reference.
     """
 
     def __init__(self, net: TravNet, c: float = 1.0, mean: Sequence[float] = IMAGENET_MEAN,
-                 std: Sequence[float] = IMAGENET_STD) -> None:
+                 std: Sequence[float] = IMAGENET_STD, fast: bool = True) -> None:
         super().__init__()
         if not 0.0 < float(c) <= 1.0:
             raise ValueError(f"c must be in (0, 1], got {c}")
         self.net = net
         self.c = float(c)
+        self.fast = bool(fast)
         mean_t = torch.tensor([float(m) for m in mean], dtype=torch.float32).view(1, 3, 1, 1)
         std_t = torch.tensor([float(s) for s in std], dtype=torch.float32).view(1, 3, 1, 1)
         # x_norm = (x / 255 - mean) / std = x * scale + shift
@@ -136,7 +174,11 @@ class DeployModel(nn.Module):
 
     def forward(self, image: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
         x = image.to(torch.float32) * self.in_scale + self.in_shift
-        out = self.net(x)
-        probs = torch.softmax(out.fused, dim=1)
-        trav = torch.clamp(torch.sigmoid(out.tem_logit) / self.c, 0.0, 1.0)
+        if self.fast:
+            fused, tem_logit = self.net.forward_deploy(x)
+        else:
+            out = self.net(x)
+            fused, tem_logit = out.fused, out.tem_logit
+        probs = torch.softmax(fused, dim=1)
+        trav = torch.clamp(torch.sigmoid(tem_logit) / self.c, 0.0, 1.0)
         return probs, trav

@@ -1,0 +1,168 @@
+"""Inference time of SSM + TEM per 480x256 frame on this CPU, before and after each optimisation.
+
+Each step adds one optimisation to the previous one and runs in its own process (heap
+settings are process-wide), with the ``MALLOC_*`` variables removed from its environment so
+that only the step's own settings apply. Steps:
+
+  0 baseline     eager DeployModel, reference forward, NCHW float copy of the image, no_grad
+  1 +malloc      glibc heap keeps freed memory (trav_nav.model.runtime.tune_malloc)
+  2 +freeze      TorchScript script + freeze (batch norms folded into convs)
+  3 +chlast      channels-last input: a zero-copy view of the (H, W, 3) uint8 image
+  4 +infer       torch.inference_mode, preallocated resize buffer
+  5 +fastTEM     TravNet.forward_deploy: TEM taps projected before upsampling
+  6 bundle       ModelBundle.predict of a bundle file (what the perception node runs)
+
+Every step's outputs for the same image are compared with step 0's (max abs difference of
+class probabilities and traversability). Rounds alternate the steps so that a change in
+machine load hits them alike; the best round's median and the overall minimum are printed.
+
+    python bench/bench_inference.py                       # s = 2.0 and 1.0, random weights
+    python bench/bench_inference.py --bundle models/x.tnb # weights (and s) of a bundle
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Dict, List
+
+import numpy as np
+
+STEPS = ["baseline", "+malloc", "+freeze", "+chlast", "+infer", "+fastTEM", "bundle"]
+W, H = 480, 256
+
+
+def _image(seed: int = 0) -> np.ndarray:
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    small = rng.integers(0, 256, (H // 8, W // 8, 3), dtype=np.uint8)
+    return cv2.resize(small, (W, H), interpolation=cv2.INTER_CUBIC)  # smooth, image-like content
+
+
+def child(args: argparse.Namespace) -> None:
+    warnings.simplefilter("ignore", DeprecationWarning)
+    step = STEPS.index(args.step)
+    import torch
+
+    from trav_nav.model import bundle as bundle_mod
+    from trav_nav.model.network import DeployModel
+    from trav_nav.model.runtime import optimize_module, tune_malloc
+
+    torch.set_num_threads(args.threads)
+    if step >= 1:
+        tune_malloc()
+    rgb = _image()
+    if step == 6:
+        b = bundle_mod.load_bundle(args.bundle_file, threads=args.threads)
+
+        def run() -> tuple:
+            p = b.predict(rgb)
+            return p.class_probs, p.traversability
+    else:
+        net, _ = bundle_mod.load_network(args.bundle_file)
+        meta = bundle_mod.read_meta(args.bundle_file)
+        model = DeployModel(net, meta.c, meta.mean, meta.std, fast=step >= 5).eval()
+        if step >= 2:
+            model = optimize_module(torch.jit.script(model))
+        buf = np.empty((H, W, 3), np.uint8)
+        grad_ctx = torch.inference_mode if step >= 4 else torch.no_grad
+
+        def run() -> tuple:
+            img = buf if step >= 4 else np.empty((H, W, 3), np.uint8)
+            img[...] = rgb  # stands in for the resize of a camera image
+            if step >= 3:
+                x = torch.from_numpy(img)[None].permute(0, 3, 1, 2)
+            else:
+                x = torch.from_numpy(img).permute(2, 0, 1)[None].contiguous().float()
+            with grad_ctx():
+                probs, trav = model(x)
+            return probs[0].numpy(), trav[0, 0].numpy()
+
+    for _ in range(args.warmup):
+        run()
+    times = []
+    for _ in range(args.frames):
+        t0 = time.perf_counter()
+        out = run()
+        times.append(time.perf_counter() - t0)
+    np.savez(args.out, probs=out[0], trav=out[1])
+    print(json.dumps({"times": times}))
+
+
+def _run_child(step: str, args: argparse.Namespace, bundle_file: str, out: str) -> List[float]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
+    cmd = [sys.executable, __file__, "--child", "--step", step, "--bundle-file", bundle_file, "--out", out,
+           "--frames", str(args.frames), "--warmup", str(args.warmup), "--threads", str(args.threads)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if res.returncode != 0:
+        raise RuntimeError(f"step {step} failed:\n{res.stderr[-3000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])["times"]
+
+
+def bench_scale(args: argparse.Namespace, bundle_file: str, label: str, tmp: str) -> None:
+    steps = STEPS if args.steps is None else args.steps
+    rounds: Dict[str, List[List[float]]] = {s: [] for s in steps}
+    for _ in range(args.rounds):
+        for s in steps:
+            rounds[s].append(_run_child(s, args, bundle_file, os.path.join(tmp, f"{STEPS.index(s)}.npz")))
+    ref = np.load(os.path.join(tmp, f"{STEPS.index(steps[0])}.npz"))
+    print(f"\n{label}: ms per {W}x{H} frame, {args.threads} threads, {args.frames} frames x {args.rounds} rounds "
+          f"(load average before: {load_before})")
+    print(f"{'step':<10} {'best-round median':>18} {'min':>8} {'all-round median':>17}   max|diff| vs {steps[0]} (probs, trav)")
+    for s in steps:
+        med = min(np.median(r) for r in rounds[s]) * 1000
+        mn = min(min(r) for r in rounds[s]) * 1000
+        allmed = np.median(np.concatenate(rounds[s])) * 1000
+        o = np.load(os.path.join(tmp, f"{STEPS.index(s)}.npz"))
+        dp = float(np.abs(o["probs"] - ref["probs"]).max())
+        dt = float(np.abs(o["trav"] - ref["trav"]).max())
+        print(f"{s:<10} {med:18.1f} {mn:8.1f} {allmed:17.1f}   {dp:.2e}, {dt:.2e}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scale", type=float, nargs="+", default=[2.0, 1.0], help="ESPNetv2 scales (random weights)")
+    parser.add_argument("--bundle", help="bench this bundle's network instead of random weights")
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--warmup", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--steps", nargs="+", choices=STEPS, help="only these steps (default: all)")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--step", help=argparse.SUPPRESS)
+    parser.add_argument("--bundle-file", help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child(args)
+        return 0
+    global load_before
+    load_before = " ".join(f"{v:.2f}" for v in os.getloadavg())
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.bundle:
+            bench_scale(args, args.bundle, f"bundle {args.bundle}", tmp)
+            return 0
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from trav_nav.model.bundle import init_bundle
+
+        for s in args.scale:
+            path = os.path.join(tmp, f"s{s}.tnb")
+            init_bundle(path, scale=s, seed=0)
+            bench_scale(args, path, f"s = {s} (freshly initialised weights)", tmp)
+    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())} (2 cores, shared with other work)")
+    return 0
+
+
+load_before = ""
+
+if __name__ == "__main__":
+    sys.exit(main())
