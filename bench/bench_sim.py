@@ -3,7 +3,8 @@
     MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa .venv/bin/python bench/bench_sim.py [--frames 60]
 
 Targets (issue 3): >= 20 fps at 320x240 and >= 10 fps at 640x480 for RGB + depth + labels
-(with sensor noise) on the 2-core machine. Prints one line per measurement.
+(with sensor noise) on the 2-core machine. Prints one line per measurement, with the load
+average: on a shared machine wall-clock fps drop with load, CPU time per frame does not much.
 """
 
 import argparse
@@ -42,11 +43,15 @@ def main() -> int:
                 for T in poses:
                     r.render_exact(T)
                 exact = (time.perf_counter() - t0) / len(poses)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 for T in poses:
                     r.render(T, rng)
                 full = (time.perf_counter() - t0) / len(poses)
-            print(f"  {w}x{h}: {1.0 / full:6.1f} fps RGB+depth+labels with noise ({full * 1e3:.1f} ms), {1.0 / exact:6.1f} fps exact")
+                cpu = (time.process_time() - c0) / len(poses)
+            print(
+                f"  {w}x{h}: {1.0 / full:6.1f} fps RGB+depth+labels with noise ({full * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU "
+                f"of this process), {1.0 / exact:6.1f} fps exact"
+            )
         laser = Laser(scene)
         T = np.eye(4)
         T[:3, 3] = (0.0, 0.0, 0.3)
