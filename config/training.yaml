@@ -21,7 +21,7 @@ simulate:                        # stand-in data from the simulator (`trav_nav s
   source_seed: 1
   camera_width: 640              # recorded camera [px]
   camera_height: 480
-  record_args: []                # extra arguments of `trav_nav record` for Greenhouse B
+  record_args: [--rate, 1]        # extra arguments of `trav_nav record` for Greenhouse B (1 frame/s: ~150 frames)
 
 sources:
   domains: [camvid, cityscapes, freiburg_forest]

@@ -28,7 +28,7 @@ def test_uncertainty_weighted_loss_equals_hand_computed_value():
     assert stats["kld"] == pytest.approx(kld, rel=1e-6)
     # class weights multiply the CE term only
     loss_w, _ = uncertainty_weighted_loss(main, aux, target, torch.tensor([2.0, 1.0]))
-    assert float(loss_w) == pytest.approx(2 * ce * math.exp(-kld) + kld, rel=1e-6)
+    assert float(loss_w.detach()) == pytest.approx(2 * ce * math.exp(-kld) + kld, rel=1e-6)
 
 
 def test_kld_is_not_detached_and_ignored_pixels_get_no_gradient():

@@ -115,21 +115,28 @@ def swept_voxels(map_keys: np.ndarray, T_map_base: np.ndarray, cfg: MaskConfig) 
         return np.zeros(0, dtype=np.int64)
     centres = voxel_centres(keys, cfg.voxel_size).astype(np.float64)
     poses = resample_poses(T_map_base, cfg.sweep_step)
-    # Prefilter: only voxels within the box's bounding radius (in xy) of some pose can be inside.
+    # Only voxels within the box's bounding radius (in xy) of a pose can be inside it: bucket the
+    # voxels into xy cells of that size and test, per pose, the voxels of the 3 x 3 cells around it.
     radius = np.hypot(abs(cfg.body_x_offset) + cfg.body_length / 2, cfg.body_width / 2) + 1e-6
-    lo = poses[:, :3, 3].min(axis=0) - radius
-    hi = poses[:, :3, 3].max(axis=0) + radius
-    near = np.all((centres[:, :2] >= lo[:2]) & (centres[:, :2] <= hi[:2]), axis=1)
-    cand = np.flatnonzero(near)
-    inside = np.zeros(cand.size, dtype=bool)
-    c = centres[cand]
-    for T in poses:  # per pose; the test over voxels is vectorised
-        d = c[:, :2] - T[:2, 3]
-        close = np.flatnonzero(~inside & (np.einsum("ij,ij->i", d, d) <= radius * radius))
-        if close.size:
-            p_base = (c[close] - T[:3, 3]) @ T[:3, :3]  # R^T (p - t)
-            inside[close[body_contains(p_base, cfg)]] = True
-    return keys[cand[inside]]
+    cell_xy = np.floor(centres[:, :2] / radius).astype(np.int64)
+    cell = cell_xy[:, 0] * 1_000_003 + cell_xy[:, 1]
+    order = np.argsort(cell, kind="stable")
+    cell_sorted = cell[order]
+    inside = np.zeros(keys.size, dtype=bool)
+    offsets = np.array([dx * 1_000_003 + dy for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
+    for T in poses:  # per pose; the tests over voxels are vectorised
+        pc = np.floor(T[:2, 3] / radius).astype(np.int64)
+        wanted = pc[0] * 1_000_003 + pc[1] + offsets
+        lo = np.searchsorted(cell_sorted, wanted, side="left")
+        hi = np.searchsorted(cell_sorted, wanted, side="right")
+        if not (hi > lo).any():
+            continue
+        cand = order[np.concatenate([np.arange(a, b) for a, b in zip(lo, hi) if b > a])]
+        cand = cand[~inside[cand]]
+        if cand.size:
+            p_base = (centres[cand] - T[:3, 3]) @ T[:3, :3]  # R^T (p - t)
+            inside[cand[body_contains(p_base, cfg)]] = True
+    return keys[inside]
 
 
 def frame_keys(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarray, cfg: MaskConfig,

@@ -10,6 +10,7 @@
   traversability masks are built.
 """
 
+import json
 import logging
 from pathlib import Path
 from typing import Dict
@@ -20,6 +21,7 @@ from tqdm import tqdm
 from ..data.recording import RecordedFrame, RecordingWriter
 from ..data.sources import write_source_sample
 from ..geometry import invert
+from ..io_utils import write_json_atomic
 
 log = logging.getLogger(__name__)
 
@@ -102,16 +104,41 @@ def record_traversal(variant: str, out: Path, seed: int, width: int, height: int
         raise RuntimeError(f"trav_nav {' '.join(argv)} failed with exit code {rc}")
 
 
+def _done(path: Path, key: Dict) -> bool:
+    marker = path / ".simulated.json"
+    return marker.is_file() and json.loads(marker.read_text()) == key
+
+
+def _mark(path: Path, key: Dict) -> None:
+    write_json_atomic(path / ".simulated.json", key)
+
+
 def simulate_training_data(cfg: Dict, data_dir: Path) -> Dict:
-    """All simulator data of the pipeline into ``data_dir`` (see the module docstring)."""
+    """All simulator data of the pipeline into ``data_dir`` (see the module docstring).
+
+    A part whose folder was completed with the same settings (marker ``.simulated.json``) is
+    kept, so that a rerun after an interruption does not render everything again.
+    """
     sc = cfg["simulate"]
     w, h = int(cfg["input_width"]), int(cfg["input_height"])
     summary: Dict = {}
     for k, domain in enumerate(cfg["sources"]["domains"]):
-        summary[f"source_{domain}"] = export_source_domain(domain, data_dir / "sources" / domain, int(sc["source_frames"]),
-                                                           int(sc["source_seed"]) + k, w, h)
+        root = data_dir / "sources" / domain
+        key = {"domain": domain, "n": int(sc["source_frames"]), "seed": int(sc["source_seed"]) + k, "size": [w, h]}
+        if not _done(root, key):
+            export_source_domain(domain, root, key["n"], key["seed"], w, h)
+            _mark(root, key)
+        summary[f"source_{domain}"] = key["n"]
     cw, ch = int(sc["camera_width"]), int(sc["camera_height"])
     seed = int(sc["greenhouse_seed"])
-    summary["greenhouse_A"] = record_random_views("A", data_dir / "greenhouse_A", int(sc["target_frames"]), seed, cw, ch)
-    record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, sc.get("record_args") or [])
+    key = {"n": int(sc["target_frames"]), "seed": seed, "size": [cw, ch]}
+    if not _done(data_dir / "greenhouse_A", key):
+        record_random_views("A", data_dir / "greenhouse_A", key["n"], seed, cw, ch)
+        _mark(data_dir / "greenhouse_A", key)
+    summary["greenhouse_A"] = key["n"]
+    key = {"seed": seed, "size": [cw, ch], "args": [str(a) for a in sc.get("record_args") or []]}
+    if not _done(data_dir / "greenhouse_B", key):
+        record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, sc.get("record_args") or [])
+        _mark(data_dir / "greenhouse_B", key)
+    summary["greenhouse_B"] = json.loads((data_dir / "greenhouse_B" / "meta.json").read_text())["num_frames"]
     return summary
