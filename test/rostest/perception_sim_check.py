@@ -12,7 +12,7 @@ stamp and, once ``~warmup`` clouds have been fused, requires for ``~consecutive`
     ``~min_leaf_voxels`` voxels (there are leaves to see), and at most ``~max_obstacle_fraction``
     of them are in the obstacle cloud.
 Parameters are world-frame metres; defaults match perception_sim.test (path 0 of seed 0 on the
-world x axis, 1 m wide, post at x = 2.5 m).
+world x axis, 1 m wide, post at x = 2.5 m); ``~timeout`` is in sim seconds.
 """
 
 import sys
@@ -37,7 +37,7 @@ class PerceptionSimCheck(unittest.TestCase):
         cls.p = {k: float(rospy.get_param("~" + k, v)) for k, v in {
             "post_x": 2.5, "post_y": 0.0, "post_radius": 0.05, "path_y": 0.0, "path_half_width": 0.35,
             "x_start": 0.3, "z_min": 0.15, "z_max": 1.0, "min_post_points": 3, "min_leaf_voxels": 5,
-            "max_obstacle_fraction": 0.2, "warmup": 10, "consecutive": 3, "timeout": 150.0,
+            "max_obstacle_fraction": 0.2, "warmup": 10, "consecutive": 3, "timeout": 60.0,
         }.items()}
         cls.world = rospy.get_param("~world_frame", "world")
         cls.tf_buffer = tf2_ros.Buffer()
