@@ -112,7 +112,9 @@ class EffPyrPool(nn.Module):
         pyramid: List[torch.Tensor] = []
         for stage in self.stages:
             pyramid.append(stage(x))
-        shuffled = torch.stack(pyramid, 2).flatten(1, 2)  # (B, P * n, H, W), stage index fastest
+        # (B, P * n, H, W) with the stage index fastest, built in (B, H, W, C) order so that the
+        # result is channels-last (the fast layout of the convolutions) for any input layout
+        shuffled = torch.stack([t.permute(0, 2, 3, 1) for t in pyramid], 4).flatten(3).permute(0, 3, 1, 2)
         return self.merge(shuffled)
 
     def forward_features(self, x: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
