@@ -108,7 +108,7 @@ def downsample(a: np.ndarray, w: int, h: int) -> np.ndarray:
 
 def stats(values: List[float]) -> str:
     v = np.asarray(values) * 1e3
-    return f"mean {v.mean():6.2f}  p50 {np.median(v):6.2f}  p95 {np.percentile(v, 95):6.2f} ms"
+    return f"min {v.min():6.2f}  p50 {np.median(v):6.2f}  mean {v.mean():6.2f}  p95 {np.percentile(v, 95):6.2f} ms"
 
 
 def bench_map_update(frames: int, pred_size: Tuple[int, int]) -> None:
@@ -303,13 +303,15 @@ def main() -> int:
     p.add_argument("--no-network", action="store_true", help="skip the whole-pipeline run with the bundle")
     p.add_argument("--drive-source", choices=("sim", "synthetic"), default="sim", help="frames of the long drive")
     args = p.parse_args()
-    print(f"numpy {np.__version__}, {os.cpu_count()} CPUs")
+    load = os.getloadavg()[0]
+    print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load:.1f} (other work inflates p50/mean; min: least disturbed)")
     bench_map_update(args.frames, (640, 480))
     bench_map_update(args.frames, (480, 256))
     if not args.no_network:
         bench_pipeline(args.frames)
     if args.drive_minutes > 0:
         bench_drive(args.drive_minutes, args.drive_source)
+    print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     return 0
 
 
