@@ -241,21 +241,28 @@ class VoxelMap:
         C = self.config.num_classes
         P = obs.points_map
         inv_size = np.float32(1.0 / self.config.voxel_size)
-        # Column by column: reductions along axis 0 of an (N, 3) array are slow in numpy.
-        cols = [np.floor(P[:, i] * inv_size).astype(np.int64) for i in range(3)]
-        lo = np.array([c.min() for c in cols], dtype=np.int64)
-        dims = np.array([c.max() for c in cols], dtype=np.int64) - lo + 1
+        # Column by column (reductions along axis 0 of an (N, 3) array are slow in numpy), in
+        # float32: voxel indices are integers far below 2**24, so they are exact.
+        cols = []
+        for i in range(3):
+            c = P[:, i] * inv_size
+            np.floor(c, out=c)
+            cols.append(c)
+        lo = np.array([c.min() for c in cols], dtype=np.float64).astype(np.int64)
+        dims = np.array([c.max() for c in cols], dtype=np.float64).astype(np.int64) - lo + 1
         num_cells = int(np.prod(dims))
         if num_cells <= _DENSE_BINNING_MAX_CELLS:
             # Linear index in a box around the frame, in (x, y, z) row-major order: increasing
             # linear index == increasing packed key, so the occupied cells come out sorted.
-            lin = cols[0] - lo[0]
-            lin *= dims[1]
-            lin += cols[1]
-            lin -= lo[1]
-            lin *= dims[2]
-            lin += cols[2]
-            lin -= lo[2]
+            # All values stay below num_cells <= 2**21, exact in float32.
+            for c, offset in zip(cols, lo):
+                c -= np.float32(offset)
+            lin_f = cols[0]
+            lin_f *= np.float32(dims[1])
+            lin_f += cols[1]
+            lin_f *= np.float32(dims[2])
+            lin_f += cols[2]
+            lin = lin_f.astype(np.int64)
             occupied = np.zeros(num_cells, dtype=bool)
             occupied[lin] = True
             cells = np.flatnonzero(occupied)
@@ -263,7 +270,7 @@ class VoxelMap:
             cell_idx = np.stack(np.unravel_index(cells, tuple(int(d) for d in dims)), axis=1) + lo
             keys = pack_voxel_keys(cell_idx)
         else:
-            keys, vid = np.unique(pack_voxel_keys(np.stack(cols, axis=1)), return_inverse=True)
+            keys, vid = np.unique(pack_voxel_keys(np.stack([c.astype(np.int64) for c in cols], axis=1)), return_inverse=True)
             vid = vid.ravel()
         V = keys.shape[0]
         hist = np.bincount(vid * C + obs.labels, minlength=V * C).reshape(V, C)
