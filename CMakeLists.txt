@@ -13,6 +13,7 @@ catkin_install_python(PROGRAMS
   scripts/safety_controller
   scripts/perception_node
   scripts/run_if_installed
+  scripts/scan_filter
   scripts/trav_nav
   scripts/greenhouse_sim
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}

@@ -2,7 +2,8 @@
   <!-- move_base fed by the perception node's obstacle and clearing clouds and the laser scan.
        The same common costmap parameters go into both costmaps; topics and frames are args.
        optional:=true starts move_base through trav_nav's run_if_installed wrapper, which logs a
-       warning and idles where move_base is not installed (Debian 12) instead of failing. -->
+       warning and idles where move_base is not installed (Debian 12) instead of failing.
+       filter_scan:=true (default) puts scan_filter between the laser and the costmaps. -->
   <arg name="obstacle_cloud" default="obstacle_cloud" doc="obstacle cloud of the perception node (PointCloud2)"/>
   <arg name="clearing_cloud" default="clearing_cloud" doc="clearing cloud of the perception node (PointCloud2)"/>
   <arg name="scan" default="scan" doc="laser scan (LaserScan)"/>
@@ -12,12 +13,25 @@
   <arg name="odom_frame" default="odom" doc="global frame of both costmaps"/>
   <arg name="base_frame" default="base_link" doc="robot base frame"/>
   <arg name="optional" default="false" doc="true: skip with a warning when move_base is not installed"/>
+  <arg name="filter_scan" default="true" doc="true: the laser source reads scan_filter's output (no returns on traversable plants)"/>
 
   <arg name="cfg" value="$(find trav_nav)/config"/>
+  <arg name="costmap_scan" value="$(eval 'scan_filtered' if arg('filter_scan') else arg('scan'))"/>
+
+  <!-- Leaves hanging into the laser plane would be marked lethal by the 1.0 m laser source:
+       drop laser returns on cells the semantic map saw as traversable plant. -->
+  <node if="$(arg filter_scan)" pkg="trav_nav" type="scan_filter" name="scan_filter" output="screen">
+    <rosparam file="$(arg cfg)/scan_filter.yaml" command="load"/>
+    <param name="fixed_frame" value="$(arg odom_frame)"/>
+    <remap from="scan" to="$(arg scan)"/>
+    <remap from="obstacle_cloud" to="$(arg obstacle_cloud)"/>
+    <remap from="clearing_cloud" to="$(arg clearing_cloud)"/>
+  </node>
+
   <group>
     <remap from="obstacle_cloud" to="$(arg obstacle_cloud)"/>
     <remap from="clearing_cloud" to="$(arg clearing_cloud)"/>
-    <remap from="scan" to="$(arg scan)"/>
+    <remap from="scan" to="$(arg costmap_scan)"/>
     <remap from="odom" to="$(arg odom)"/>
     <remap from="cmd_vel" to="$(arg cmd_vel)"/>
     <remap from="move_base_simple/goal" to="$(arg goal)"/>

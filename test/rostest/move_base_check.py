@@ -5,15 +5,16 @@ greenhouse_sim + perception_node + move_base (config/ costmaps: obstacle cloud, 
 1.0 m laser). A subgoal is sent on /move_base_simple/goal, as rviz's 2D Nav Goal does, through a
 leaf-covered stretch of the path; a post stands further along the path. Checks:
   * the subgoal is reached (ground-truth base_link within ``goal_tolerance``);
-  * no lethal cell in the path corridor between the start and the subgoal, in both costmaps,
-    although the map saw leaves there (traversable-plant voxels of map_cloud in the corridor);
+  * no lethal cell, in either costmap, at the traversable leaves over the path: voxel columns of
+    the latest map_cloud with traversable plant and no obstacle voxel in the costmap's height
+    window, compared with every costmap update during the drive (and there must be some);
   * lethal cells at the post.
 Skips with a clear reason where move_base is not installed (Debian 12 packages no navigation).
 
 Parameters (``~``, world frame = the simulator's; odom = the start pose):
   goal_x [m] world x of the subgoal on the path centre line (y = ``path_y``);
   post_x, post_radius [m]; path_y [m]; corridor_half_width [m] (checked |y - path_y| band);
-  goal_tolerance [m]; timeout [s] sim time; min_leaf_voxels: traversable voxels the corridor must hold.
+  goal_tolerance [m]; timeout [s] sim time; min_leaf_voxels: leaf columns that must have been checked.
 """
 
 import sys
@@ -34,6 +35,8 @@ from trav_nav.geometry import make_transform
 from trav_nav.ros.conversions import cloud_to_points
 
 LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid
+BAND = (0.1, 1.0)  # [m] the costmap obstacle cloud's min/max_obstacle_height (config/costmap_common_params.yaml)
+VOXEL = 0.1  # [m] voxel size of the perception node
 SKIP_REASON = "move_base not installed (Debian 12 does not package navigation)"
 
 
@@ -78,7 +81,10 @@ class MoveBaseSubgoal(unittest.TestCase):
         cls.gt = None  # (x, y) world
         cls.odom = None  # (x, y) odom
         cls.grids = {}
-        cls.leaf_xy = []  # world (x, y) of traversable-plant voxels seen
+        cls.free_xy = np.zeros((0, 2))  # latest map: world (x, y) of traversable-plant voxels in BAND
+        cls.obstacle_xy = np.zeros((0, 2))  # ... and of obstacle voxels in BAND
+        cls.checked_columns = 0  # traversable-leaf columns compared with a costmap
+        cls.violations = []  # (costmap, x, y) lethal cells at traversable-leaf columns
         cls.tf_buffer = tf2_ros.Buffer()
         cls.tf_listener = tf2_ros.TransformListener(cls.tf_buffer)
         rospy.Subscriber("ground_truth/odom", Odometry, cls._on_gt, queue_size=5)
@@ -102,17 +108,44 @@ class MoveBaseSubgoal(unittest.TestCase):
     def _on_grid(cls, msg, name):
         with cls.lock:
             cls.grids[name] = msg
+            free, obst = cls.free_xy, cls.obstacle_xy
+        T = cls.T_world_frame(msg.header.frame_id, rospy.Time(0))
+        if T is None or len(free) == 0 or not hasattr(cls, "p"):
+            return
+        p = cls.p
+        # Traversable-leaf columns: voxel columns with free plant and no obstacle voxel in BAND,
+        # over the path corridor and away from the post.
+        cols = np.unique(np.floor(free / VOXEL).astype(np.int64), axis=0)
+        blocked = {tuple(c) for c in np.floor(obst / VOXEL).astype(np.int64)}
+        centre = (cols + 0.5) * VOXEL
+        keep = np.array([tuple(c) not in blocked for c in cols], bool) if len(cols) else np.zeros(0, bool)
+        keep &= np.abs(centre[:, 1] - p["path_y"]) < p["corridor_half_width"]
+        keep &= np.hypot(centre[:, 0] - p["post_x"], centre[:, 1] - p["path_y"]) > p["post_radius"] + 0.3
+        cols = cols[keep]
+        if len(cols) == 0:
+            return
+        xy, values = grid_cells_world(msg, T)
+        cell_cols = np.floor(xy / VOXEL).astype(np.int64)
+        lethal = values == LETHAL
+        col_set = {tuple(c) for c in cols}
+        bad = [i for i in np.flatnonzero(lethal) if tuple(cell_cols[i]) in col_set]
+        with cls.lock:
+            cls.checked_columns += len(cols)
+            cls.violations.extend((name, round(float(xy[i, 0]), 2), round(float(xy[i, 1]), 2)) for i in bad)
 
     @classmethod
     def _on_map_cloud(cls, msg):
+        """Latest world (x, y) of free-plant and obstacle voxels in the costmap's height window."""
         points, extras = cloud_to_points(msg)
         T = cls.T_world_frame(msg.header.frame_id, msg.header.stamp)
         if "rgb" not in extras or T is None:
             return
+        world = np.column_stack([points, np.ones(len(points))]) @ T.T
+        band = (world[:, 2] >= BAND[0]) & (world[:, 2] <= BAND[1])
         free = np.all(extras["rgb"] == np.array(TRAVERSABLE_PLANT_COLOUR, np.uint8), axis=1)  # the map's colour of free voxels
-        world = np.column_stack([points[free], np.ones(int(free.sum()))]) @ T.T
         with cls.lock:
-            cls.leaf_xy.extend(world[:, :2].tolist())
+            cls.free_xy = world[band & free, :2]
+            cls.obstacle_xy = world[band & ~free, :2]
 
     @classmethod
     def T_world_frame(cls, frame, stamp):
@@ -146,7 +179,6 @@ class MoveBaseSubgoal(unittest.TestCase):
         goal.pose.position.x, goal.pose.position.y = float(goal_odom[0]), float(goal_odom[1])
         goal.pose.orientation.w = 1.0
         self.goal_pub.publish(goal)
-        start_x = self.gt[0]
 
         def reached():
             with self.lock:
@@ -156,20 +188,16 @@ class MoveBaseSubgoal(unittest.TestCase):
         rospy.sleep(2.0)  # one more costmap publication with the post in view
 
         with self.lock:
-            leaves = np.asarray(self.leaf_xy).reshape(-1, 2)
             grids = dict(self.grids)
-        lo, hi = start_x + 0.4, p["goal_x"]
-        in_corridor = lambda xy: (xy[:, 0] > lo) & (xy[:, 0] < hi) & (np.abs(xy[:, 1] - p["path_y"]) < p["corridor_half_width"])  # noqa: E731
-        self.assertGreaterEqual(int(np.count_nonzero(in_corridor(leaves))), p["min_leaf_voxels"],
-                                "no traversable leaves were mapped over the path: the check would be vacuous")
+            checked, violations = self.checked_columns, list(self.violations)
+        rospy.loginfo("move_base_check: %d traversable-leaf columns checked against the costmaps, %d lethal cells there",
+                      checked, len(violations))
+        self.assertGreaterEqual(checked, p["min_leaf_voxels"], "no traversable leaves mapped over the path: the check would be vacuous")
+        self.assertEqual(violations, [], "lethal costmap cells at traversable leaves (costmap, x, y)")
         for name, grid in grids.items():
             T = self.T_world_frame(grid.header.frame_id, rospy.Time(0))
             self.assertIsNotNone(T, f"no tf world -> {grid.header.frame_id}")
             xy, values = grid_cells_world(grid, T)
-            corridor = in_corridor(xy)
-            lethal = corridor & (values == LETHAL)
-            self.assertEqual(int(np.count_nonzero(lethal)), 0,
-                             f"{name} costmap: lethal cells over the leaf-covered path at {xy[lethal][:5].round(2).tolist()}")
             near_post = np.hypot(xy[:, 0] - p["post_x"], xy[:, 1] - p["path_y"]) <= p["post_radius"] + 2 * grid.info.resolution
             self.assertGreater(int(np.count_nonzero(near_post & (values == LETHAL))), 0, f"{name} costmap: no lethal cell at the post")
 

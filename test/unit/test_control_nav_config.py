@@ -113,7 +113,8 @@ def test_move_base_planners_have_parameters():
 
 def test_move_base_launch_loads_common_params_into_both_costmaps():
     root = ET.parse(LAUNCH / "move_base.launch").getroot()
-    nodes = root.iter("node")
+    nodes = [n for n in root.iter("node") if n.get("name") == "move_base"]
+    assert len(nodes) == 2  # move_base itself, or through run_if_installed (optional:=true)
     for node in nodes:
         loads = [(r.get("file"), r.get("ns")) for r in node.iter("rosparam")]
         common = [ns for f, ns in loads if f.endswith("costmap_common_params.yaml")]
@@ -141,3 +142,25 @@ def test_safety_controller_yaml_keys_are_the_params_fields():
     assert names <= set(params), f"missing in safety_controller.yaml: {sorted(names - set(params))}"
     assert params["speed"] == 0.1 and params["cloud_timeout"] == 0.5
     SafetyConfig(**{k: v for k, v in params.items() if k in names}).validate()
+
+
+def test_scan_filter_yaml_keys_are_the_params_fields_and_cover_the_laser_plane():
+    from dataclasses import fields
+
+    from trav_nav.control.scan_filter import ScanFilterConfig
+
+    params = _load("scan_filter.yaml")
+    names = {f.name for f in fields(ScanFilterConfig)}
+    assert names <= set(params)
+    ScanFilterConfig(**{k: v for k, v in params.items() if k in names}).validate()
+    laser_z = 0.3  # trav_nav.sim.render.SensorRig.laser_xyz
+    assert params["band_min"] < laser_z < params["band_max"]
+    assert params["band_min"] > 0.0  # ground voxels never count as traversable plant
+
+
+def test_move_base_launch_feeds_the_costmaps_the_filtered_scan_by_default():
+    root = ET.parse(LAUNCH / "move_base.launch").getroot()
+    args = {a.get("name"): a for a in root.iter("arg")}
+    assert args["filter_scan"].get("default") == "true"
+    assert "scan_filtered" in args["costmap_scan"].get("value")
+    assert any(n.get("type") == "scan_filter" for n in root.iter("node"))

@@ -1,0 +1,139 @@
+"""ROS node ``scan_filter``: the laser scan without returns on traversable plants.
+
+Thin adapter around :class:`trav_nav.control.scan_filter.TraversableScanFilter`.
+
+Subscribes
+  ``scan`` (sensor_msgs/LaserScan); ``clearing_cloud`` and ``obstacle_cloud`` (PointCloud2) of
+  the perception node, in any frame tf can transform into ``~fixed_frame``.
+Publishes
+  ``scan_filtered`` (sensor_msgs/LaserScan): the scan with every return that falls on a cell last
+  seen as traversable plant set to NaN (no measurement; costmap_2d neither marks nor clears
+  along it). Every scan is republished, also when nothing is dropped or tf is missing (then
+  unfiltered, with a throttled warning), so the costmap's expected_update_rate keeps holding.
+Parameters (``~``; :class:`ScanFilterParams`, YAML ``config/scan_filter.yaml``).
+"""
+
+import threading
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+import rospy
+import tf2_ros
+from sensor_msgs.msg import LaserScan, PointCloud2
+
+from trav_nav.control.scan_filter import ScanFilterConfig, TraversableScanFilter
+from trav_nav.geometry import make_transform, transform_points
+from trav_nav.ros.conversions import ConversionError, cloud_to_points
+
+
+@dataclass
+class ScanFilterParams:
+    """``~`` parameters; keys equal field names."""
+
+    fixed_frame: str = "odom"  # frame of the grid memory (REP-105 odom)
+    tf_timeout: float = 0.1  # wait for transforms at most [s]
+    cell_size: float = 0.1  # grid cell [m]
+    band_min: float = 0.1  # height band of map points in fixed_frame [m]
+    band_max: float = 0.6
+    memory: float = 30.0  # trust a cell's last observation this long [s]
+
+    @classmethod
+    def from_ros(cls) -> "ScanFilterParams":
+        values = {}
+        for f in fields(cls):
+            default = getattr(cls, f.name)
+            values[f.name] = type(default)(rospy.get_param("~" + f.name, default))
+        return cls(**values)
+
+    def filter_config(self) -> ScanFilterConfig:
+        names = {f.name for f in fields(ScanFilterConfig)}
+        return ScanFilterConfig(**{k: v for k, v in asdict(self).items() if k in names})
+
+
+class ScanFilterNode:
+    def __init__(self):
+        self.params = ScanFilterParams.from_ros()
+        self.filter = TraversableScanFilter(self.params.filter_config())
+        self._lock = threading.Lock()
+        self._obstacle = None  # latest obstacle cloud message
+        self.tf_buffer = tf2_ros.Buffer()
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.pub = rospy.Publisher("scan_filtered", LaserScan, queue_size=2)
+        rospy.Subscriber("obstacle_cloud", PointCloud2, self._on_obstacle, queue_size=1, buff_size=2**24)
+        rospy.Subscriber("clearing_cloud", PointCloud2, self._on_clearing, queue_size=1, buff_size=2**24)
+        rospy.Subscriber("scan", LaserScan, self._on_scan, queue_size=1, buff_size=2**22)
+
+    def _T_fixed(self, frame: str, stamp):
+        """(4, 4) fixed_frame <- frame at stamp, or None (throttled warning)."""
+        try:
+            t = self.tf_buffer.lookup_transform(self.params.fixed_frame, frame, stamp, rospy.Duration(self.params.tf_timeout))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as exc:
+            rospy.logwarn_throttle(5.0, "scan_filter: no tf %s -> %s: %s", frame, self.params.fixed_frame, exc)
+            return None
+        tr, q = t.transform.translation, t.transform.rotation
+        return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+
+    def _points_fixed(self, msg: PointCloud2):
+        try:
+            points, _ = cloud_to_points(msg, skip_nans=True)
+        except ConversionError as exc:
+            rospy.logwarn_throttle(5.0, "scan_filter: unreadable cloud: %s", exc)
+            return None
+        T = self._T_fixed(msg.header.frame_id, msg.header.stamp)
+        return None if T is None else transform_points(T, points)
+
+    def _on_obstacle(self, msg: PointCloud2) -> None:
+        with self._lock:
+            self._obstacle = msg
+
+    def _on_clearing(self, msg: PointCloud2) -> None:
+        # The perception node publishes both clouds of a frame together; pair with the obstacle
+        # cloud of the same stamp when it is there.
+        with self._lock:
+            obstacle = self._obstacle
+        free = self._points_fixed(msg)
+        if free is None:
+            return
+        obst = np.zeros((0, 3), np.float32)
+        if obstacle is not None and obstacle.header.stamp == msg.header.stamp:
+            obst = self._points_fixed(obstacle)
+            obst = np.zeros((0, 3), np.float32) if obst is None else obst
+        with self._lock:
+            self.filter.update(msg.header.stamp.to_sec(), free, obst)
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        out = msg
+        T = self._T_fixed(msg.header.frame_id, msg.header.stamp)
+        if T is not None:
+            try:
+                ranges = np.asarray(msg.ranges, dtype=np.float32)
+                angles = msg.angle_min + msg.angle_increment * np.arange(ranges.size)
+                local = np.column_stack([ranges * np.cos(angles), ranges * np.sin(angles), np.zeros(ranges.size)])
+                finite = np.isfinite(ranges)
+                local[~finite] = 0.0
+                endpoints = transform_points(T, local)
+                with self._lock:
+                    filtered = self.filter.filter_ranges(msg.header.stamp.to_sec(), ranges, endpoints)
+                out = LaserScan()
+                out.header = msg.header
+                for name in ("angle_min", "angle_max", "angle_increment", "time_increment", "scan_time", "range_min", "range_max"):
+                    setattr(out, name, getattr(msg, name))
+                out.ranges = filtered.tolist()
+                out.intensities = msg.intensities
+            except (ValueError, ConversionError) as exc:
+                rospy.logwarn_throttle(5.0, "scan_filter: scan passed unfiltered: %s", exc)
+                out = msg
+        self.pub.publish(out)
+
+
+def main() -> None:
+    rospy.init_node("scan_filter")
+    try:
+        ScanFilterNode()
+    except ValueError as exc:
+        rospy.logfatal("scan_filter: bad parameters: %s", exc)
+        raise SystemExit(2) from exc
+    rospy.spin()
+
+
+__all__ = ["ScanFilterNode", "ScanFilterParams", "main"]
