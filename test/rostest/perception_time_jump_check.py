@@ -5,7 +5,9 @@ The check writes a freshly initialised model bundle (plumbing only: its predicti
 meaningless, so every voxel is an obstacle), starts ``perception_node`` on it through roslaunch,
 and publishes a static tf odom -> camera, camera_info and RGB-D frames of a wall ahead. Expected:
   * no clouds while camera_info is missing; clouds once it arrives;
-  * a frame whose camera frame has no tf is skipped (diagnostics count it), the node survives;
+  * depth at half the RGB size still gives the wall in the right place (intrinsics scaled);
+  * an unreadable encoding and a camera frame without tf are skipped (the diagnostics count
+    them), the node survives;
   * both clouds arrive every cycle, in the camera frame, at the image stamps;
   * when the image stamps jump back by 30 s (a rosbag loop), the map is reset: the first cloud
     after the jump holds only the new wall (3 m), none of the old one (2 m), and the diagnostics
@@ -92,10 +94,11 @@ class PerceptionPlumbing(unittest.TestCase):
                 with cls.lock:
                     cls.diagnostics.append({kv.key: kv.value for kv in status.values})
 
-    def publish_frames(self, seconds, wall_m, stamp_offset=0.0, frame_id=CAMERA_FRAME, camera_info=True):
+    def publish_frames(self, seconds, wall_m, stamp_offset=0.0, frame_id=CAMERA_FRAME, camera_info=True, depth_size=(160, 120),
+                       rgb_encoding="rgb8"):
         """Publish RGB-D frames of a wall ``wall_m`` ahead for ``seconds``; stamps = now + offset."""
         rgb = np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8)
-        depth = np.full((120, 160), wall_m, np.float32)
+        depth = np.full(depth_size[::-1], wall_m, np.float32)
         cam = self.camera
         rate = rospy.Rate(RATE_HZ)
         end = time.monotonic() + seconds
@@ -105,7 +108,9 @@ class PerceptionPlumbing(unittest.TestCase):
                 info = CameraInfo(width=cam.width, height=cam.height, K=cam.K.ravel().tolist(), distortion_model="plumb_bob", D=[0.0] * 5)
                 info.header.stamp, info.header.frame_id = stamp, frame_id
                 self.info_pub.publish(info)
-            self.rgb_pub.publish(rgb_to_image(rgb, stamp=stamp, frame_id=frame_id))
+            rgb_msg = rgb_to_image(rgb, stamp=stamp, frame_id=frame_id)
+            rgb_msg.encoding = rgb_encoding  # a wrong label on rgb8 bytes, e.g. yuv422
+            self.rgb_pub.publish(rgb_msg)
             self.depth_pub.publish(metres_to_depth(depth, "16UC1", stamp=stamp, frame_id=frame_id))
             rate.sleep()
 
@@ -137,6 +142,18 @@ class PerceptionPlumbing(unittest.TestCase):
         last_points = obstacle[-1][2]
         self.assertGreater(last_points.shape[0], 50)
         np.testing.assert_allclose(np.median(last_points[:, 2]), 2.0, atol=0.1)  # the wall, 2 m along the optical axis
+        # 2b. Depth at half the RGB / camera_info size: intrinsics scaled, the wall stays at 2 m.
+        with self.lock:
+            n_before = len(self.clouds["obstacle_cloud"])
+        self.publish_frames(1.5, 2.0, depth_size=(80, 60))
+        self.wait_for(lambda: len(self.clouds["obstacle_cloud"]) > n_before + 2, "clouds from half-size depth")
+        with self.lock:
+            half = self.clouds["obstacle_cloud"][-1][2]
+        np.testing.assert_allclose(np.median(half[:, 2]), 2.0, atol=0.1)
+        np.testing.assert_allclose(np.percentile(half[:, 0], [2, 98]), np.percentile(last_points[:, 0], [2, 98]), atol=0.15)
+        # 2c. An encoding the node cannot read: skipped with a reason.
+        self.publish_frames(1.0, 2.0, rgb_encoding="yuv422")
+        self.wait_for(lambda: any(int(d.get("skipped_bad_image", 0)) > 0 for d in self.diagnostics), "a bad-image skip in the diagnostics")
         # 3. A camera frame without tf: skipped with a reason, the node carries on.
         self.publish_frames(1.5, 2.0, frame_id="frame_without_tf")
         self.wait_for(lambda: any(int(d.get("skipped_tf", 0)) > 0 for d in self.diagnostics), "a tf skip in the diagnostics")

@@ -54,10 +54,12 @@ def size_note(rgb_shape: Tuple[int, int], depth_shape: Tuple[int, int], input_si
     if tuple(rgb_shape) == tuple(depth_shape):
         return None
     w, h = input_size
-    return (
-        f"RGB is {rgb_shape[1]}x{rgb_shape[0]} and depth {depth_shape[1]}x{depth_shape[0]}: the RGB image is resized to the "
-        f"network input {w}x{h} and the depth image to {w}x{h} (nearest/min), with the intrinsics scaled accordingly"
-    )
+    H, W = depth_shape
+    if W * H >= w * h:
+        grid = f"the depth image is resized to {w}x{h} (nearest/min) and the intrinsics scaled to it"
+    else:
+        grid = f"the predictions are sampled at the {W}x{H} depth pixels (nearest)"
+    return f"RGB is {rgb_shape[1]}x{rgb_shape[0]} and depth {W}x{H}: the RGB image is resized to the network input {w}x{h}, {grid}"
 
 
 @dataclass
