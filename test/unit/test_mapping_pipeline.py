@@ -85,7 +85,7 @@ def test_depth_of_another_size_scales_the_intrinsics():
     scaled, note = depth_camera(cam, (240, 320))
     assert scaled == cam.scaled(320, 240) and "scaling the intrinsics" in note
     assert size_note((480, 640), (480, 640), (480, 256)) is None
-    assert "depth image is resized to 480x256" in size_note((480, 640), (240, 320), (480, 256))
+    assert "depth image is resized to 480x256" in size_note((240, 320), (480, 640), (480, 256))
     assert "sampled at the 160x120 depth pixels" in size_note((480, 640), (120, 160), (480, 256))
 
 
