@@ -88,11 +88,13 @@ def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional[
             default: the shipped defaults.
         resume: continue from the checkpoints in ``<work_dir>/baseline_segmentation/checkpoints``.
     """
+    from ..common import set_threads
     from ..config import load_config
     from ..pipeline import work_dir
     from .segmentation import train_segmentation_baseline
 
     cfg = cfg if cfg is not None else load_config()
+    set_threads(int(cfg.get("threads", 0)))
     frames, images, pseudo, masks, stats = load_training_data(cfg, device)
     fit = baseline_fit_config(cfg)
     log.info("segmentation baseline: %d Greenhouse B frames, %d epochs at constant lr %.2g", len(frames), fit.epochs, fit.lr)
