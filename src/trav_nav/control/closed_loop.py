@@ -640,6 +640,9 @@ def run_experiments(
     report = {"title": title, "setup": setup, "rows": rows, "trials": [r.summary() for r in results]}
     write_json_atomic(out / "report.json", report)
     md = [f"# {title}", "", table, "", "Setup: " + ", ".join(f"{k} {v}" for k, v in setup.items() if k not in ("safety", "voxel_map")), ""]
+    md.append("Paper (real greenhouse, same controller): forward motion 5 of 5 trials traversed without interventions with the "
+              "traversability-aware map; the geometry-only baseline failed consistently.")
+    md.append("")
     md.append("Definitions: traversed = base_link reached the path end minus the end margin; a stop = a transition from driving "
               "to held; an intervention = the voxel map is cleared after the robot was held for the stuck time (at most "
               f"{first.max_interventions}, as the paper's costmap reset); stuck = held again for the stuck time afterwards.")
