@@ -10,11 +10,15 @@ that only the step's own settings apply. Steps:
   3 +chlast      channels-last input: a zero-copy view of the (H, W, 3) uint8 image
   4 +infer       torch.inference_mode, preallocated resize buffer
   5 +fastTEM     TravNet.forward_deploy: TEM taps projected before upsampling
-  6 bundle       ModelBundle.predict of a bundle file (what the perception node runs)
+  6 +1x1dil      grouped 1x1 convs dilated (same result; oneDNN kernel also with 1 thread)
+  7 bundle       ModelBundle.predict of a bundle file (what the perception node runs)
 
 Every step's outputs for the same image are compared with step 0's (max abs difference of
 class probabilities and traversability). Rounds alternate the steps so that a change in
-machine load hits them alike; the best round's median and the overall minimum are printed.
+machine load hits them alike; the best round's median, the overall minimum and median, and
+the process CPU time per frame (all threads; spinning OpenMP threads count) are printed.
+The bundle is also timed with the other ``--threads`` counts (1 thread suffers less when
+other processes compete for the 2 cores).
 
     python bench/bench_inference.py                       # s = 2.0 and 1.0, random weights
     python bench/bench_inference.py --bundle models/x.tnb # weights (and s) of a bundle
@@ -33,7 +37,7 @@ from typing import Dict, List
 
 import numpy as np
 
-STEPS = ["baseline", "+malloc", "+freeze", "+chlast", "+infer", "+fastTEM", "bundle"]
+STEPS = ["baseline", "+malloc", "+freeze", "+chlast", "+infer", "+fastTEM", "+1x1dil", "bundle"]
 W, H = 480, 256
 
 
@@ -52,14 +56,15 @@ def child(args: argparse.Namespace) -> None:
 
     from trav_nav.model import bundle as bundle_mod
     from trav_nav.model.network import DeployModel
-    from trav_nav.model.runtime import optimize_module, tune_malloc
+    from trav_nav.model.runtime import optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
 
-    torch.set_num_threads(args.threads)
+    threads = args.threads[0] if isinstance(args.threads, list) else args.threads
+    torch.set_num_threads(threads)
     if step >= 1:
         tune_malloc()
     rgb = _image()
-    if step == 6:
-        b = bundle_mod.load_bundle(args.bundle_file, threads=args.threads)
+    if step == 7:
+        b = bundle_mod.load_bundle(args.bundle_file, threads=threads)
 
         def run() -> tuple:
             p = b.predict(rgb)
@@ -67,6 +72,8 @@ def child(args: argparse.Namespace) -> None:
     else:
         net, _ = bundle_mod.load_network(args.bundle_file)
         meta = bundle_mod.read_meta(args.bundle_file)
+        if step >= 6:
+            route_grouped_pointwise_to_onednn(net)
         model = DeployModel(net, meta.c, meta.mean, meta.std, fast=step >= 5).eval()
         if step >= 2:
             model = optimize_module(torch.jit.script(model))
@@ -86,45 +93,51 @@ def child(args: argparse.Namespace) -> None:
 
     for _ in range(args.warmup):
         run()
-    times = []
+    times, cpu = [], []
     for _ in range(args.frames):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = run()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     np.savez(args.out, probs=out[0], trav=out[1])
-    print(json.dumps({"times": times}))
+    print(json.dumps({"times": times, "cpu": cpu}))
 
 
-def _run_child(step: str, args: argparse.Namespace, bundle_file: str, out: str) -> List[float]:
+def _run_child(step: str, threads: int, args: argparse.Namespace, bundle_file: str, out: str) -> Dict[str, List[float]]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
     src = str(Path(__file__).resolve().parents[1] / "src")
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     cmd = [sys.executable, __file__, "--child", "--step", step, "--bundle-file", bundle_file, "--out", out,
-           "--frames", str(args.frames), "--warmup", str(args.warmup), "--threads", str(args.threads)]
+           "--frames", str(args.frames), "--warmup", str(args.warmup), "--threads", str(threads)]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if res.returncode != 0:
         raise RuntimeError(f"step {step} failed:\n{res.stderr[-3000:]}")
-    return json.loads(res.stdout.strip().splitlines()[-1])["times"]
+    return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def bench_scale(args: argparse.Namespace, bundle_file: str, label: str, tmp: str) -> None:
     steps = STEPS if args.steps is None else args.steps
-    rounds: Dict[str, List[List[float]]] = {s: [] for s in steps}
+    runs = [(s, args.threads[0]) for s in steps] + [("bundle", t) for t in args.threads[1:]]
+    rounds: Dict[tuple, List[Dict[str, List[float]]]] = {r: [] for r in runs}
+    load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     for _ in range(args.rounds):
-        for s in steps:
-            rounds[s].append(_run_child(s, args, bundle_file, os.path.join(tmp, f"{STEPS.index(s)}.npz")))
-    ref = np.load(os.path.join(tmp, f"{STEPS.index(steps[0])}.npz"))
-    print(f"\n{label}: ms per {W}x{H} frame, {args.threads} threads, {args.frames} frames x {args.rounds} rounds "
-          f"(load average before: {load_before})")
-    print(f"{'step':<10} {'best-round median':>18} {'min':>8} {'all-round median':>17}   max|diff| vs {steps[0]} (probs, trav)")
-    for s in steps:
-        med = min(np.median(r) for r in rounds[s]) * 1000
-        mn = min(min(r) for r in rounds[s]) * 1000
-        allmed = np.median(np.concatenate(rounds[s])) * 1000
-        o = np.load(os.path.join(tmp, f"{STEPS.index(s)}.npz"))
+        for s, t in runs:
+            rounds[(s, t)].append(_run_child(s, t, args, bundle_file, os.path.join(tmp, f"{s}-{t}.npz")))
+    ref = np.load(os.path.join(tmp, f"{steps[0]}-{args.threads[0]}.npz"))
+    print(f"\n{label}: ms per {W}x{H} frame, {args.frames} frames x {args.rounds} rounds "
+          f"(load average before: {load}, after: {' '.join(f'{v:.2f}' for v in os.getloadavg())})")
+    print(f"{'step':<10} {'threads':>7} {'best-round median':>18} {'min':>7} {'all median':>11} {'cpu ms':>7}"
+          f"   max|diff| vs {steps[0]} (probs, trav)")
+    for s, t in runs:
+        rs = rounds[(s, t)]
+        med = min(np.median(r["times"]) for r in rs) * 1000
+        mn = min(min(r["times"]) for r in rs) * 1000
+        allmed = np.median(np.concatenate([r["times"] for r in rs])) * 1000
+        cpu = min(np.median(r["cpu"]) for r in rs) * 1000
+        o = np.load(os.path.join(tmp, f"{s}-{t}.npz"))
         dp = float(np.abs(o["probs"] - ref["probs"]).max())
         dt = float(np.abs(o["trav"] - ref["trav"]).max())
-        print(f"{s:<10} {med:18.1f} {mn:8.1f} {allmed:17.1f}   {dp:.2e}, {dt:.2e}")
+        print(f"{s:<10} {t:7d} {med:18.1f} {mn:7.1f} {allmed:11.1f} {cpu:7.1f}   {dp:.2e}, {dt:.2e}")
 
 
 def main() -> int:
@@ -134,7 +147,8 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, nargs="+", default=[2, 1],
+                        help="torch threads: all steps run with the first; the bundle also with the others")
     parser.add_argument("--steps", nargs="+", choices=STEPS, help="only these steps (default: all)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--step", help=argparse.SUPPRESS)
@@ -144,8 +158,6 @@ def main() -> int:
     if args.child:
         child(args)
         return 0
-    global load_before
-    load_before = " ".join(f"{v:.2f}" for v in os.getloadavg())
     with tempfile.TemporaryDirectory() as tmp:
         if args.bundle:
             bench_scale(args, args.bundle, f"bundle {args.bundle}", tmp)
@@ -158,11 +170,9 @@ def main() -> int:
             path = os.path.join(tmp, f"s{s}.tnb")
             init_bundle(path, scale=s, seed=0)
             bench_scale(args, path, f"s = {s} (freshly initialised weights)", tmp)
-    print(f"load average after: {' '.join(f'{v:.2f}' for v in os.getloadavg())} (2 cores, shared with other work)")
+    print(f"machine: {os.cpu_count()} cores; load average = runnable processes (other work shares the cores)")
     return 0
 
-
-load_before = ""
 
 if __name__ == "__main__":
     sys.exit(main())

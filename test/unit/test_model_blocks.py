@@ -9,6 +9,16 @@ from trav_nav.model.espnetv2 import SCALES, ESPNetv2Encoder, scale_kwargs
 from trav_nav.model.layers import BR, CB, CBR
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread: these tiny tensors gain nothing from two, and two OpenMP threads
+    stall badly when other processes share the 2 cores."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def test_conv_helpers_shapes_and_grouping():
     x = torch.randn(2, 8, 9, 11)
     assert CBR(8, 12, 3)(x).shape == (2, 12, 9, 11)

@@ -12,6 +12,7 @@ from trav_nav.model.bundle import (
     FORMAT_VERSION,
     BundleError,
     BundleMeta,
+    argmax_labels,
     init_bundle,
     load_bundle,
     load_network,
@@ -20,6 +21,16 @@ from trav_nav.model.bundle import (
     traversability_bins,
 )
 from trav_nav.model.network import DeployModel, TravNet
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread: these tiny tensors gain nothing from two, and two OpenMP threads
+    stall badly when other processes share the 2 cores."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
 
 SIZE = (64, 48)  # (W, H): small for speed
 
@@ -103,7 +114,8 @@ def test_optimised_predict_equals_eager_reference(saved):
     assert pred.class_probs.shape == (3, 48, 64) and pred.class_probs.dtype == np.float32
     assert pred.traversability.shape == (48, 64) and pred.traversability.dtype == np.float32
     with torch.no_grad():
-        probs, trav = DeployModel(net, 0.6).eval()(torch.from_numpy(rgb).permute(2, 0, 1)[None].float())
+        reference = DeployModel(net, 0.6, fast=False).eval()  # eager, unfrozen, full-resolution TEM features
+        probs, trav = reference(torch.from_numpy(rgb).permute(2, 0, 1)[None].float())
     np.testing.assert_allclose(pred.class_probs, probs[0].numpy(), atol=1e-4, rtol=0)
     np.testing.assert_allclose(pred.traversability, trav[0, 0].numpy(), atol=1e-4, rtol=0)
     np.testing.assert_array_equal(pred.labels, probs[0].argmax(0).numpy())
@@ -195,3 +207,11 @@ def test_invalid_json_rejected(saved, tmp_path):
 def test_traversability_bins():
     t = np.array([0.0, 0.049, 0.05, 0.5, 0.999, 1.0, -0.1, 1.2, np.nan])
     assert traversability_bins(t).tolist() == [0, 0, 1, 10, 19, 19, 0, 19, 0]
+
+
+def test_argmax_labels_matches_torch_argmax_and_takes_the_first_on_ties():
+    probs = torch.rand(4, 9, 11)
+    probs[:, 0, 0] = torch.tensor([0.2, 0.4, 0.4, 0.0])
+    labels = argmax_labels(probs)
+    assert labels.dtype == torch.uint8 and labels[0, 0] == 1
+    torch.testing.assert_close(labels.long(), torch.argmax(probs, 0))

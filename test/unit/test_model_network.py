@@ -6,6 +6,16 @@ import torch
 from trav_nav.model.network import DeployModel, NetOutput, TravNet
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread: these tiny tensors gain nothing from two, and two OpenMP threads
+    stall badly when other processes share the 2 cores."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def net():
     torch.manual_seed(0)
@@ -94,3 +104,17 @@ def test_deploy_fast_path_equals_reference_forward(k):
     assert out.tem_logit.abs().max() > 0.1
     torch.testing.assert_close(fused, out.fused, rtol=0, atol=1e-5)
     torch.testing.assert_close(tem, out.tem_logit, rtol=0, atol=1e-5)
+
+
+def test_dilating_grouped_pointwise_convs_keeps_outputs(net):
+    import copy
+
+    from trav_nav.model.runtime import route_grouped_pointwise_to_onednn
+
+    routed = copy.deepcopy(net)
+    assert route_grouped_pointwise_to_onednn(routed) > 0
+    assert routed.encoder.level3[0].proj[0].dilation == (2, 2) and routed.encoder.level1[0].dilation == (1, 1)
+    x = torch.randn(1, 3, 32, 48)
+    with torch.no_grad():
+        for a, b in zip(net(x), routed(x)):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-5)

@@ -40,7 +40,7 @@ import trav_nav
 from trav_nav.classes import CLASS_COLOURS, SSM_CLASSES
 from trav_nav.io_utils import write_bytes_atomic
 from trav_nav.model.network import IMAGENET_MEAN, IMAGENET_STD, DeployModel, TravNet
-from trav_nav.model.runtime import optimize_module, tune_malloc
+from trav_nav.model.runtime import optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -242,6 +242,8 @@ class ModelBundle:
             raise ValueError(f"predict got an empty image of shape {rgb.shape}")
         w, h = self.meta.input_size
         if rgb.shape[1] == w and rgb.shape[0] == h:
+            if rgb.flags.c_contiguous:
+                return rgb
             out[...] = rgb
         else:
             shrink = rgb.shape[1] >= w and rgb.shape[0] >= h
@@ -276,14 +278,26 @@ class ModelBundle:
         w, h = self.meta.input_size
         batch = np.empty((len(images), h, w, 3), dtype=np.uint8)
         for i, img in enumerate(images):
-            self._resize(img, batch[i])
+            batch[i] = self._resize(img, batch[i])
         probs, trav = self.forward(batch)
         return [_to_prediction(probs[i], trav[i, 0]) for i in range(len(images))]
 
 
+def argmax_labels(probs: torch.Tensor) -> torch.Tensor:
+    """(C, H, W) scores -> (H, W) uint8 index of the largest (the first one on ties).
+
+    One vectorised pass per class; ~8x faster than ``torch.argmax(dim=0)`` on this CPU.
+    """
+    best = probs[0]
+    labels = torch.zeros(probs.shape[1:], dtype=torch.uint8)
+    for c in range(1, probs.shape[0]):
+        labels.masked_fill_(probs[c] > best, c)
+        best = torch.maximum(best, probs[c])
+    return labels
+
+
 def _to_prediction(probs: torch.Tensor, trav: torch.Tensor) -> Prediction:
-    labels = torch.argmax(probs, dim=0).to(torch.uint8)
-    return Prediction(labels.numpy(), probs.numpy(), trav.numpy())
+    return Prediction(argmax_labels(probs).numpy(), probs.numpy(), trav.numpy())
 
 
 def _unwrap(net: torch.nn.Module) -> TravNet:
@@ -302,6 +316,7 @@ def save_bundle(path: PathLike, net: TravNet, meta: BundleMeta) -> BundleMeta:
     metadata is inconsistent (e.g. likelihood tables that do not match the classes).
     """
     net = copy.deepcopy(_unwrap(net)).cpu().eval()
+    route_grouped_pointwise_to_onednn(net)  # same outputs, faster single-thread CPU kernels
     provenance = dict(meta.provenance)
     provenance.setdefault("code_version", code_version())
     meta = replace(meta, architecture=net.config(), provenance=provenance, format_version=FORMAT_VERSION)

@@ -52,6 +52,22 @@ def tune_malloc() -> bool:
     return True
 
 
+def route_grouped_pointwise_to_onednn(module: torch.nn.Module) -> int:
+    """Set dilation 2 on every grouped 1x1 convolution of ``module`` (in place); returns how many.
+
+    A 1x1 kernel never reads a neighbour, so dilation changes nothing in the result. It only
+    changes the kernel PyTorch picks: with one thread, undilated 1x1 convolutions skip oneDNN
+    and a grouped one runs group by group with copies (1.4-2.4x slower here). Apply it to a
+    copy that is then scripted for deployment; the state dict is unchanged.
+    """
+    n = 0
+    for m in module.modules():
+        if isinstance(m, torch.nn.Conv2d) and m.kernel_size == (1, 1) and m.groups > 1 and m.padding == (0, 0):
+            m.dilation = (2, 2)
+            n += 1
+    return n
+
+
 def optimize_module(module: torch.jit.ScriptModule) -> torch.jit.ScriptModule:
     """Freeze a scripted module in eval mode (folds batch norms into convs, inlines
     attributes) for inference. Outputs equal the original's within float tolerance."""
