@@ -158,12 +158,14 @@ class GroundTruthPerception:
     network-free perception for tests of the control chain). "Other" pixels are dropped.
 
     The likelihood tables make one observation strongly (not absolutely) informative, so that
-    the map's Bayes update behaves as with a well-calibrated network.
+    the map's Bayes update behaves as with a well-calibrated network. ``stride`` > 1 subsamples
+    the label images (faster, but the depth resizing then shifts labels against depth by a pixel,
+    which turns leaf edges into mixed, undecided voxels: keep 1 for exact registration).
     """
 
     name = "ground_truth"
 
-    def __init__(self, confidence: float = 0.9, stride: int = 2):
+    def __init__(self, confidence: float = 0.9, stride: int = 1):
         C = NUM_SSM_CLASSES
         off = (1.0 - confidence) / (C - 1)
         self.class_likelihood = np.full((C, C), off) + np.eye(C) * (confidence - off)
