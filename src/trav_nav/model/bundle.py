@@ -129,7 +129,11 @@ class BundleMeta:
             self.trav_likelihood = uniform_trav_likelihood()
         self.class_likelihood = np.asarray(self.class_likelihood, dtype=np.float64)
         self.trav_likelihood = np.asarray(self.trav_likelihood, dtype=np.float64)
-        self.input_size = tuple(self.input_size)
+        self.input_size = tuple(int(v) if isinstance(v, np.integer) else v for v in self.input_size)
+        if isinstance(self.c, np.floating):
+            self.c = float(self.c)
+        if isinstance(self.threshold, np.floating):
+            self.threshold = float(self.threshold)
         self.mean = tuple(float(v) for v in self.mean)
         self.std = tuple(float(v) for v in self.std)
 
@@ -214,6 +218,8 @@ class ModelBundle:
             uint8) -> (class_probs (B, C, H, W), traversability (B, 1, H, W)).
         device: torch device of the module.
         path: the file it came from.
+
+    ``predict`` reuses an internal buffer: call it from one thread at a time.
     """
 
     def __init__(self, module: torch.jit.ScriptModule, meta: BundleMeta, device: torch.device, path: Path) -> None:
