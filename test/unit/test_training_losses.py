@@ -43,7 +43,7 @@ def test_kld_is_not_detached_and_ignored_pixels_get_no_gradient():
 def test_all_ignored_gives_zero_loss_with_graph():
     main, aux, _ = _tiny()
     loss, _ = uncertainty_weighted_loss(main, aux, torch.full((1, 1, 2), IGNORE_INDEX))
-    assert float(loss) == 0.0
+    assert float(loss.detach()) == 0.0
     loss.backward()
 
 
@@ -58,7 +58,7 @@ def test_segmentation_loss_is_main_plus_half_aux_ce():
     loss, _ = segmentation_loss(main, aux, target)
     ce_main = math.log(2.0)
     ce_aux = math.log(4.0)
-    assert float(loss) == pytest.approx(ce_main + 0.5 * ce_aux, rel=1e-6)
+    assert float(loss.detach()) == pytest.approx(ce_main + 0.5 * ce_aux, rel=1e-6)
 
 
 def test_enet_weights_favour_rare_classes_and_have_unit_mean():
