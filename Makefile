@@ -32,7 +32,7 @@ RUN_ENV := export PATH=$(VENV)/bin:$$PATH MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osm
   PYTHONDONTWRITEBYTECODE=1 ROS_HOME=$(ROOT)/.ws/ros_home; \
   source $(WS)/devel/setup.bash;
 
-.PHONY: all setup demo test lint unit rostest bench model reproduce contact-sheet clean
+.PHONY: all setup demo test lint unit rostest bench model reproduce navigation-report sim-sheet clean
 
 all: test
 
@@ -80,6 +80,21 @@ test: lint unit rostest
 
 demo: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli demo
+
+# The whole manual-annotation-free training on the simulator -> models/trav_nav_default.bundle.
+model: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli build-model $(MODEL_ARGS)
+
+# The paper's "Performance of TEM" table and curves from the committed bundle (RETRAIN=1: retrain
+# the segmentation baseline too).
+reproduce: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli evaluate --out out/eval $(if $(RETRAIN),--retrain)
+
+navigation-report: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report
+
+sim-sheet: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli sim-sheet --out out/sim_contact_sheet.png
 
 bench: setup
 	@$(RUN_ENV) cd $(ROOT) && for b in bench/bench_*.py; do echo "== $$b"; python $$b; done
