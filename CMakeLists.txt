@@ -14,7 +14,7 @@ catkin_install_python(PROGRAMS
   scripts/perception_node
   scripts/run_if_installed
   scripts/scan_filter
-  scripts/trav_nav
+  scripts/${PROJECT_NAME}
   scripts/greenhouse_sim
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
