@@ -131,7 +131,12 @@ class ClosedLoopCheck(unittest.TestCase):
             self.assertGreater(gap, 0.0, "the body's front passed the post surface")
             self.assertEqual(self.collisions, [], "touched the post")
             with self.lock:
-                self.assertEqual(self.states[-1]["state"], "obstacle")
+                state = self.states[-1]
+            self.assertEqual(state["state"], "obstacle")
+            # Held by the post itself: the nearest obstacle point in the box is at the post's surface.
+            post_in_base = surface - self._x()
+            self.assertIsNotNone(state["nearest_x"])
+            self.assertLess(abs(state["nearest_x"] - post_in_base), 0.2, f"held by something else: {state}")
         else:
             # Drive for kill_after seconds, then kill perception.
             self._wait(lambda: self._speed() > 0.05, p["timeout"], "starting to drive")

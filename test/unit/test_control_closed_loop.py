@@ -56,9 +56,9 @@ def test_post_in_the_path_stops_before_contact(perception):
 
 
 def test_killed_perception_stops_within_the_watchdog_timeout(perception):
-    cfg = TrialConfig(scenario="kill", mode="traversability", kill_time=6.0, **SHORT)
+    cfg = TrialConfig(scenario="kill", mode="traversability", kill_time=4.0, **SHORT)
     r = run_trial(cfg, perception)
-    assert r.kill_stop_delay is not None
+    assert r.driving_at_kill and r.kill_stop_delay is not None
     assert r.kill_stop_delay <= cfg.safety.cloud_timeout + cfg.control_period + 1e-6
     assert 0.0 <= r.kill_travel <= cfg.safety.speed * (cfg.safety.cloud_timeout + 0.2)
     assert r.final_state == "stale_cloud" and r.collisions == 0

@@ -20,7 +20,8 @@ with the pose at that stamp, as the ROS node does with tf). The controller runs 
   clear the costmap"); held again for ``stuck_time`` after that: stuck.
 * ``post``: a post stands on the path centre line; the robot must stop before it and stay
   stopped. The stopping distance is the ground-truth gap between the body's front and the post.
-* ``kill``: perception stops for good at ``kill_time``; the robot must stop within the
+* ``kill``: started on the headland (``kill_start_offset``), so that it is driving whatever the
+  map makes of the leaves, perception stops for good at ``kill_time``; the robot must stop within the
   watchdog timeout.
 """
 
@@ -61,7 +62,8 @@ class TrialConfig:
     end_margin: float = 0.3  # [m] traversed when base_link x >= path length - end_margin
     post_distance: float = 2.5  # [m] post centre along the path (scenario post)
     post_radius: float = 0.05  # [m]
-    kill_time: float = 25.0  # [s] perception stops (scenario kill)
+    kill_time: float = 5.0  # [s] perception stops (scenario kill)
+    kill_start_offset: float = -1.4  # [m] scenario kill starts here, on the headland (crates lie behind it)
     control_period: float = 0.05  # [s] 20 Hz, as the ROS node's timer
     perception_period: float = 0.3  # [s] mapping period in sim time (paper: ~5 Hz mapping on a GPU laptop)
     perception_latency: float = 0.1  # [s] image stamp -> cloud available (period + latency < cloud_timeout)
@@ -110,7 +112,8 @@ class TrialResult:
     time_held: float = 0.0  # [s] with a zero command
     stopped_before_post: Optional[bool] = None
     stopping_distance: Optional[float] = None  # [m] body front -> post surface at rest
-    kill_stop_delay: Optional[float] = None  # [s] kill -> first zero command
+    driving_at_kill: Optional[bool] = None  # the robot was moving when perception was killed
+    kill_stop_delay: Optional[float] = None  # [s] kill -> first zero command (if driving at the kill)
     kill_travel: Optional[float] = None  # [m] travelled after the kill
     final_state: str = ""
     final_reason: str = ""
@@ -235,6 +238,7 @@ def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
             row["stopping_distance_mean"] = round(float(np.mean(d)), 3) if d else None
         if scenario == "kill":
             d = [r.kill_stop_delay for r in rs if r.kill_stop_delay is not None]
+            row["driving_at_kill"] = sum(bool(r.driving_at_kill) for r in rs)
             row["stopped_after_kill"] = len(d)
             row["kill_stop_delay_max"] = round(max(d), 3) if d else None
             travel = [r.kill_travel for r in rs if r.kill_travel is not None]
@@ -269,8 +273,9 @@ def markdown_table(rows: List[Dict[str, Any]], cloud_timeout: Optional[float] = 
         if r["scenario"] == "kill":
             limit = f" (watchdog timeout {cloud_timeout:.2f} s)" if cloud_timeout is not None else ""
             notes.append(
-                f"- Perception killed mid-run ({_MODE_NAMES[r['mode']]}): stopped in {r['stopped_after_kill']} of {r['trials']} "
-                f"trials, at most {_fmt(r['kill_stop_delay_max'], ' s')} after the kill{limit}, "
+                f"- Perception killed mid-run ({_MODE_NAMES[r['mode']]}): driving at the kill in {r['driving_at_kill']} of "
+                f"{r['trials']} trials, stopped in {r['stopped_after_kill']} of them, "
+                f"at most {_fmt(r['kill_stop_delay_max'], ' s')} after the kill{limit}, "
                 f"travelling at most {_fmt(r['kill_travel_max'], ' m')}."
             )
     if notes:
@@ -380,7 +385,8 @@ class _World:
             house.obstacles = [Obstacle("post", x=cfg.post_distance, y=house.path_y(cfg.path_index), size=cfg.post_radius, height=1.5)]
         scene = build_greenhouse(house)
         # The trial seed drives the sensor noise; the house is the same for every seed.
-        sim_cfg = SimulatorConfig(seed=cfg.seed, greenhouse=cfg.variant, start_path=cfg.path_index, start_offset=cfg.start_offset)
+        start = cfg.kill_start_offset if cfg.scenario == "kill" else cfg.start_offset
+        sim_cfg = SimulatorConfig(seed=cfg.seed, greenhouse=cfg.variant, start_path=cfg.path_index, start_offset=start)
         self.sim = Simulator(sim_cfg, scene=scene)
         self.scene = scene
         self.robot = self.sim.robot
@@ -474,6 +480,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
         killed = cfg.scenario == "kill" and k >= kill_step
         if killed and x_at_kill is None:
             x_at_kill = world.progress()
+            res.driving_at_kill = abs(world.robot.v) > 1e-6
         # Perception: a frame every perception_period, its cloud usable after the latency.
         if k % steps_per_frame == 0 and not killed:
             frame = world.render()
@@ -501,7 +508,7 @@ def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: b
             in_stop = in_stop and cmd.state != DRIVING
         if cmd.v == 0.0:
             res.time_held += dt
-        if killed and res.kill_stop_delay is None and cmd.v == 0.0:
+        if killed and res.driving_at_kill and res.kill_stop_delay is None and cmd.v == 0.0:
             res.kill_stop_delay = round(t - cfg.kill_time, 3)
         event = world.step(cmd.v, cmd.w, dt)
         if event is not None and not in_collision:
