@@ -77,6 +77,10 @@ def test_tem_rows_raw_refined_gt_and_without_c():
     best_no_c, best_raw = results["PU without c"].best(), results["Raw"].best()
     assert best_no_c[1] == pytest.approx(best_raw[1])
     assert 0.05 < best_no_c[0] <= 0.45 and 0.1 < best_raw[0] <= 0.9
+    refined_diag, raw_diag = results["Refined"].diagnostics, results["Raw"].diagnostics
+    assert refined_diag["traversable_pixels_ssm_calls_plant"] == pytest.approx(0.9)
+    assert raw_diag["false_positives_by_true_class"]["ground"] == pytest.approx(1.0)
+    assert raw_diag["saturated_fraction_of_pixels"] == 0.0
     assert set(kept) == {1} and kept[1]["Raw"].shape == (20, 30) and kept[1]["Raw"].dtype == bool
 
 

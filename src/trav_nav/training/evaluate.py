@@ -23,13 +23,13 @@ Rows of the table:
 """
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..classes import ARTIFICIAL, GROUND, PLANT
+from ..classes import ARTIFICIAL, GROUND, LABEL_CLASSES, NUM_SSM_CLASSES, PLANT
 from ..io_utils import PathLike, atomic_path, write_json_atomic, write_text_atomic
 from .metrics import DEFAULT_THRESHOLDS, BinaryCounts, SweepResult, ThresholdSweep
 
@@ -137,6 +137,7 @@ class MethodResult:
     sweep: Optional[SweepResult] = None
     fold_metrics: Optional[Dict[str, float]] = None
     note: str = ""
+    diagnostics: Dict[str, object] = field(default_factory=dict)
 
     def metrics(self) -> Dict[str, float]:
         """Fractions in [0, 1]."""
@@ -163,6 +164,8 @@ class MethodResult:
             d["best_iou_threshold"], d["best_iou_percent"] = best[0], 100.0 * best[1]
         if self.name in PAPER_TABLE:
             d["paper_percent"] = PAPER_TABLE[self.name]
+        if self.diagnostics:
+            d["diagnostics"] = self.diagnostics
         return d
 
 
@@ -198,6 +201,12 @@ def evaluate_tem(predict: TemPredictor, images: Sequence[EvalImage], threshold: 
     names = ("Raw", "Refined", "Refined (GT classes)", "PU without c")
     sweeps = {n: ThresholdSweep(thresholds) for n in names}
     kept: Dict[int, Dict[str, np.ndarray]] = {}
+    n_gt = len(LABEL_CLASSES)
+    ssm_confusion = np.zeros((n_gt, n_gt), dtype=np.int64)  # [true class, SSM class]
+    fp_by_class = np.zeros(n_gt, dtype=np.int64)  # raw false positives at the threshold, by true class
+    saturated = np.zeros(2, dtype=np.int64)  # pixels with traversability 1 (clamped): [all, truly traversable]
+    trav_ssm = np.zeros(n_gt, dtype=np.int64)  # SSM classes of the truly traversable pixels
+    n_pixels = n_trav = 0
     for pos, im in enumerate(tqdm(images, desc="TEM on test images", unit="img")):
         maps = predict(im.rgb)
         if maps.traversability.shape != im.gt_trav.shape:
@@ -210,6 +219,15 @@ def evaluate_tem(predict: TemPredictor, images: Sequence[EvalImage], threshold: 
         }
         for n in names:
             sweeps[n].add(scores[n], im.gt_trav)
+        gt_cls = np.minimum(im.gt_class, n_gt - 1).astype(np.int64)
+        ssm_confusion += np.bincount((gt_cls * n_gt + np.minimum(maps.labels, n_gt - 1)).ravel(),
+                                     minlength=n_gt * n_gt).reshape(n_gt, n_gt)
+        fp_by_class += np.bincount(gt_cls[(maps.traversability >= threshold) & ~im.gt_trav], minlength=n_gt)
+        trav_ssm += np.bincount(np.minimum(maps.labels[im.gt_trav], n_gt - 1).astype(np.int64), minlength=n_gt)
+        sat = maps.traversability >= 1.0
+        saturated += [int(sat.sum()), int((sat & im.gt_trav).sum())]
+        n_pixels += im.gt_trav.size
+        n_trav += int(im.gt_trav.sum())
         if pos in keep:
             kept[pos] = {n: scores[n] >= threshold for n in names}
             kept[pos]["traversability"] = maps.traversability
@@ -223,6 +241,19 @@ def evaluate_tem(predict: TemPredictor, images: Sequence[EvalImage], threshold: 
     for n in names:
         res = sweeps[n].result()
         results[n] = MethodResult(n, threshold, res.counts_at(threshold), res, note=notes[n])
+    # where TEM and the refinement go wrong (fractions)
+    known = ssm_confusion[:NUM_SSM_CLASSES]
+    results["Raw"].diagnostics = {
+        "false_positives_by_true_class": dict(zip(LABEL_CLASSES, (fp_by_class / max(fp_by_class.sum(), 1)).round(4).tolist())),
+        "saturated_fraction_of_pixels": saturated[0] / max(n_pixels, 1),
+        "saturated_fraction_of_traversable": saturated[1] / max(n_trav, 1),
+    }
+    results["Refined"].diagnostics = {
+        "ssm_pixel_accuracy_vs_gt_classes": float(np.trace(known[:, :NUM_SSM_CLASSES]) / max(known.sum(), 1)),
+        # the refinement keeps only these: an upper bound of its recall
+        "traversable_pixels_ssm_calls_plant": trav_ssm[PLANT] / max(n_trav, 1),
+        "ssm_confusion_rows_true_cols_predicted": {LABEL_CLASSES[i]: ssm_confusion[i, :NUM_SSM_CLASSES].tolist() for i in range(n_gt)},
+    }
     return results, kept
 
 
@@ -289,6 +320,16 @@ def markdown_table(results: Dict[str, MethodResult], provenance: Optional[Dict] 
     for name in ROW_ORDER:
         if name in results and results[name].note:
             lines.append(f"- {name}: {results[name].note}")
+    for name in ROW_ORDER:
+        if name in results and results[name].diagnostics:
+            items = []
+            for k, v in results[name].diagnostics.items():
+                if isinstance(v, float):
+                    items.append(f"{k} {v:.3f}")
+                elif isinstance(v, dict) and all(isinstance(x, float) for x in v.values()):
+                    items.append(f"{k} " + ", ".join(f"{a} {x:.3f}" for a, x in v.items()))
+            if items:
+                lines.append(f"- {name} diagnostics: " + "; ".join(items))
     if provenance:
         lines.append("")
         for k, v in provenance.items():
