@@ -39,6 +39,5 @@ DWAPlannerROS:
   scaling_speed: 0.25         # [m/s]
   max_scaling_factor: 0.2
   oscillation_reset_dist: 0.05  # [m]
-  holonomic_robot: false
   publish_traj_pc: false
   publish_cost_grid_pc: false
