@@ -12,7 +12,7 @@ from trav_nav.cli import main
 from trav_nav.data.recording import RecordedFrame, RecordingWriter
 from trav_nav.model.bundle import init_bundle, read_meta
 from trav_nav.model.network import TravNet
-from trav_nav.training.baselines.segmentation import SEGMENTATION_CLASSES
+from trav_nav.training.baselines.segmentation import SEGMENTATION_CLASSES, file_sha256
 from trav_nav.training.checkpoint import save_checkpoint
 from trav_nav.training.evaluate import ROW_ORDER, load_test_set
 
@@ -72,6 +72,7 @@ def test_evaluate_command_trains_baseline_and_writes_table_and_plots(tmp_path):
     assert rc == 0
     meta = read_meta(seg)
     assert meta.classes == list(SEGMENTATION_CLASSES) and meta.input_size == (W, H)
+    assert meta.provenance["init_sha256"] == file_sha256(tem)
     assert (tmp_path / "work" / "baseline_segmentation" / "pseudo_labels_B" / "000002.png").is_file()
     for name in ("table.md", "table.json", "curves.json", "pr_curve.png", "iou_recall.png", "qualitative.png"):
         assert (out / name).is_file(), name

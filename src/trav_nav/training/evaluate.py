@@ -570,6 +570,16 @@ def _qualitative_positions(n: int, k: int) -> List[int]:
     return sorted(set(np.linspace(0, n - 1, min(k, n)).round().astype(int).tolist()))
 
 
+def _check_baseline_origin(seg_path: Path, tem_bundle: Path) -> None:
+    """Warn when the segmentation baseline was initialized from another TEM bundle than the one evaluated."""
+    from ..model.bundle import read_meta
+    from .baselines.segmentation import file_sha256
+
+    origin = read_meta(seg_path).provenance.get("init_sha256")
+    if origin is not None and origin != file_sha256(tem_bundle):
+        log.warning("%s was initialized from another TEM bundle than %s (SHA-256 differs): rerun with --retrain", seg_path, tem_bundle)
+
+
 def run(args) -> int:
     from .baselines.kim import KimConfig
 
@@ -604,6 +614,7 @@ def run(args) -> int:
             cfg = load_config(args.training_config, overrides)
             log.info("training the segmentation baseline into %s (work folder %s)", seg_path, cfg["work_dir"])
             train_from_pipeline(args.bundle, seg_path, cfg, device=args.device, resume=not args.retrain)
+        _check_baseline_origin(seg_path, Path(args.bundle))
         results["Segmentation"], kept_seg = evaluate_segmentation_bundle(seg_path, images, keep=keep, device=args.device)
 
     kept_kim: Dict[int, np.ndarray] = {}

@@ -12,6 +12,7 @@ Class indices: 0 plant (i.e. other plant), 1 artificial, 2 ground (as in trav_na
 :data:`TRAVERSABLE_PLANT` = 3.
 """
 
+import hashlib
 import logging
 from pathlib import Path
 from typing import Dict, Optional, Tuple
@@ -31,6 +32,15 @@ SEGMENTATION_COLOURS = [list(CLASS_COLOURS[n]) for n in SSM_CLASSES] + [list(TRA
 #: classifier parameters whose first dimension is the class
 _CLASSIFIER_KEYS = ("decoder.head.classify.weight", "decoder.head.classify.bias",
                     "decoder.aux_head.classify.weight", "decoder.aux_head.classify.bias")
+
+
+def file_sha256(path: PathLike) -> str:
+    """SHA-256 (hex) of a file: ties a baseline bundle to the TEM bundle it was initialized from."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def merge_masks(pseudo_labels: np.ndarray, masks: np.ndarray) -> np.ndarray:
@@ -128,7 +138,7 @@ def train_segmentation_baseline(
                                desc="segmentation baseline")
     prov = dict(provenance or {})
     prov.update(baseline="semantic segmentation with a traversable-plant class (Matsuzaki et al. 2022, Sec. Baselines)",
-                init=str(ssm_bundle), fit=dict(vars(cfg)), label_pixels=counts.tolist(),
+                init=str(ssm_bundle), init_sha256=file_sha256(ssm_bundle), fit=dict(vars(cfg)), label_pixels=counts.tolist(),
                 best_epoch=summary["best_epoch"], epochs_run=summary["epochs_run"], note="TEM head unused (untrained)")
     meta = BundleMeta(classes=list(SEGMENTATION_CLASSES), colours=SEGMENTATION_COLOURS, input_size=ssm_meta.input_size,
                       mean=ssm_meta.mean, std=ssm_meta.std, c=1.0, provenance=prov)
