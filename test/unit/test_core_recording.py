@@ -59,3 +59,17 @@ def test_read_tum_reports_bad_lines(tmp_path):
     p.write_text("# comment\n1.0 0 0 0 0 0 0 1\n2.0 0 0\n")
     with pytest.raises(RecordingError, match="t.txt:3"):
         read_tum(p)
+
+
+def test_atomic_writes_get_the_usual_permissions(tmp_path):
+    import os
+
+    from trav_nav.io_utils import write_text_atomic
+
+    old = os.umask(0o022)
+    try:
+        write_text_atomic(tmp_path / "a.txt", "x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
