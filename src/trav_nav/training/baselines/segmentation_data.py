@@ -9,9 +9,11 @@ Schedule: the paper trains the baseline with a constant learning rate of 1e-4 fo
 the SSM with a constant 5e-5 for 200 epochs. The pipeline scales the SSM's schedule to this
 machine (``ssm.fit``); the baseline keeps the paper's ratios to it: twice the SSM's learning
 rate and a quarter of its epochs (at least 2), no early stop. Crops, batch size and weight decay
-are the SSM's.
+are the SSM's. The SSM's schedule is read from the TEM bundle's provenance (the one that trained
+the SSM inside it), falling back to the pipeline configuration.
 """
 
+import copy
 import json
 import logging
 from pathlib import Path
@@ -88,13 +90,18 @@ def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional[
             default: the shipped defaults.
         resume: continue from the checkpoints in ``<work_dir>/baseline_segmentation/checkpoints``.
     """
+    from ...model.bundle import read_meta
     from ..common import set_threads
     from ..config import load_config
     from ..pipeline import work_dir
     from .segmentation import train_segmentation_baseline
 
-    cfg = cfg if cfg is not None else load_config()
+    cfg = copy.deepcopy(cfg) if cfg is not None else load_config()
     set_threads(int(cfg.get("threads", 0)))
+    # the schedule follows the SSM that is in the bundle (its training config travels in the provenance)
+    ssm_fit = read_meta(tem_bundle).provenance.get("training", {}).get("ssm", {}).get("fit")
+    if isinstance(ssm_fit, dict):
+        cfg["ssm"]["fit"] = dict(cfg["ssm"]["fit"], **ssm_fit)
     frames, images, pseudo, masks, stats = load_training_data(cfg, device)
     fit = baseline_fit_config(cfg)
     log.info("segmentation baseline: %d Greenhouse B frames, %d epochs at constant lr %.2g", len(frames), fit.epochs, fit.lr)
