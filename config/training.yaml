@@ -3,7 +3,8 @@
 # Each step saves the resolved configuration as <work_dir>/config.<step>.yaml.
 #
 # Budget (this 2-core CPU, DESIGN.md costs: ~0.26 s per 240x128 training image at s=2.0,
-# ~0.15 s per 480x256 inference): ~20-25 minutes for the whole pipeline from nothing.
+# ~0.15 s per 480x256 inference): ~25-35 minutes for the whole pipeline from nothing (measured 27 min
+# with 6 SSM epochs; the 12 SSM epochs add ~15 s each alone, up to ~70 s each on a contended CPU).
 
 work_dir: build/model_run        # all intermediate outputs
 device: cpu                      # cpu | cuda | cuda:N (multi-GPU: torchrun --nproc_per_node=N)
@@ -40,6 +41,7 @@ sources:
     hflip: true
     patience: 0
     max_steps_per_epoch: 0
+    class_weight_max: 0.0        # cap of the ENet class weights (0 = none)
 
 pseudo_labels:
   target: ""                     # target images: a recording folder or an image folder; default <work_dir>/data/greenhouse_A
@@ -50,7 +52,7 @@ pseudo_labels:
 ssm:
   init_from: camvid              # source model whose weights start the SSM ("" = random init)
   fit:
-    epochs: 6
+    epochs: 12                   # 6 left the held-out loss still falling (63.9 % accuracy on held-out A views)
     batch_size: 8
     lr: 5.0e-4                   # Adam, constant (paper: 5e-5 for 200 epochs at batch 64)
     weight_decay: 1.0e-5
@@ -59,6 +61,7 @@ ssm:
     hflip: true
     patience: 3
     max_steps_per_epoch: 0
+    class_weight_max: 2.0        # cap of the ENet weights: ~2 % 'artificial' pseudo-labels got 7.4 and leaves became artificial
 
 masks:
   recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B

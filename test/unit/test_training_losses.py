@@ -67,3 +67,14 @@ def test_enet_weights_favour_rare_classes_and_have_unit_mean():
     assert w[1] > w[0]
     assert w[2] == w.max()  # absent class
     assert 0.9 * w[0] + 0.1 * w[1] == pytest.approx(1.0, rel=1e-5)
+
+
+def test_enet_weights_cap_clips_only_the_rare_class():
+    labels = np.array([0] * 50 + [1] * 48 + [2] * 2, dtype=np.uint8)
+    free = enet_class_weights(labels, 3)
+    capped = enet_class_weights(labels, 3, max_weight=2.0)
+    assert free[2] > 2.0
+    assert capped[2] == pytest.approx(2.0)
+    np.testing.assert_allclose(capped[:2], free[:2])
+    with pytest.raises(ValueError):
+        enet_class_weights(labels, 3, max_weight=-1.0)

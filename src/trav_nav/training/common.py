@@ -75,6 +75,7 @@ class FitConfig:
     patience: int = 0  #: epochs without held-out improvement before stopping; 0 = never stop early
     seed: int = 0
     max_steps_per_epoch: int = 0  #: 0 = whole training set per epoch
+    class_weight_max: float = 0.0  #: cap of the ENet class weights (frequency-weighted mean 1); 0 = no cap
 
     @classmethod
     def from_dict(cls, d: Dict) -> "FitConfig":

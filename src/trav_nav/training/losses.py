@@ -77,16 +77,25 @@ def segmentation_loss(
     return loss, {"ce": float(ce_main.detach())}
 
 
-def enet_class_weights(labels: np.ndarray, num_classes: int, ignore_index: int = IGNORE_INDEX, c: float = 1.02) -> np.ndarray:
+def enet_class_weights(labels: np.ndarray, num_classes: int, ignore_index: int = IGNORE_INDEX, c: float = 1.02,
+                       max_weight: float = 0.0) -> np.ndarray:
     """(num_classes,) float32 weights ``w_k ∝ 1 / ln(c + p_k)`` from the label frequencies p_k.
 
     Scaled so that the frequency-weighted mean ``sum_k p_k w_k`` is 1 (the loss keeps the scale
     of an unweighted cross entropy). Labels outside 0..num_classes-1 (``ignore_index``, "other")
     are not counted. A class that never occurs gets the weight of frequency 0 (the largest).
+    ``max_weight`` > 0 then clips every weight to at most that value (after the scaling; no
+    re-scaling): a class with ~2 % of noisy pseudo-labels otherwise gets ~7x the weight of the
+    others and the network over-predicts it (leaves as "artificial").
     """
     labels = np.asarray(labels).ravel()
     counts = np.bincount(labels[labels < num_classes].astype(np.int64), minlength=num_classes)[:num_classes].astype(np.float64)
     p = counts / max(counts.sum(), 1.0)
     w = 1.0 / np.log(c + p)
     mean = float((p * w).sum())
-    return (w / mean if mean > 0 else w).astype(np.float32)
+    w = w / mean if mean > 0 else w
+    if max_weight < 0:
+        raise ValueError(f"max_weight must be >= 0 (0 = no cap), got {max_weight}")
+    if max_weight > 0:
+        w = np.minimum(w, max_weight)
+    return w.astype(np.float32)

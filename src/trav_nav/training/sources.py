@@ -35,7 +35,7 @@ def train_source_model(train: SegmentationArrays, val: Optional[SegmentationArra
     """Train one source model; writes ``<out_dir>/model.pt`` (and checkpoints). Returns a summary."""
     torch.manual_seed(cfg.seed)
     net = TravNet(num_classes=NUM_SOURCE_CLASSES, scale=scale)
-    weights = torch.from_numpy(enet_class_weights(train.labels, NUM_SOURCE_CLASSES)).to(ctx.device)
+    weights = torch.from_numpy(enet_class_weights(train.labels, NUM_SOURCE_CLASSES, max_weight=cfg.class_weight_max)).to(ctx.device)
 
     def loss_fn(out, y):
         return segmentation_loss(out.main_logits, out.aux_logits, y, weights)

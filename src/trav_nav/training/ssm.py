@@ -58,7 +58,7 @@ def train_ssm(train: SegmentationArrays, val: Optional[SegmentationArrays], cfg:
         log.info("SSM initialised from %s (%d tensors)", init_model, copied)
     train = SegmentationArrays(train.images, ssm_labels(train.labels))
     val = None if val is None else SegmentationArrays(val.images, ssm_labels(val.labels))
-    weights = torch.from_numpy(enet_class_weights(train.labels, NUM_SSM_CLASSES)).to(ctx.device)
+    weights = torch.from_numpy(enet_class_weights(train.labels, NUM_SSM_CLASSES, max_weight=cfg.class_weight_max)).to(ctx.device)
 
     def loss_fn(out, y):
         return uncertainty_weighted_loss(out.main_logits, out.aux_logits, y, weights)
