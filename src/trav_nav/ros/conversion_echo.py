@@ -18,12 +18,13 @@ Parameters (~):
 A malformed message is logged (throttled) and dropped; the node keeps running.
 """
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import rospy
 from sensor_msgs.msg import Image, PointCloud2
 
 from trav_nav.ros.conversions import ConversionError, cloud_to_points, image_to_numpy, numpy_to_image, points_to_cloud
+from trav_nav.ros.params import load_params
 
 
 @dataclass
@@ -35,7 +36,7 @@ class ConversionEchoParams:
     @classmethod
     def from_ros(cls) -> "ConversionEchoParams":
         """Fill the fields from the private (~) parameters of the same names."""
-        return cls(**{f.name: type(f.default)(rospy.get_param("~" + f.name, f.default)) for f in fields(cls)})
+        return load_params(cls, "conversion_echo")
 
 
 class ConversionEchoNode:

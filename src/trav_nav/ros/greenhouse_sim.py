@@ -21,7 +21,7 @@ Parameters (``~``; defaults in :class:`GreenhouseSimParams`).
 
 import threading
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import List, Optional
 
 import rospy
@@ -36,6 +36,7 @@ from trav_nav.sim.render import SensorRig
 from trav_nav.sim.scene import Obstacle
 from trav_nav.sim.simulator import Simulator, SimulatorConfig
 
+from .params import load_params
 from .sim_msgs import (
     FrameIds,
     collision_msg,
@@ -73,23 +74,7 @@ class GreenhouseSimParams:
 
     @classmethod
     def from_ros(cls) -> "GreenhouseSimParams":
-        values = {}
-        for f in fields(cls):
-            if f.name == "obstacles":
-                values[f.name] = list(rospy.get_param("~obstacles", []))
-                continue
-            default = f.default
-            value = rospy.get_param("~" + f.name, default)
-            values[f.name] = type(default)(value)
-        known = {f.name for f in fields(cls)}
-        try:
-            present = rospy.get_param("~")
-        except KeyError:
-            present = {}
-        unknown = sorted(k for k in present if k not in known)
-        if unknown:
-            rospy.logwarn("greenhouse_sim: ignoring unknown parameters %s", unknown)
-        return cls(**values)
+        return load_params(cls, "greenhouse_sim")
 
     def simulator_config(self) -> SimulatorConfig:
         if self.greenhouse not in ("A", "B"):

@@ -33,7 +33,7 @@ import sys
 import threading
 import time
 from collections import Counter, defaultdict
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional, Set, Tuple
 
@@ -57,6 +57,7 @@ from trav_nav.ros.conversions import (
     points_to_cloud,
     rgb_to_image,
 )
+from trav_nav.ros.params import load_params
 
 NODE = "perception_node"
 DEFAULT_BUNDLE_NAME = "models/trav_nav_default.bundle"
@@ -89,20 +90,7 @@ class PerceptionParams:
     @classmethod
     def from_ros(cls, namespace: str = "~") -> "PerceptionParams":
         """Fill from the parameter server; unknown keys are reported, bad values raise ValueError."""
-        values = {}
-        for f in fields(cls):
-            default = getattr(cls, f.name)
-            value = rospy.get_param(namespace + f.name, default)
-            values[f.name] = _coerce(f.name, value, default)
-        try:
-            present = rospy.get_param(namespace)
-        except KeyError:
-            present = {}
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(k for k in present if k not in known) if isinstance(present, dict) else []
-        if unknown:
-            rospy.logwarn("%s: ignoring unknown parameters %s", NODE, unknown)
-        return cls(**values)
+        return load_params(cls, NODE, namespace)
 
     def map_config(self, bundle_threshold: float, num_classes: int, trav_bins: int) -> VoxelMapConfig:
         return VoxelMapConfig(
@@ -118,19 +106,6 @@ class PerceptionParams:
             likelihood_floor=self.likelihood_floor,
             depth_resize=self.depth_resize,
         )
-
-
-def _coerce(name: str, value, default):
-    if isinstance(default, bool):
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0"):
-            return value.lower() in ("true", "1")
-        if isinstance(value, (bool, int)):
-            return bool(value)
-        raise ValueError(f"parameter ~{name} must be a boolean, got {value!r}")
-    try:
-        return type(default)(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"parameter ~{name} must be a {type(default).__name__}, got {value!r}") from None
 
 
 class BundleLoadFailed(RuntimeError):

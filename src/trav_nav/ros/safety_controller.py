@@ -31,6 +31,7 @@ from std_msgs.msg import String
 from trav_nav.control.safety import SafetyConfig, SafetyController
 from trav_nav.geometry import make_transform, transform_points
 from trav_nav.ros.conversions import cloud_to_points
+from trav_nav.ros.params import load_params
 
 
 @dataclass
@@ -54,20 +55,7 @@ class SafetyControllerParams:
     @classmethod
     def from_ros(cls) -> "SafetyControllerParams":
         """Fill from the private parameter namespace; unknown keys there are reported."""
-        values = {}
-        for f in fields(cls):
-            default = getattr(cls, f.name)
-            value = rospy.get_param("~" + f.name, default)
-            values[f.name] = type(default)(value)
-        known = {f.name for f in fields(cls)}
-        try:
-            present = rospy.get_param("~")
-        except KeyError:
-            present = {}
-        unknown = sorted(k for k in present if k not in known)
-        if unknown:
-            rospy.logwarn("safety_controller: ignoring unknown parameters %s", unknown)
-        return cls(**values)
+        return load_params(cls, "safety_controller")
 
     def safety_config(self) -> SafetyConfig:
         names = {f.name for f in fields(SafetyConfig)}

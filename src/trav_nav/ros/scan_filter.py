@@ -24,6 +24,7 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 from trav_nav.control.scan_filter import ScanFilterConfig, TraversableScanFilter
 from trav_nav.geometry import make_transform, transform_points
 from trav_nav.ros.conversions import ConversionError, cloud_to_points
+from trav_nav.ros.params import load_params
 
 
 @dataclass
@@ -39,11 +40,7 @@ class ScanFilterParams:
 
     @classmethod
     def from_ros(cls) -> "ScanFilterParams":
-        values = {}
-        for f in fields(cls):
-            default = getattr(cls, f.name)
-            values[f.name] = type(default)(rospy.get_param("~" + f.name, default))
-        return cls(**values)
+        return load_params(cls, "scan_filter")
 
     def filter_config(self) -> ScanFilterConfig:
         names = {f.name for f in fields(ScanFilterConfig)}
