@@ -85,10 +85,11 @@ demo: setup
 model: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli build-model $(MODEL_ARGS)
 
-# The paper's "Performance of TEM" table and curves from the committed bundle (RETRAIN=1: retrain
-# the segmentation baseline too).
+# The paper's "Performance of TEM" table and curves from the committed bundles (RETRAIN=1: run the
+# whole training first, then retrain the segmentation baseline from its work folder).
 reproduce: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli evaluate --out out/eval $(if $(RETRAIN),--retrain)
+	@$(RUN_ENV) cd $(ROOT) && $(if $(RETRAIN),python -m trav_nav.cli build-model &&) \
+	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain)
 
 navigation-report: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report

@@ -108,9 +108,9 @@ def test_perception_yaml_documents_every_parameter_with_its_default():
 
 def test_params_coerce_launch_strings():
     pytest.importorskip("rospy")
-    from trav_nav.ros.perception_node import _coerce
+    from trav_nav.ros.params import coerce
 
-    assert _coerce("geometry_only", "true", False) is True
-    assert _coerce("threshold", "0.5", -1.0) == 0.5
+    assert coerce("geometry_only", "true", False) is True
+    assert coerce("threshold", "0.5", -1.0) == 0.5
     with pytest.raises(ValueError, match="boolean"):
-        _coerce("geometry_only", "maybe", False)
+        coerce("geometry_only", "maybe", False)
