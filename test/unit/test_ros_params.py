@@ -53,3 +53,14 @@ def test_empty_namespace_gives_defaults(monkeypatch):
 def test_bad_values_name_the_parameter(name, value, default, message):
     with pytest.raises(ValueError, match=rf"~{name} {message}"):
         coerce(name, value, default)
+
+
+def test_core_config_takes_the_fields_of_the_same_names():
+    from trav_nav.ros.params import core_config
+
+    @dataclass
+    class Core:
+        rate: float = 1.0
+        count: int = 0
+
+    assert core_config(Core, Example(rate=5.0, count=7, frame="map")) == Core(rate=5.0, count=7)

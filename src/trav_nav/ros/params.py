@@ -54,3 +54,12 @@ def load_params(cls: Type[P], node: str, namespace: str = "~") -> P:
     if unknown:
         rospy.logwarn("%s: ignoring unknown parameters %s", node, unknown)
     return cls(**values)
+
+
+C = TypeVar("C")
+
+
+def core_config(config_cls: Type[C], params: Any) -> C:
+    """The core's config dataclass ``config_cls`` from the node parameters of the same names."""
+    names = {f.name for f in fields(config_cls)}
+    return config_cls(**{f.name: getattr(params, f.name) for f in fields(params) if f.name in names})

@@ -18,7 +18,7 @@ Parameters (``~``; defaults in :class:`SafetyControllerParams`, YAML in
 
 import json
 import threading
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -31,7 +31,7 @@ from std_msgs.msg import String
 from trav_nav.control.safety import SafetyConfig, SafetyController
 from trav_nav.geometry import make_transform, transform_points
 from trav_nav.ros.conversions import cloud_to_points
-from trav_nav.ros.params import load_params
+from trav_nav.ros.params import core_config, load_params
 
 
 @dataclass
@@ -58,8 +58,7 @@ class SafetyControllerParams:
         return load_params(cls, "safety_controller")
 
     def safety_config(self) -> SafetyConfig:
-        names = {f.name for f in fields(SafetyConfig)}
-        return SafetyConfig(**{k: v for k, v in asdict(self).items() if k in names})
+        return core_config(SafetyConfig, self)
 
 
 def _transform_matrix(transform_stamped) -> np.ndarray:

@@ -14,7 +14,7 @@ Parameters (``~``; :class:`ScanFilterParams`, YAML ``config/scan_filter.yaml``).
 """
 
 import threading
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import rospy
@@ -24,7 +24,7 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 from trav_nav.control.scan_filter import ScanFilterConfig, TraversableScanFilter
 from trav_nav.geometry import make_transform, transform_points
 from trav_nav.ros.conversions import ConversionError, cloud_to_points
-from trav_nav.ros.params import load_params
+from trav_nav.ros.params import core_config, load_params
 
 
 @dataclass
@@ -43,8 +43,7 @@ class ScanFilterParams:
         return load_params(cls, "scan_filter")
 
     def filter_config(self) -> ScanFilterConfig:
-        names = {f.name for f in fields(ScanFilterConfig)}
-        return ScanFilterConfig(**{k: v for k, v in asdict(self).items() if k in names})
+        return core_config(ScanFilterConfig, self)
 
 
 class ScanFilterNode:
