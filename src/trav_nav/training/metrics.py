@@ -20,6 +20,19 @@ from typing import Dict, Optional
 import numpy as np
 
 
+def _checked_pixels(values: np.ndarray, gt, valid, name: str):
+    """``values`` and bool ``gt`` of the same shape, restricted to ``valid`` if given; ValueError otherwise."""
+    gt = np.asarray(gt, dtype=bool)
+    if values.shape != gt.shape:
+        raise ValueError(f"{name} shape {values.shape} != ground-truth shape {gt.shape}")
+    if valid is None:
+        return values, gt
+    valid = np.asarray(valid, dtype=bool)
+    if valid.shape != gt.shape:
+        raise ValueError(f"valid-mask shape {valid.shape} != ground-truth shape {gt.shape}")
+    return values[valid], gt[valid]
+
+
 def _ratio(num, den):
     """num / den elementwise as float64, nan where den == 0."""
     num = np.asarray(num, dtype=np.float64)
@@ -47,15 +60,7 @@ class BinaryCounts:
             gt: (...) bool, truly traversable; same shape as ``pred``.
             valid: optional (...) bool; pixels where it is False are not counted.
         """
-        pred = np.asarray(pred, dtype=bool)
-        gt = np.asarray(gt, dtype=bool)
-        if pred.shape != gt.shape:
-            raise ValueError(f"prediction shape {pred.shape} != ground-truth shape {gt.shape}")
-        if valid is not None:
-            valid = np.asarray(valid, dtype=bool)
-            if valid.shape != gt.shape:
-                raise ValueError(f"valid-mask shape {valid.shape} != ground-truth shape {gt.shape}")
-            pred, gt = pred[valid], gt[valid]
+        pred, gt = _checked_pixels(np.asarray(pred, dtype=bool), gt, valid, "prediction")
         # code = 2 * gt + pred: 0 TN, 1 FP, 2 FN, 3 TP
         counts = np.bincount((gt.astype(np.int64) * 2 + pred).ravel(), minlength=4)
         return cls(tp=int(counts[3]), fp=int(counts[1]), fn=int(counts[2]), tn=int(counts[0]))
@@ -172,15 +177,7 @@ class ThresholdSweep:
             gt: (...) bool true traversability, same shape.
             valid: optional (...) bool; pixels where it is False are skipped.
         """
-        score = np.asarray(score, dtype=np.float64)
-        gt = np.asarray(gt, dtype=bool)
-        if score.shape != gt.shape:
-            raise ValueError(f"score shape {score.shape} != ground-truth shape {gt.shape}")
-        if valid is not None:
-            valid = np.asarray(valid, dtype=bool)
-            if valid.shape != gt.shape:
-                raise ValueError(f"valid-mask shape {valid.shape} != ground-truth shape {gt.shape}")
-            score, gt = score[valid], gt[valid]
+        score, gt = _checked_pixels(np.asarray(score, dtype=np.float64), gt, valid, "score")
         score = np.where(np.isnan(score), -np.inf, score).ravel()
         bins = np.searchsorted(self.thresholds, score, side="right")  # number of thresholds <= score
         gt = gt.ravel()
