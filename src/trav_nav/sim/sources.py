@@ -4,11 +4,12 @@ Each is a seeded outdoor scene with its own layout, textures, colour statistics 
 so that a model trained on it meets a domain gap in the greenhouse:
 
 - ``camvid``: a sunny, warm British-looking street: two-lane asphalt road with dashed centre line,
-  raised beige sidewalks, brick and render house fronts, parked cars, lamp posts, street trees,
-  pedestrians, a blue sky; camera on a car (~1.2 m).
-- ``cityscapes``: an overcast German city street: wide four-lane road, grey cobblestone sidewalks,
-  taller grey/white apartment blocks, many parked cars, poles and signs, fences, trees in
-  planters, a pale sky; camera on a car (~1.3 m).
+  raised sidewalks (beige paving or concrete slabs, changing from block to block), brick and
+  render house fronts, parked cars, lamp posts, street trees, pedestrians, a blue sky; camera on
+  a car (~1.2 m).
+- ``cityscapes``: an overcast German city street: wide four-lane road, sidewalks of grey
+  cobblestones or light concrete slabs, taller grey/white apartment blocks, many parked cars,
+  poles and signs, fences, trees in planters, a pale sky; camera on a car (~1.3 m).
 - ``freiburg_forest``: a forest trail in summer: a dirt trail through grass, trees (trunks +
   foliage), bushes, tall grass clumps and a bright sky; camera on a small robot (~1 m).
 """
@@ -141,6 +142,7 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
         b.light((0.5, 0.4, -0.7), (0.85, 0.78, 0.62), specular=(0.3, 0.3, 0.3))
         asphalt = noise_texture(rng, 128, (0.3, 0.3, 0.31), 0.15, blur=0.7)
         walk_tex = ("checker", (0.74, 0.68, 0.56), (0.68, 0.62, 0.5))
+        walk_concrete = [(0.7, 0.69, 0.66), (0.58, 0.57, 0.55)]
         facades = [
             ((0.62, 0.3, 0.22), (0.25, 0.3, 0.38), (0.9, 0.9, 0.88)),
             ((0.85, 0.78, 0.62), (0.2, 0.25, 0.3), (0.95, 0.95, 0.95)),
@@ -156,6 +158,7 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
         b.light((-0.2, 0.1, -1.0), (0.45, 0.46, 0.5), specular=(0.05, 0.05, 0.05))
         asphalt = noise_texture(rng, 128, (0.38, 0.38, 0.4), 0.08, blur=1.2)
         walk_tex = ("checker", (0.55, 0.55, 0.56), (0.47, 0.47, 0.49))
+        walk_concrete = [(0.66, 0.66, 0.65), (0.74, 0.73, 0.7)]
         facades = [
             ((0.78, 0.78, 0.76), (0.15, 0.18, 0.2), (0.3, 0.3, 0.3)),
             ((0.6, 0.6, 0.62), (0.12, 0.14, 0.16), (0.85, 0.85, 0.85)),
@@ -168,6 +171,13 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
     b.material("asphalt", texture="asphalt", texrepeat=(0.3, 0.3), texuniform=True, specular=0.1)
     b.texture_builtin("paving", walk_tex[0], walk_tex[1], walk_tex[2], 64, 64)
     b.material("paving", texture="paving", texrepeat=(1.5, 1.5), texuniform=True, specular=0.05)
+    # Sidewalks change their surface from block to block, as the real datasets' do: the paving
+    # stones above and plain concrete slabs of a few greys (one look per domain would teach the
+    # source models that "ground" is a single colour).
+    pavings = ["paving"]
+    for k, rgb in enumerate(walk_concrete):
+        b.texture_png(f"walk_concrete{k}", noise_texture(rng, 128, rgb, 0.06, blur=1.0))
+        pavings.append(b.material(f"walk_concrete{k}", texture=f"walk_concrete{k}", texrepeat=(1.0, 1.0), texuniform=True, specular=0.05))
     b.material("marking", rgba=(0.92, 0.92, 0.88, 1), specular=0.1)
     b.material("car_glass", rgba=(0.1, 0.12, 0.16, 1), specular=0.9, shininess=0.9)
     b.material("tyre", rgba=(0.05, 0.05, 0.05, 1))
@@ -189,7 +199,12 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
             b.geom("road", "box", (1.5, w, 0.002), pos=(mx, ly, 0.011), material="marking")
     for sgn in (-1.0, 1.0):
         yc = sgn * (hw + walk_w / 2)
-        b.geom("sidewalk", "box", (0.5 * (x1 - x0), walk_w / 2, 0.07), pos=(0.5 * (x0 + x1), yc, 0.07), material="paving")
+        xs = x0
+        while xs < x1:
+            xe = min(x1, xs + rng.uniform(6.0, 14.0))
+            mat = pavings[int(rng.integers(len(pavings)))]
+            b.geom("sidewalk", "box", (0.5 * (xe - xs), walk_w / 2, 0.07), pos=(0.5 * (xs + xe), yc, 0.07), material=mat)
+            xs = xe
         b.solid("sidewalk", "marking", "box", (0.5 * (x1 - x0), 0.08, 0.08), pos=(0.5 * (x0 + x1), sgn * (hw + 0.08), 0.08), collide=False)
         # building fronts
         x = x0
