@@ -111,11 +111,11 @@ def stats(values: List[float]) -> str:
     return f"min {v.min():6.2f}  p50 {np.median(v):6.2f}  mean {v.mean():6.2f}  p95 {np.percentile(v, 95):6.2f} ms"
 
 
-def bench_map_update(frames: int, pred_size: Tuple[int, int]) -> None:
+def bench_map_update(frames: int, pred_size: Tuple[int, int], ground_max_height: float) -> None:
     cam = PinholeCamera.from_fov(640, 480, 70.0)
     scene = Corridor(cam)
     renders = [scene.render(scene.pose(0.1 * i)) for i in range(frames)]
-    m = VoxelMap(VoxelMapConfig(), *demo_likelihoods())
+    m = VoxelMap(VoxelMapConfig(ground_max_height=ground_max_height), *demo_likelihoods())
     times: Dict[str, List[float]] = {k: [] for k in ("project+transform", "binning", "bayes update", "pruning", "both clouds", "total")}
     npts, nvox = [], []
     for i, (depth, lab, trav) in enumerate(renders):
@@ -141,7 +141,8 @@ def bench_map_update(frames: int, pred_size: Tuple[int, int]) -> None:
         npts.append(r.num_points)
         nvox.append(r.num_voxels)
     w, h = pred_size
-    print(f"\n== map update, 640x480 depth, predictions at {w}x{h}: {np.mean(npts):.0f} points/frame, {np.mean(nvox):.0f} voxels in map")
+    print(f"\n== map update, 640x480 depth, predictions at {w}x{h}, ground_max_height {ground_max_height}: "
+          f"{np.mean(npts):.0f} points/frame, {np.mean(nvox):.0f} voxels in map")
     for k, v in times.items():
         print(f"  {k:18s} {stats(v)}")
 
@@ -302,11 +303,13 @@ def main() -> int:
     p.add_argument("--drive-minutes", type=float, default=10.0, help="simulated minutes of the long drive (0: skip)")
     p.add_argument("--no-network", action="store_true", help="skip the whole-pipeline run with the bundle")
     p.add_argument("--drive-source", choices=("sim", "synthetic"), default="sim", help="frames of the long drive")
+    p.add_argument("--ground-max-height", type=float, default=VoxelMapConfig().ground_max_height,
+                   help="map update runs: the ground-height check [m] (inf: off, the paper's fusion; default: %(default)s)")
     args = p.parse_args()
     load = os.getloadavg()[0]
     print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load:.1f} (other work inflates p50/mean; min: least disturbed)")
-    bench_map_update(args.frames, (640, 480))
-    bench_map_update(args.frames, (480, 256))
+    bench_map_update(args.frames, (640, 480), args.ground_max_height)
+    bench_map_update(args.frames, (480, 256), args.ground_max_height)
     if not args.no_network:
         bench_pipeline(args.frames)
     if args.drive_minutes > 0:

@@ -18,5 +18,6 @@ threshold: -1.0               # P(traversable) above which a plant voxel is free
 geometry_only: false          # the paper's baseline: every voxel is an obstacle (and clears)
 min_probability: 0.001        # clamp of the class and traversability posteriors [-]; lets voxels change their mind
 likelihood_floor: 0.0001      # floor of the bundle's likelihood tables [-]; no single observation is decisive
+ground_max_height: 0.2        # a ground label of a point higher than this above the map frame's z = 0 (the floor) casts no class vote [m]; .inf: off
 depth_resize: nearest         # depth -> network size: nearest (pixel under the centre) or min (nearest surface)
 diagnostics_period: 1.0       # /diagnostics period [s]

@@ -187,19 +187,46 @@ def test_negative_coordinates_floor_into_the_right_voxel():
     assert len(m) == 2
 
 
+def test_ground_labels_above_the_floor_band_cast_no_class_vote():
+    cfg = exact_config(ground_max_height=0.2)
+    m = VoxelMap(cfg, CLASS_LIK, TRAV_LIK)
+    # a voxel high up seen as ground (leaf edges against the floor): no class evidence
+    m.integrate(obs([[0.05, 0.05, 0.55]] * 3, [GROUND] * 3, [0.5] * 3))
+    # a floor voxel seen as ground: ground evidence as before
+    m.integrate(obs([[0.05, 0.05, 0.05]] * 3 + [[0.05, 0.05, 0.55]], [GROUND] * 3 + [GROUND], [0.5] * 4))
+    s = m.snapshot()
+    high, floor = (0, 1) if s.centroids[0, 2] > 0.3 else (1, 0)
+    np.testing.assert_allclose(s.class_probs[high], np.full(3, 1 / 3), rtol=1e-6)  # never voted
+    assert s.num_points[high] == 4  # the points still count for the centroid and traversability
+    assert s.labels[floor] == GROUND
+    # a high voxel that also sees plant pixels follows them
+    m.integrate(obs([[0.05, 0.05, 0.55]] * 3, [PLANT, GROUND, GROUND], [0.5] * 3))
+    s = m.snapshot()
+    assert s.labels[np.argmax(s.centroids[:, 2])] == PLANT
+    # inf restores the paper's fusion: every label votes
+    m = VoxelMap(exact_config(ground_max_height=float("inf")), CLASS_LIK, TRAV_LIK)
+    m.integrate(obs([[0.05, 0.05, 0.55]] * 3, [GROUND] * 3, [0.5] * 3))
+    assert m.snapshot().labels[0] == GROUND
+    with pytest.raises(ValueError, match="ground_max_height"):
+        VoxelMapConfig(ground_max_height=0.0)
+
+
 def naive_fusion(frames, cfg, class_lik, trav_lik):
-    """Per-voxel Python reference of the paper's update (probabilities, not log-probabilities)."""
+    """Per-voxel Python reference of the paper's update (probabilities, not log-probabilities),
+    plus the ground-height check: ground points above ``ground_max_height`` do not vote."""
     state = {}
     for f, (points, labels, trav) in enumerate(frames):
         keys = voxel_keys(points, cfg.voxel_size)
+        votes = (labels != GROUND) | (points[:, 2] <= cfg.ground_max_height)
         for key in np.unique(keys):
             sel = keys == key
-            hist = np.bincount(labels[sel], minlength=cfg.num_classes)
-            z = int(np.argmax(hist))
+            hist = np.bincount(labels[sel & votes], minlength=cfg.num_classes)
             b = min(int(trav[sel].mean() * cfg.trav_bins), cfg.trav_bins - 1)
             prior, p_trav, xyz, n, _ = state.get(key, (np.full(cfg.num_classes, 1 / cfg.num_classes), 0.5, np.zeros(3), 0, f))
-            post = prior * class_lik[:, z]
-            post /= post.sum()
+            post = prior
+            if hist.any():
+                post = prior * class_lik[:, int(np.argmax(hist))]
+                post /= post.sum()
             t1, t0 = p_trav * trav_lik[1, b], (1 - p_trav) * trav_lik[0, b]
             state[key] = (post, t1 / (t1 + t0), xyz + points[sel].astype(np.float64).sum(0), n + int(sel.sum()), f)
         for key in [k for k, v in state.items() if f - v[4] >= cfg.stale_frames]:

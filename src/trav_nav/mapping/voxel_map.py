@@ -8,6 +8,12 @@ fused per voxel with Bayes' rule and the bundle's calibrated likelihoods:
     P(l | z^o_1..t)   = eta P(z^o_t | l) P(l | z^o_1..t-1)          (class, C states)
     P(tau | z^tau_1..t) = eta P(bin(z^tau_t) | tau) P(tau | ...)    (traversable or not, 20 bins)
 
+One addition to the paper: a point labelled ground that lies higher than ``ground_max_height``
+above the map frame's z = 0 plane (the floor) casts no class vote; the geometry contradicts the
+label. Segmentation bleeds the floor's label into the edges of leaves hanging just above it, and
+those votes would otherwise keep a leaf voxel "ground", i.e. an obstacle. The point still counts
+for the voxel's traversability and centroid. ``ground_max_height = inf`` restores the paper.
+
 Class posteriors are kept as normalised log-probabilities, traversability as log-odds; both are
 clamped to ``[min_probability, 1 - min_probability]`` so that a voxel can still change its mind.
 Priors are uniform (1/C per class, 0.5 traversable). A voxel's point is the centroid of all
@@ -65,6 +71,12 @@ class VoxelMapConfig:
         likelihood_floor: likelihood table entries are raised to at least this (then renormalised)
             so that a single observation never drives a posterior to 0.
         depth_resize: ``"nearest"`` or ``"min"``: how depth is resized to the prediction size.
+        ground_max_height: a point labelled ground higher than this above the map frame's
+            z = 0 plane (the floor, as costmap_2d's obstacle heights also assume) casts no class
+            vote: the geometry contradicts the label [m]. It still counts for traversability and
+            the centroid. ``inf`` = the paper's fusion, every label counts. Such a vote can only
+            keep a voxel from being ground, which is never free, so no obstacle is freed by it
+            unless its other votes say plant and its traversability is high.
     """
 
     voxel_size: float = 0.1
@@ -78,6 +90,7 @@ class VoxelMapConfig:
     min_probability: float = 1e-3
     likelihood_floor: float = 1e-4
     depth_resize: str = "nearest"
+    ground_max_height: float = 0.2
 
     def __post_init__(self) -> None:
         if not self.voxel_size > 0:
@@ -94,6 +107,8 @@ class VoxelMapConfig:
             raise ValueError(f"min_probability must be in (0, 0.5), got {self.min_probability}")
         if not 0.0 <= self.likelihood_floor < 1.0:
             raise ValueError(f"likelihood_floor must be in [0, 1), got {self.likelihood_floor}")
+        if not self.ground_max_height > 0:  # also rejects NaN; inf disables the check
+            raise ValueError(f"ground_max_height must be positive (inf: off), got {self.ground_max_height}")
 
 
 @dataclass
@@ -235,8 +250,9 @@ class VoxelMap:
     def _bin_frame(self, obs: Observation):
         """Group a frame's points by voxel.
 
-        Returns sorted unique keys (V,), per-voxel class histograms (V, C) int64, traversability
-        sums (V,) float64 and coordinate sums (V, 3) float64.
+        Returns sorted unique keys (V,), per-voxel class histograms (V, C) int64 (without the
+        ground votes above ``ground_max_height``), point counts (V,) int64, traversability sums
+        (V,) float64 and coordinate sums (V, 3) float64.
         """
         C = self.config.num_classes
         P = obs.points_map
@@ -273,12 +289,17 @@ class VoxelMap:
             keys, vid = np.unique(pack_voxel_keys(np.stack([c.astype(np.int64) for c in cols], axis=1)), return_inverse=True)
             vid = vid.ravel()
         V = keys.shape[0]
-        hist = np.bincount(vid * C + obs.labels, minlength=V * C).reshape(V, C)
+        votes = vid * C + obs.labels
+        gmax = self.config.ground_max_height
+        if GROUND < C and np.isfinite(gmax):
+            votes = votes[(obs.labels != GROUND) | (P[:, 2] <= gmax)]
+        hist = np.bincount(votes, minlength=V * C).reshape(V, C)
+        counts = np.bincount(vid, minlength=V)
         trav_sum = np.bincount(vid, weights=obs.traversability, minlength=V)
         xyz_sum = np.empty((V, 3), dtype=np.float64)
         for i in range(3):
             xyz_sum[:, i] = np.bincount(vid, weights=obs.points_map[:, i], minlength=V)
-        return keys, hist, trav_sum, xyz_sum
+        return keys, hist, counts, trav_sum, xyz_sum
 
     # ------------------------------------------------------------------ merge
     def _insert(self, keys: np.ndarray) -> Tuple[np.ndarray, int]:
@@ -340,17 +361,18 @@ class VoxelMap:
                 raise ValueError(f"observation labels must be < num_classes={C}, got {int(obs.labels.max())}")
             if not np.all(np.isfinite(obs.points_map)):
                 raise ValueError("observation points must be finite")
-            keys, hist, trav_sum, xyz_sum = self._bin_frame(obs)
+            keys, hist, counts, trav_sum, xyz_sum = self._bin_frame(obs)
             num_frame_voxels = keys.shape[0]
         t1 = time.perf_counter()
         if n:
             index, num_new = self._insert(keys)
-            counts = hist.sum(axis=1)
-            # Class: the mode of the frame's histogram (argmax: ties to the lower class index).
-            z_class = hist.argmax(axis=1)
-            log_post = self._log_class[index] + self._log_class_update[z_class]
-            log_post = _log_normalise(np.maximum(_log_normalise(log_post), self._log_pmin))
-            self._log_class[index] = log_post
+            # Class: the mode of the frame's histogram (argmax: ties to the lower class index);
+            # voxels whose every vote was dropped (ground above ground_max_height) keep theirs.
+            voted = hist.any(axis=1)
+            vi = index[voted]
+            z_class = hist[voted].argmax(axis=1)
+            log_post = self._log_class[vi] + self._log_class_update[z_class]
+            self._log_class[vi] = _log_normalise(np.maximum(_log_normalise(log_post), self._log_pmin))
             # Traversability: the frame's mean, binned, as a log-odds update.
             mean_trav = trav_sum / counts
             bins = np.clip((mean_trav * cfg.trav_bins).astype(np.int64), 0, cfg.trav_bins - 1)

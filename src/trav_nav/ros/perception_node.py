@@ -85,6 +85,7 @@ class PerceptionParams:
     min_probability: float = 0.001  # posterior clamp of classes and traversability [-]
     likelihood_floor: float = 0.0001  # floor of the likelihood tables [-]
     depth_resize: str = "nearest"  # depth -> network size: "nearest" or "min"
+    ground_max_height: float = 0.2  # ground labels of points higher above map_frame's z = 0 do not vote [m]; inf: off
     diagnostics_period: float = 1.0  # /diagnostics period [s]
 
     @classmethod
@@ -105,6 +106,7 @@ class PerceptionParams:
             min_probability=self.min_probability,
             likelihood_floor=self.likelihood_floor,
             depth_resize=self.depth_resize,
+            ground_max_height=self.ground_max_height,
         )
 
 
