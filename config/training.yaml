@@ -3,8 +3,9 @@
 # Each step saves the resolved configuration as <work_dir>/config.<step>.yaml.
 #
 # Budget (this 2-core CPU, DESIGN.md costs: ~0.26 s per 240x128 training image at s=2.0,
-# ~0.15 s per 480x256 inference): ~25-35 minutes for the whole pipeline from nothing (measured 27 min
-# with 6 SSM epochs; the 12 SSM epochs add ~15 s each alone, up to ~70 s each on a contended CPU).
+# ~0.15 s per 480x256 inference): `make model` from nothing with these settings took 24 min
+# (1453 s: data 85, source models 638, pseudo-labels 95, SSM 346, masks 14, TEM 262, calibration 11
+# s) on a machine doing little else; other work on the 2 cores stretches the training steps.
 
 work_dir: build/model_run        # all intermediate outputs
 device: cpu                      # cpu | cuda | cuda:N (multi-GPU: torchrun --nproc_per_node=N)
@@ -17,12 +18,12 @@ tem_kernel: 3                    # TEM conv kernel (paper: 3; authors' deployed 
 
 simulate:                        # stand-in data from the simulator (`trav_nav simulate-data`)
   greenhouse_seed: 0             # the same house for A and B
-  target_frames: 200             # unlabeled Greenhouse A images (SSM training + calibration)
-  source_frames: 80              # labelled images per source domain
+  target_frames: 400             # unlabeled Greenhouse A images (SSM training + calibration)
+  source_frames: 200             # labelled images per source domain
   source_seed: 1
   camera_width: 640              # recorded camera [px]
   camera_height: 480
-  record_args: [--rate, 1]        # extra arguments of `trav_nav record` for Greenhouse B (1 frame/s: ~150 frames)
+  record_args: [--rate, 2]       # extra arguments of `trav_nav record` for Greenhouse B (2 frames/s: ~300 frames)
 
 sources:
   domains: [camvid, cityscapes, freiburg_forest]
@@ -32,14 +33,14 @@ sources:
   limit: 0                       # images per dataset (0 = all)
   val_fraction: 0.1
   fit:
-    epochs: 4
+    epochs: 15                   # 4 epochs of 80 images left the held-out CE near chance (1.1-1.3)
     batch_size: 8
     lr: 1.0e-3                   # Adam, constant
     weight_decay: 1.0e-5
     crop_width: 240              # random crops of the 480x256 images [px]
     crop_height: 128
     hflip: true
-    patience: 0
+    patience: 4
     max_steps_per_epoch: 0
     class_weight_max: 0.0        # cap of the ENet class weights (0 = none)
 
@@ -52,7 +53,7 @@ pseudo_labels:
 ssm:
   init_from: camvid              # source model whose weights start the SSM ("" = random init)
   fit:
-    epochs: 12                   # 6 left the held-out loss still falling (63.9 % accuracy on held-out A views)
+    epochs: 16                   # with 400 target images the best held-out loss came at epoch 11 (the best epoch is kept)
     batch_size: 8
     lr: 5.0e-4                   # Adam, constant (paper: 5e-5 for 200 epochs at batch 64)
     weight_decay: 1.0e-5
@@ -77,13 +78,13 @@ masks:
   map_pixel_stride: 1            # 1 = every pixel (larger strides miss thin leaves)
 
 tem:
-  epochs: 60                     # paper: 200; the LR cycle is scaled by 60/200
+  epochs: 120                    # paper: 200; the LR cycle is scaled by 120/200 (60 epochs: held-out loss still falling at 57)
   batch_size: 8
   lr: 5.0e-5                     # paper: 5e-5, cyclical x10 (Adam)
   lr_factor: 10.0
-  lr_up_epochs: 3.0              # paper: 10 of 200 epochs
-  lr_down_epochs: 6.0            # paper: 20 of 200 epochs
-  patience: 15
+  lr_up_epochs: 6.0              # paper: 10 of 200 epochs
+  lr_down_epochs: 12.0           # paper: 20 of 200 epochs
+  patience: 25
   heldout_fraction: 0.2          # frames (in blocks) for early stopping and c
   heldout_block: 10
   crop_width: 240                # random crops of the cached 480x256 features [px]
