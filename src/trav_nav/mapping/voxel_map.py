@@ -74,9 +74,10 @@ class VoxelMapConfig:
         ground_max_height: a point labelled ground higher than this above the map frame's
             z = 0 plane (the floor, as costmap_2d's obstacle heights also assume) casts no class
             vote: the geometry contradicts the label [m]. It still counts for traversability and
-            the centroid. ``inf`` = the paper's fusion, every label counts. Such a vote can only
-            keep a voxel from being ground, which is never free, so no obstacle is freed by it
-            unless its other votes say plant and its traversability is high.
+            the centroid. ``inf`` = the paper's fusion, every label counts. Dropping these votes
+            can only keep a voxel from being ground (never free); it is freed only if plant wins
+            (a voxel with no vote at all stays uniform, which ties to plant) and its
+            traversability is above ``threshold``.
     """
 
     voxel_size: float = 0.1
