@@ -172,7 +172,7 @@ def bench_pipeline(frames: int) -> None:
         pack = False
     cam = PinholeCamera.from_fov(640, 480, 70.0)
     scene = Corridor(cam, seed=1)
-    cfg = VoxelMapConfig(threshold=float(meta.threshold))
+    cfg = VoxelMapConfig()  # the node's defaults
     m = VoxelMap(cfg, meta.class_likelihood, meta.trav_likelihood)
     rgb_table = np.array([[120, 160, 60], [180, 180, 190], [130, 100, 70]], np.uint8)
     stages = ("network (resize+fwd)", "project+transform", "integrate", "clouds", "PointCloud2 x3", "latency")

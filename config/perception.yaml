@@ -14,7 +14,8 @@ voxel_size: 0.1               # voxel side [m] (paper: 0.1)
 max_range: 5.0                # depth beyond this is dropped [m]
 min_range: 0.1                # depth at or below this is dropped [m]
 stale_frames: 10              # a voxel unobserved for this many consecutive frames is removed [frames] (paper: 10)
-threshold: -1.0               # P(traversable) above which a plant voxel is free [-]; < 0 = the bundle's (0.75)
+threshold: 0.5                # P(traversable) above which a plant voxel is free [-]; < 0 = the bundle's pixel threshold
+                              # (the paper's 0.75); `trav_nav map-threshold` measures the choice on the map
 geometry_only: false          # the paper's baseline: every voxel is an obstacle (and clears)
 min_probability: 0.001        # clamp of the class and traversability posteriors [-]; lets voxels change their mind
 likelihood_floor: 0.0001      # floor of the bundle's likelihood tables [-]; no single observation is decisive

@@ -13,7 +13,7 @@
   <arg name="traversability" default="traversability" doc="output: traversability image (32FC1)"/>
   <arg name="map_frame" default="odom" doc="fixed frame of the voxel map"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline (all voxels are obstacles)"/>
-  <arg name="threshold" default="-1.0" doc="traversability threshold; negative = the bundle's"/>
+  <arg name="threshold" default="0.5" doc="P(traversable) above which a plant voxel is free; negative = the bundle's pixel threshold (paper: 0.75)"/>
   <arg name="device" default="cpu" doc="torch device: cpu or cuda"/>
   <arg name="params" default="$(find trav_nav)/config/perception.yaml" doc="parameter file"/>
   <arg name="node_name" default="perception_node" doc="node name"/>

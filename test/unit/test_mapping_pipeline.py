@@ -26,7 +26,7 @@ def bundle(tmp_path_factory):
 
 def make_pipeline(bundle, **kwargs) -> PerceptionPipeline:
     meta = bundle.meta
-    m = VoxelMap(VoxelMapConfig(threshold=meta.threshold), meta.class_likelihood, meta.trav_likelihood)
+    m = VoxelMap(VoxelMapConfig(), meta.class_likelihood, meta.trav_likelihood)
     return PerceptionPipeline(bundle, m, **kwargs)
 
 

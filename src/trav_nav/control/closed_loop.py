@@ -144,7 +144,6 @@ class BundlePerception:
         self.bundle = bundle
         self.class_likelihood = np.asarray(bundle.meta.class_likelihood, dtype=np.float64)
         self.trav_likelihood = np.asarray(bundle.meta.trav_likelihood, dtype=np.float64)
-        self.threshold = float(bundle.meta.threshold)
 
     def predict(self, rgb: np.ndarray):
         """The bundle's :class:`~trav_nav.model.bundle.Prediction` (labels, traversability) at its input size."""
@@ -177,7 +176,6 @@ class GroundTruthPerception:
         trav[0, 0] = confidence  # not traversable -> traversability 0 (bin 0)
         trav[1, -1] = confidence  # traversable -> 1 (last bin)
         self.trav_likelihood = trav
-        self.threshold = 0.75
         self.stride = int(stride)
         self._frame = None
 
@@ -373,7 +371,7 @@ def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
 # ----------------------------------------------------------------------------------------------
 
 
-class _World:
+class TrialWorld:
     """The simulated greenhouse of one trial (:class:`trav_nav.sim.simulator.Simulator`)."""
 
     def __init__(self, cfg: TrialConfig):
@@ -437,15 +435,15 @@ class _World:
 def run_trial(cfg: TrialConfig, perception, progress: bool = False) -> TrialResult:
     """Run one closed-loop trial (see the module docstring); deterministic for a given config."""
     t_wall = time.perf_counter()
-    world = _World(cfg)
+    world = TrialWorld(cfg)
     try:
         return _run(cfg, perception, world, t_wall, progress)
     finally:
         world.close()
 
 
-def _run(cfg: TrialConfig, perception, world: _World, t_wall: float, progress: bool) -> TrialResult:
-    mcfg = VoxelMapConfig(**{**asdict(cfg.voxel_map), "geometry_only": cfg.mode == "geometry", "threshold": perception.threshold})
+def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progress: bool) -> TrialResult:
+    mcfg = VoxelMapConfig(**{**asdict(cfg.voxel_map), "geometry_only": cfg.mode == "geometry"})
     vmap = VoxelMap(mcfg, perception.class_likelihood, perception.trav_likelihood)
     # The perception node's pipeline: clouds in the camera optical frame, as published.
     pipeline = PerceptionPipeline(perception, vmap, clouds_in_camera_frame=True)
@@ -622,7 +620,7 @@ def run_experiments(
         log.info("%s/%s seed %d: %s", cfg.scenario, cfg.mode, cfg.seed, res.summary())
         if (cfg.scenario, cfg.mode) not in seen:
             seen.add((cfg.scenario, cfg.mode))
-            world = _World(cfg)
+            world = TrialWorld(cfg)
             outline = world.outline
             world.close()
             panels.append((res, outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]} (seed {cfg.seed})"))

@@ -63,7 +63,10 @@ class VoxelMapConfig:
         max_range: depth beyond this is dropped [m].
         min_range: depth at or below this is dropped [m].
         stale_frames: a voxel unobserved for this many consecutive frames is removed (paper: 10).
-        threshold: P(traversable) above which a plant voxel is free (paper/bundle: 0.75).
+        threshold: P(traversable) above which a plant voxel is free. 0.5, the decision for equal
+            costs of the two errors, is applied to the fused posterior. The paper uses 0.75, the
+            threshold it chose for single pixels of the TEM output (the bundle's ``threshold``);
+            ``trav_nav map-threshold`` measures both on the voxel map (docs in its module).
         geometry_only: the baseline: every voxel is an obstacle (and clears, see module doc).
         num_classes: number of SSM classes C (plant, artificial, ground).
         trav_bins: number of equal-width traversability bins of the likelihood table.
@@ -84,7 +87,7 @@ class VoxelMapConfig:
     max_range: float = 5.0
     min_range: float = 0.1
     stale_frames: int = 10
-    threshold: float = 0.75
+    threshold: float = 0.5
     geometry_only: bool = False
     num_classes: int = 3
     trav_bins: int = 20

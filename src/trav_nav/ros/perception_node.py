@@ -80,7 +80,7 @@ class PerceptionParams:
     max_range: float = 5.0  # depth beyond is dropped [m]
     min_range: float = 0.1  # depth at or below is dropped [m]
     stale_frames: int = 10  # voxel unobserved this many consecutive frames -> removed [frames]
-    threshold: float = -1.0  # P(traversable) above which plant is free; < 0 = the bundle's [-]
+    threshold: float = 0.5  # P(traversable) above which a plant voxel is free; < 0 = the bundle's pixel threshold (paper: 0.75) [-]
     geometry_only: bool = False  # baseline: every voxel is an obstacle
     min_probability: float = 0.001  # posterior clamp of classes and traversability [-]
     likelihood_floor: float = 0.0001  # floor of the likelihood tables [-]
