@@ -25,12 +25,9 @@ install(DIRECTORY config launch models
 
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
-  # forward_leaves.test (closed loop through the whole leaf-covered path with the trained
-  # bundle) is run by hand: the committed bundle gets through in 2 of 3 in-process trials, so
-  # it would fail CI by chance (see README, "Known limitations"); the in-process experiments run
-  # in CI with simulator ground-truth perception (test/unit/test_control_closed_loop.py).
   add_rostest(test/rostest/conversion_roundtrip.test)
   add_rostest(test/rostest/safety_controller.test)
+  add_rostest(test/rostest/forward_leaves.test)
   add_rostest(test/rostest/forward_kill.test)
   add_rostest(test/rostest/forward_post.test)
   add_rostest(test/rostest/move_base.test)

@@ -32,7 +32,7 @@ RUN_ENV := export PATH=$(VENV)/bin:$$PATH MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osm
   PYTHONDONTWRITEBYTECODE=1 ROS_HOME=$(ROOT)/.ws/ros_home; \
   source $(WS)/devel/setup.bash;
 
-.PHONY: all setup demo test lint unit rostest bench model reproduce navigation-report sim-sheet clean
+.PHONY: all setup demo test lint unit rostest bench model reproduce map-threshold navigation-report sim-sheet clean
 
 all: test
 
@@ -90,6 +90,10 @@ model: setup
 reproduce: setup
 	@$(RUN_ENV) cd $(ROOT) && $(if $(RETRAIN),python -m trav_nav.cli build-model &&) \
 	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain)
+
+# Voxel-level traversability of the map vs its threshold, per part (stems, fruit, artificial).
+map-threshold: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --out out/map_threshold
 
 navigation-report: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report

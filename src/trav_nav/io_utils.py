@@ -50,3 +50,14 @@ def write_text_atomic(path: PathLike, text: str) -> None:
 
 def write_json_atomic(path: PathLike, obj: Any) -> None:
     write_text_atomic(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def save_figure(fig: Any, path: PathLike, dpi: int = 110) -> None:
+    """Write a matplotlib figure as PNG atomically (tight bounding box) and close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_path(path, suffix=".png") as tmp:
+            fig.savefig(str(tmp), dpi=dpi, bbox_inches="tight", format="png")
+    finally:
+        plt.close(fig)

@@ -317,7 +317,7 @@ def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
     import matplotlib.pyplot as plt
 
     from trav_nav.classes import CLASS_COLOURS, GROUND, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
-    from trav_nav.io_utils import atomic_path
+    from trav_nav.io_utils import save_figure
 
     n = max(1, len(panels))
     fig, axes = plt.subplots(n, 1, figsize=(12, 2.6 * n + 0.6), squeeze=False)
@@ -361,9 +361,7 @@ def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 # ----------------------------------------------------------------------------------------------

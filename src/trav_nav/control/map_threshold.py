@@ -250,7 +250,7 @@ def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from trav_nav.io_utils import atomic_path
+    from trav_nav.io_utils import save_figure
 
     t = np.asarray(curve["thresholds"])
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -270,9 +270,7 @@ def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str 
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 #: The pixel threshold of the paper (and of the bundles), marked in the outputs.

@@ -30,7 +30,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from ..classes import ARTIFICIAL, GROUND, LABEL_CLASSES, NUM_SSM_CLASSES, PLANT
-from ..io_utils import PathLike, atomic_path, write_json_atomic, write_text_atomic
+from ..io_utils import PathLike, save_figure, write_json_atomic, write_text_atomic
 from .metrics import DEFAULT_THRESHOLDS, BinaryCounts, SweepResult, ThresholdSweep
 
 log = logging.getLogger(__name__)
@@ -337,11 +337,6 @@ def markdown_table(results: Dict[str, MethodResult], provenance: Optional[Dict] 
     return "\n".join(lines) + "\n"
 
 
-def _save_figure(fig, path: Path) -> None:
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(str(tmp), dpi=110, bbox_inches="tight", format="png")
-
-
 CURVE_STYLE = {
     "Raw": dict(color="tab:blue"),
     "Refined": dict(color="tab:green"),
@@ -384,8 +379,7 @@ def plot_curves(results: Dict[str, MethodResult], out_dir: Path) -> List[Path]:
         ax.set_title(f"{ylabel}-recall of traversability (o: operating point, *: best IoU)", fontsize=9)
         ax.legend(fontsize=8, loc="best")
         path = out_dir / fname
-        _save_figure(fig, path)
-        plt.close(fig)
+        save_figure(fig, path)
         paths.append(path)
     return paths
 
@@ -417,8 +411,7 @@ def plot_qualitative(images: Sequence[EvalImage], rows: Dict[str, Dict[int, np.n
             if j == 0:
                 ax.set_ylabel(title, fontsize=7)
     fig.subplots_adjust(wspace=0.03, hspace=0.05)
-    _save_figure(fig, out_path)
-    plt.close(fig)
+    save_figure(fig, out_path)
     return out_path
 
 
