@@ -103,5 +103,24 @@ def test_run_experiments_writes_report_and_figure(tmp_path, perception):
 def test_bad_trial_configs_raise():
     with pytest.raises(ValueError, match="scenario"):
         TrialConfig(scenario="jump")
+    with pytest.raises(ValueError, match="path_index"):
+        TrialConfig(path_index=-1)
+    with pytest.raises(ValueError, match="not a path of the house"):
+        run_trial(TrialConfig(path_index=3), GroundTruthPerception())
     with pytest.raises(ValueError, match="mode"):
         TrialConfig(mode="magic")
+
+
+def test_demo_command_line(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    args = ["demo", "--model", "ground_truth", "--trials", "1", "--baseline-trials", "0", "--variant", "B",
+            "--path-length", "2.5", "--house-seed", "1", "--path", "2", "--threshold", "0.75", "--out", str(tmp_path)]
+    assert main(args) == 0
+    assert "| leaf-covered path | Ours (traversability-aware) | 1 | 1 (0) |" in capsys.readouterr().out
+    setup = json.loads((tmp_path / "report.json").read_text())["setup"]
+    assert (setup["house_seed"], setup["path_index"], setup["voxel_map"]["threshold"]) == (1, 2, 0.75)
+    assert main(args[:-6] + ["--path", "3", "--out", str(tmp_path)]) == 2
+    assert "--path must be 0-2" in capsys.readouterr().err
+    assert main(args[:-4] + ["--threshold", "1.5", "--out", str(tmp_path)]) == 2
+    assert "threshold must be in [0, 1]" in capsys.readouterr().err

@@ -21,6 +21,10 @@ def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str)
     parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (sensor noise, start jitter)")
     parser.add_argument("--variant", default="A", choices=("A", "B"), help="greenhouse variant (default: %(default)s)")
     parser.add_argument("--path-length", type=float, default=7.5, help="path length [m] (default: %(default)s, as in the paper)")
+    parser.add_argument("--house-seed", type=int, default=0, help="greenhouse layout seed (default: %(default)s)")
+    parser.add_argument("--path", type=int, default=0, help="which path of the house to drive, 0-2 (default: %(default)s)")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="the voxel map's P(traversable) threshold (default: the map's, 0.5; the paper: 0.75)")
     parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
 
@@ -45,6 +49,20 @@ def load(args):
     return load_perception(args.model)
 
 
+def plan_overrides(args) -> dict:
+    """TrialConfig fields set by the common arguments beyond trials, seed, variant and path length."""
+    from trav_nav.mapping.voxel_map import VoxelMapConfig
+    from trav_nav.sim.world import GreenhouseConfig
+
+    paths = GreenhouseConfig().num_paths
+    if not 0 <= args.path < paths:
+        raise ValueError(f"--path must be 0-{paths - 1} (the house has {paths} paths), got {args.path}")
+    overrides = {"house_seed": args.house_seed, "path_index": args.path}
+    if args.threshold is not None:
+        overrides["voxel_map"] = VoxelMapConfig(threshold=args.threshold)
+    return overrides
+
+
 def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     from trav_nav.control.closed_loop import forward_motion_plan, markdown_table, run_experiments
@@ -52,7 +70,12 @@ def run(args) -> int:
     perception = load(args)
     if perception is None:
         return 2
-    plan = forward_motion_plan(args.trials, args.seed, args.variant, args.path_length, baseline_trials=args.baseline_trials)
+    try:
+        plan = forward_motion_plan(args.trials, args.seed, args.variant, args.path_length, baseline_trials=args.baseline_trials,
+                                   **plan_overrides(args))
+    except ValueError as e:
+        sys.stderr.write(f"trav_nav demo: {e}\n")
+        return 2
     report = run_experiments(plan, perception, args.out, f"Forward motion through leaf-covered paths (greenhouse {args.variant})")
     print(markdown_table(report["rows"], plan[0].safety.cloud_timeout))
     print(f"report: {Path(args.out) / 'report.md'}, figure: {Path(args.out) / 'topdown.png'}")

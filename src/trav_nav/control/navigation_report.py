@@ -7,9 +7,10 @@ the watchdog timeout). Writes ``report.md``, ``report.json`` and ``topdown.png``
 
 import argparse
 import logging
+import sys
 from pathlib import Path
 
-from trav_nav.control.demo import add_common_arguments, load
+from trav_nav.control.demo import add_common_arguments, load, plan_overrides
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +24,11 @@ def run(args) -> int:
     perception = load(args)
     if perception is None:
         return 2
-    plan = full_plan(args.trials, args.seed, args.variant, args.path_length)
+    try:
+        plan = full_plan(args.trials, args.seed, args.variant, args.path_length, **plan_overrides(args))
+    except ValueError as e:
+        sys.stderr.write(f"trav_nav navigation-report: {e}\n")
+        return 2
     report = run_experiments(plan, perception, args.out, f"Closed-loop navigation experiments (greenhouse {args.variant})")
     print(markdown_table(report["rows"], plan[0].safety.cloud_timeout))
     print(f"report: {Path(args.out) / 'report.md'}, figure: {Path(args.out) / 'topdown.png'}")
