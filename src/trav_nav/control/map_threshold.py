@@ -14,8 +14,9 @@ the same points: the deployed one (the bundle's classes and traversability, the 
 simulator's part ids (leaf, branch, stem, post, ...). After every frame, every voxel of the
 deployed map inside ``region`` (the space the robot is about to drive through, base_link) is one
 sample: its fused class, its P(traversable) and the part that dominates it. The region spans
-the path and the stem lines of both rows, so that stems and fruit are scored next to the leaves. A voxel is free at
-threshold t when its class is plant and P(traversable) > t, as in the map. Per t:
+the path and the stem lines of both rows, so that stems and fruit are scored next to the leaves.
+A voxel is free at threshold t when its class is plant and P(traversable) > t, as in the map.
+Per t:
 
 * traversable voxels (ground-truth leaf or branch) freed: true positives; kept as obstacles: false
   negatives (the robot stops for them);
@@ -40,12 +41,11 @@ import numpy as np
 
 from trav_nav.classes import PLANT
 from trav_nav.control.closed_loop import GroundTruthPrediction, TrialConfig, TrialWorld
+from trav_nav.control.safety import points_in_box
 from trav_nav.geometry import invert, transform_points
 from trav_nav.mapping.pipeline import PerceptionPipeline
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.sim.parts import NUM_PARTS, PART_TO_TRAVERSABLE, PARTS
-
-log = logging.getLogger(__name__)
 
 #: Part groups reported separately among the non-traversable voxels.
 PART_GROUPS: Dict[str, Tuple[str, ...]] = {
@@ -57,7 +57,8 @@ PART_GROUPS: Dict[str, Tuple[str, ...]] = {
 
 @dataclass
 class MapThresholdConfig:
-    """Drives and the region whose voxels are scored (base_link box, metres)."""
+    """Drives and the region whose voxels are scored (a base_link box [m] with the safety box's
+    field names, tested with :func:`trav_nav.control.safety.points_in_box`)."""
 
     variant: str = "A"
     house_seed: int = 1  # not the demo's house (0)
@@ -139,7 +140,7 @@ def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progre
         truth = PerceptionPipeline(parts, part_map(cfg.voxel_map))
         T_base_camera = world.sim.rig.T_base_camera
         goal = world.path.length - cfg.end_margin
-        steps = max(1, int(round(cfg.perception_period / 0.05)))
+        steps = max(1, int(round(cfg.perception_period / trial.control_period)))  # simulator steps per frame
         dt = cfg.perception_period / steps
         n_frames = int(math.ceil((goal - world.progress()) / (cfg.speed * cfg.perception_period)))
         if cfg.max_frames > 0:
@@ -171,13 +172,13 @@ def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progre
 
 
 def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> VoxelSamples:
-    p = transform_points(invert(T_map_base), snap.centroids)
-    inside = ((p[:, 0] > cfg.x_min) & (p[:, 0] < cfg.x_max) & (p[:, 1] > cfg.y_min) & (p[:, 1] < cfg.y_max)
-              & (p[:, 2] > cfg.z_min) & (p[:, 2] < cfg.z_max))
+    inside = points_in_box(transform_points(invert(T_map_base), snap.centroids), cfg)
     keys = snap.keys[inside]
-    j = np.minimum(np.searchsorted(truth.keys, keys), max(len(truth.keys) - 1, 0))
-    matched = (truth.keys[j] == keys) if len(truth.keys) else np.zeros(len(keys), bool)
-    part = np.where(matched, truth.labels[j] if len(truth.keys) else 0, 0).astype(np.uint8)
+    part = np.zeros(len(keys), np.uint8)  # void where the ground-truth map has no such voxel
+    if len(truth.keys):
+        j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
+        matched = truth.keys[j] == keys
+        part[matched] = truth.labels[j[matched]]
     return VoxelSamples(snap.labels[inside] == PLANT, snap.p_traversable[inside].astype(np.float32), part, frames=1)
 
 
