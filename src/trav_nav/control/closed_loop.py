@@ -81,8 +81,11 @@ class TrialConfig:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.perception_period < self.control_period:
             raise ValueError("perception_period must be >= control_period")
-        if self.path_index < 0:
-            raise ValueError(f"path_index must be >= 0, got {self.path_index}")
+        from trav_nav.sim.greenhouse import GreenhouseConfig
+
+        paths = GreenhouseConfig().num_paths  # TrialWorld builds the house with the default number of paths
+        if not 0 <= self.path_index < paths:
+            raise ValueError(f"path_index {self.path_index} is not a path of the house (it has {paths}: 0-{paths - 1})")
         if isinstance(self.safety, dict):
             self.safety = SafetyConfig(**self.safety)
         if isinstance(self.voxel_map, dict):
@@ -381,8 +384,6 @@ class TrialWorld:
         house = GreenhouseConfig(seed=cfg.house_seed, variant=cfg.variant, path_length=cfg.path_length)
         if cfg.scenario == "post":
             house.obstacles = [Obstacle("post", x=cfg.post_distance, y=house.path_y(cfg.path_index), size=cfg.post_radius, height=1.5)]
-        if cfg.path_index >= house.num_paths:
-            raise ValueError(f"path_index {cfg.path_index} is not a path of the house (it has {house.num_paths}: 0-{house.num_paths - 1})")
         scene = build_greenhouse(house)
         # The trial seed drives the sensor noise; the house is the same for every seed.
         start = cfg.kill_start_offset if cfg.scenario == "kill" else cfg.start_offset

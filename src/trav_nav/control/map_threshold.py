@@ -34,7 +34,7 @@ it sets one scalar of the deployment, it trains nothing.
 
 import logging
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -101,13 +101,11 @@ class _PartPrediction:
 
 def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
     """A voxel map that fuses part ids (NUM_PARTS classes, one observation 99 % reliable),
-    with the same voxel grid and ranges as ``voxel_map``."""
+    with ``voxel_map``'s grid, ranges and clamps, every label voting."""
     C = NUM_PARTS
     likelihood = np.full((C, C), 0.01 / (C - 1))
     np.fill_diagonal(likelihood, 0.99)
-    cfg = VoxelMapConfig(voxel_size=voxel_map.voxel_size, max_range=voxel_map.max_range, min_range=voxel_map.min_range,
-                         stale_frames=voxel_map.stale_frames, num_classes=C, depth_resize=voxel_map.depth_resize,
-                         ground_max_height=math.inf)
+    cfg = replace(voxel_map, num_classes=C, geometry_only=False, ground_max_height=math.inf)
     return VoxelMap(cfg, likelihood, np.full((2, voxel_map.trav_bins), 1.0 / voxel_map.trav_bins))
 
 
@@ -134,7 +132,7 @@ def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progre
                         path_length=cfg.path_length, start_offset=cfg.start_offset, start_jitter=0.0)
     world = TrialWorld(trial)
     try:
-        mcfg = VoxelMapConfig(**{**asdict(cfg.voxel_map), "geometry_only": False})
+        mcfg = replace(cfg.voxel_map, geometry_only=False)
         deployed = PerceptionPipeline(perception, VoxelMap(mcfg, perception.class_likelihood, perception.trav_likelihood))
         parts = _PartPrediction()
         truth = PerceptionPipeline(parts, part_map(cfg.voxel_map))
