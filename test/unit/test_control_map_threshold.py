@@ -35,7 +35,11 @@ def test_curve_counts_free_voxels_per_threshold():
     assert c["recall"] == pytest.approx([1.0, 2 / 3, 1 / 3])
     assert c["groups"]["stem"]["freed"] == [1.0, 1.0, 0.0]
     assert c["groups"]["artificial"]["freed"] == [0.0, 0.0, 0.0] and c["groups"]["artificial"]["voxel_frames"] == 1
+    assert c["groups"]["leaf"]["freed"] == [1.0, 0.5, 0.5] and c["groups"]["stalk"]["freed"] == [1.0, 1.0, 0.0]
     assert mt.best_threshold(c) == 0.25
+    table = mt.markdown(c, {0.5: "configured"})
+    assert "| 0.50 (configured) | 50.0 | 66.7 | 66.7 | 50.0 | 100.0 | 100.0 | 0.0 | 0.0 |" in table
+    assert "traversable (leaves 2, stalks 1)" in table
 
 
 def test_best_threshold_takes_the_highest_of_equal_ious():

@@ -118,3 +118,11 @@ def test_dilating_grouped_pointwise_convs_keeps_outputs(net):
     with torch.no_grad():
         for a, b in zip(net(x), routed(x)):
             torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
+
+
+def test_classify_features_gives_the_fused_logits():
+    torch.manual_seed(0)
+    net = TravNet(num_classes=3, scale=0.5).eval()
+    with torch.no_grad():
+        out = net(torch.randn(1, 3, 64, 96))
+        torch.testing.assert_close(net.classify_features(out.features), out.fused, atol=1e-4, rtol=1e-4)

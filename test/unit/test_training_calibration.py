@@ -2,9 +2,21 @@ import numpy as np
 import pytest
 import torch
 
+from trav_nav.classes import PLANT
 from trav_nav.model.network import TravNet
 from trav_nav.training.calibration import class_likelihood, trav_bins, traversability_likelihood
-from trav_nav.training.tem import cyclical_lr, estimate_c, split_blocks
+from trav_nav.training.distributed import DistContext
+from trav_nav.training.tem import (
+    IGNORE,
+    TemConfig,
+    cyclical_lr,
+    estimate_c,
+    pu_bce,
+    split_blocks,
+    tem_targets,
+    train_tem,
+    traversability_counts,
+)
 
 
 def test_class_likelihood_known_counts_rows_normalised_with_prior():
@@ -62,3 +74,93 @@ def test_split_blocks_keeps_blocks_together():
     train, held = split_blocks(50, 0.2, 10)
     assert held.tolist() == list(range(40, 50))
     assert set(train) | set(held) == set(range(50)) and not set(train) & set(held)
+
+
+def test_pu_bce_leaves_ignored_pixels_out_of_value_and_gradient():
+    logit = torch.tensor([[2.0, -1.0, 0.5, 3.0]], requires_grad=True)
+    target = torch.tensor([[1.0, 0.0, float(IGNORE), float(IGNORE)]])
+    loss = pu_bce(logit, target)
+    with torch.no_grad():
+        expected = torch.nn.functional.binary_cross_entropy_with_logits(logit[:, :2], target[:, :2])
+    assert loss.item() == pytest.approx(expected.item())
+    loss.backward()
+    assert logit.grad[0, 2:].abs().max() == 0.0 and logit.grad[0, :2].abs().min() > 0.0
+    assert pu_bce(logit, target, reduction="sum").item() == pytest.approx(2 * expected.item())
+    everything_ignored = pu_bce(logit, torch.full_like(target, float(IGNORE)))
+    assert everything_ignored.item() == 0.0 and everything_ignored.requires_grad
+    with pytest.raises(ValueError, match="reduction"):
+        pu_bce(logit, target, reduction="none")
+
+
+def _constant_tem(value: float) -> TravNet:
+    net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
+    with torch.no_grad():
+        net.tem.weight.zero_()
+        net.tem.bias.fill_(float(np.log(value / (1 - value))))
+    return net
+
+
+def test_c_and_calibration_skip_ignored_pixels():
+    feats = np.zeros((1, 32, 2, 2), dtype=np.float16)
+    masks = np.array([[[1, 0], [IGNORE, IGNORE]]], dtype=np.uint8)
+    net = _constant_tem(0.4)
+    assert estimate_c(net, feats, masks, np.array([0]), torch.device("cpu")) == pytest.approx(0.4, abs=1e-3)
+    acc = traversability_counts(net, feats, masks, c=0.5, index=[0], device=torch.device("cpu"))
+    assert acc.counts.sum() == 2  # the two ignored pixels are not counted
+    assert acc.counts[1, 16] == 1 and acc.counts[0, 16] == 1  # 0.4 / 0.5 = 0.8 -> bin 16
+
+
+def _net_that_calls_plant_where_channel_0_is_positive() -> TravNet:
+    net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
+    with torch.no_grad():
+        for classify in (net.decoder.head.classify, net.decoder.aux_head.classify):
+            classify.weight.zero_()
+            if classify.bias is not None:
+                classify.bias.zero_()
+        net.decoder.head.classify.weight[PLANT, 0] = 1.0  # plant logit = main feature 0
+        net.decoder.head.classify.weight[1, 0] = -1.0
+    return net
+
+
+def test_tem_targets_plant_ignores_pixels_the_ssm_does_not_call_plant():
+    net = _net_that_calls_plant_where_channel_0_is_positive()
+    feats = np.zeros((1, 32, 2, 3), dtype=np.float16)
+    feats[0, 0] = [[1, 1, -1], [-1, 1, -1]]  # plant where positive
+    masks = np.array([[[1, 0, 1], [0, 0, 0]]], dtype=np.uint8)
+    targets = tem_targets(net, feats, masks, "plant", torch.device("cpu"))
+    assert targets.tolist() == [[[1, 0, IGNORE], [IGNORE, 0, IGNORE]]]
+    assert tem_targets(net, feats, masks, "all", torch.device("cpu")) is masks
+    with pytest.raises(ValueError, match="unlabeled"):
+        tem_targets(net, feats, masks, "leaves", torch.device("cpu"))
+    with pytest.raises(ValueError, match="tem.unlabeled"):
+        TemConfig(unlabeled="leaves")
+
+
+def test_train_tem_on_plant_targets_learns_from_the_counted_pixels_only(tmp_path):
+    # Channel 1 marks 'leaf-like' pixels. Every positive is one; the counted unlabeled pixels are
+    # half leaf-like, half not. Whatever the ignored pixels hold, the TEM must come out the same.
+    rng = np.random.default_rng(0)
+    n, h, w = 6, 8, 8
+    leafy = rng.random((n, h, w)) < 0.5
+    masks = np.where(leafy & (rng.random((n, h, w)) < 0.6), 1, 0).astype(np.uint8)
+    outside = np.zeros((n, h, w), bool)
+    outside[:, :, :3] = True
+    masks[outside] = IGNORE
+    cfg = TemConfig(epochs=40, batch_size=2, lr=0.05, lr_factor=1.0, patience=0, heldout_fraction=0.34, heldout_block=1)
+    results = []
+    for k, outside_value in enumerate((1.0, -1.0)):
+        feats = np.zeros((n, 32, h, w), dtype=np.float16)
+        feats[:, 1] = leafy * 2.0 - 1.0
+        feats[:, 1][outside] = outside_value
+        torch.manual_seed(0)
+        net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
+        summary = train_tem(net, feats, masks, cfg, tmp_path / f"ckpt{k}", DistContext(0, 1, torch.device("cpu")))
+        with torch.no_grad():
+            g = torch.sigmoid(net.forward_tem(torch.from_numpy(feats.astype(np.float32))))[:, 0].numpy()
+        results.append((net.tem.weight.detach().clone(), summary))
+        inside = ~outside
+        assert g[inside & leafy].mean() > g[inside & ~leafy].mean() + 0.3
+        assert summary["c"] == pytest.approx(g[masks == 1].mean(), abs=0.1)
+        assert summary["ignored_pixel_fraction"] == pytest.approx(3 / 8)
+    torch.testing.assert_close(results[0][0], results[1][0])
+    assert results[0][1]["c"] == pytest.approx(results[1][1]["c"])

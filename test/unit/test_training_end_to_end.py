@@ -59,3 +59,20 @@ def test_resume_continues_from_the_last_checkpoint(run):
     cfg["tem"]["epochs"] = 4
     summary = pipeline.step_train_tem(cfg, resume=True)
     assert len(summary["history"]["train_loss"]) == 4  # 3 epochs from the first run + 1
+
+
+def test_plant_only_unlabeled_set_runs_through_training_and_calibration(run):
+    # The tiny SSM here may call every pixel plant; the logic itself is tested in
+    # test_training_calibration. This checks that both steps take the switch and count the same pixels.
+    cfg, _ = run
+    cfg = json.loads(json.dumps(cfg))
+    work = pipeline.work_dir(cfg)
+    all_counts = np.asarray(json.loads((work / "calibration.json").read_text())["trav_counts"])
+    cfg["tem"]["unlabeled"] = "plant"
+    cfg["tem"]["epochs"] = 1
+    summary = pipeline.step_train_tem(cfg)
+    assert summary["unlabeled"] == "plant" and 0.0 <= summary["ignored_pixel_fraction"] < 1.0
+    cal = pipeline.step_calibrate(cfg)
+    assert cal["tem_unlabeled"] == "plant"
+    counted = cal["trav_counts"].sum()  # raw counts, without the prior
+    assert counted == pytest.approx((1.0 - summary["ignored_pixel_fraction"]) * all_counts.sum())

@@ -47,8 +47,11 @@ from trav_nav.mapping.pipeline import PerceptionPipeline
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.sim.parts import NUM_PARTS, PART_TO_TRAVERSABLE, PARTS
 
-#: Part groups reported separately among the non-traversable voxels.
+#: Part groups whose freed fraction is reported separately: the traversable leaves and leaf stalks
+#: (the simulator's "branch": thin side shoots and stalks), and the non-traversable parts.
 PART_GROUPS: Dict[str, Tuple[str, ...]] = {
+    "leaf": ("leaf", "foliage", "grass"),
+    "stalk": ("branch",),
     "stem": ("stem", "trunk"),
     "fruit": ("fruit",),
     "artificial": ("pipe", "post", "wall", "roof_frame", "crate", "hose", "building", "car", "pole", "fence"),
@@ -226,24 +229,27 @@ def best_threshold(curve: Dict[str, Any]) -> float:
 
 def markdown(curve: Dict[str, Any], marks: Dict[float, str]) -> str:
     """Table of the curve; thresholds in ``marks`` (value -> note) are marked."""
-    lines = ["| threshold | IoU % | recall % | precision % | stems freed % | fruit freed % | artificial freed % |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| threshold | IoU % | recall % | precision % | leaves freed % | stalks freed % | stems freed % | fruit freed % "
+             "| artificial freed % |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     g = curve["groups"]
     for i, t in enumerate(curve["thresholds"]):
         notes = [note for value, note in marks.items() if abs(t - value) < 1e-9]
         mark = f" ({', '.join(notes)})" if notes else ""
         lines.append(f"| {t:.2f}{mark} | {100 * curve['iou'][i]:.1f} | {100 * curve['recall'][i]:.1f} | "
-                     f"{100 * np.nan_to_num(curve['precision'][i]):.1f} | {100 * g['stem']['freed'][i]:.1f} | "
+                     f"{100 * np.nan_to_num(curve['precision'][i]):.1f} | {100 * g['leaf']['freed'][i]:.1f} | "
+                     f"{100 * g['stalk']['freed'][i]:.1f} | {100 * g['stem']['freed'][i]:.1f} | "
                      f"{100 * g['fruit']['freed'][i]:.1f} | {100 * g['artificial']['freed'][i]:.1f} |")
     lines.append("")
-    lines.append(f"Voxel-frames: {curve['positives']} traversable (leaf, branch), {curve['negatives']} not "
+    lines.append(f"Voxel-frames: {curve['positives']} traversable (leaves {g['leaf']['voxel_frames']}, "
+                 f"stalks {g['stalk']['voxel_frames']}), {curve['negatives']} not "
                  f"(stems {g['stem']['voxel_frames']}, fruit {g['fruit']['voxel_frames']}, artificial {g['artificial']['voxel_frames']}, "
                  "the rest floor and other parts).")
     return "\n".join(lines) + "\n"
 
 
 def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str = "") -> None:
-    """PNG: IoU, recall, precision and the freed fraction of stems and artificial voxels vs threshold."""
+    """PNG: IoU, recall, precision and the freed fraction of leaf stalks, stems and artificial voxels vs threshold."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -256,6 +262,7 @@ def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str 
     ax.plot(t, 100 * np.asarray(curve["iou"]), "k-o", ms=3, label="IoU (traversable voxels)")
     ax.plot(t, 100 * np.asarray(curve["recall"]), "-", color="tab:green", label="recall: leaves/branches freed")
     ax.plot(t, 100 * np.nan_to_num(np.asarray(curve["precision"], dtype=float)), "-", color="tab:blue", label="precision")
+    ax.plot(t, 100 * np.asarray(curve["groups"]["stalk"]["freed"]), "--", color="tab:green", label="leaf stalks freed")
     ax.plot(t, 100 * np.asarray(curve["groups"]["stem"]["freed"]), "--", color="tab:red", label="stems freed")
     ax.plot(t, 100 * np.asarray(curve["groups"]["artificial"]["freed"]), ":", color="tab:red", label="artificial freed")
     for i, (value, note) in enumerate(sorted(marks.items())):

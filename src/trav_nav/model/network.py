@@ -118,6 +118,18 @@ class TravNet(nn.Module):
         tem = F.conv2d(combined[:, c:], onehot, self.tem.bias, padding=k // 2)
         return combined[:, :c], tem
 
+    def classify_features(self, features: torch.Tensor) -> torch.Tensor:
+        """Fused segmentation logits (B, C, H, W) from the TEM input features (B, 32, H, W).
+
+        Both classifiers are 1x1 convs, which commute with the bilinear upsampling, so this equals
+        :meth:`forward`'s ``fused`` for ``features = NetOutput.features``.
+        """
+        head, aux_head = self.decoder.head.classify, self.decoder.aux_head.classify
+        c = self.num_classes
+        main = F.conv2d(features[:, :self.feature_width], head.weight, _bias(head.bias, c).to(features))
+        aux = F.conv2d(features[:, self.feature_width:], aux_head.weight, _bias(aux_head.bias, c).to(features))
+        return main + self.aux_weight * aux
+
     def forward_tem(self, features: torch.Tensor) -> torch.Tensor:
         """TEM alone: features (B, 32, H, W) (``NetOutput.features``) -> logit (B, 1, H, W)."""
         return self.tem(features)

@@ -4,7 +4,8 @@
   pseudo-labels l on held-out target images (rows l, columns z, each row sums to 1).
 * :func:`traversability_likelihood`: P(z_tau | tau), 20-bin histograms (width 0.05) of the
   normalised traversability ``clamp(sigmoid / c, 0, 1)`` over mask == 1 (tau = 1) and mask == 0
-  (tau = 0) pixels, each row normalised.
+  (tau = 0) pixels, each row normalised; with ``tem.unlabeled: plant`` only over the pixels the
+  SSM calls plant, the ones the TEM was trained on (``valid``).
 
 Both add a small Laplace prior (``prior`` counts per cell) so that no likelihood is zero: a zero
 would make a voxel's posterior unrecoverable after one unlucky observation. Both accumulate

@@ -35,7 +35,7 @@ import torch
 
 from ..classes import IGNORE_INDEX, NUM_SSM_CLASSES
 from ..io_utils import write_json_atomic, write_text_atomic
-from .calibration import ClassLikelihoodAccumulator, TraversabilityLikelihoodAccumulator
+from .calibration import ClassLikelihoodAccumulator
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, seed_everything, set_threads
 from .config import save_resolved
@@ -45,7 +45,7 @@ from .masks import MaskConfig, evaluate_masks, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
 from .sources import MODEL_FILE, load_model_file, train_source_model
 from .ssm import train_ssm
-from .tem import TemConfig, cache_features, load_masks, split_blocks, train_tem
+from .tem import TemConfig, cache_features, load_masks, split_blocks, tem_targets, train_tem, traversability_counts
 
 log = logging.getLogger(__name__)
 
@@ -287,7 +287,10 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     features, masks = _tem_data(cfg, net, ctx)
     tc = dict(cfg["tem"])
     tc["seed"] = int(cfg["seed"]) + 2000
-    summary = train_tem(net, features, masks, TemConfig.from_dict(tc), work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
+    tem_cfg = TemConfig.from_dict(tc)
+    targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device)
+    summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
+    summary["unlabeled"] = tem_cfg.unlabeled
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
@@ -315,14 +318,12 @@ def step_calibrate(cfg: Config) -> Dict:
     pred = predict_classes(net, held.images, ctx.device, int(cfg["pseudo_labels"]["batch_size"]), desc="calibration")
     cls_acc.add(held.labels, pred)
     features, masks = _tem_data(cfg, net, ctx)
-    trav_acc = TraversabilityLikelihoodAccumulator(bins)
-    for s in range(0, len(features), 8):
-        f = torch.from_numpy(np.asarray(features[s:s + 8], dtype=np.float32)).to(ctx.device)
-        g = torch.sigmoid(net.forward_tem(f))[:, 0].cpu().numpy()
-        trav_acc.add(np.clip(g / c, 0.0, 1.0), masks[s:s + 8])
+    unlabeled = TemConfig.from_dict(dict(cfg["tem"])).unlabeled
+    targets = tem_targets(net, features, masks, unlabeled, ctx.device)
+    trav_acc = traversability_counts(net, features, targets, c, np.arange(len(features)), ctx.device, num_bins=bins)
     ev = _ssm_accuracy(cfg, names, pred)
     summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
-               "trav_likelihood": trav_acc.likelihood(prior), "trav_counts": trav_acc.counts, "prior": prior,
+               "trav_likelihood": trav_acc.likelihood(prior), "trav_counts": trav_acc.counts, "prior": prior, "tem_unlabeled": unlabeled,
                "heldout_images": len(names), "mask_frames": int(len(features)),
                "pseudo_label_agreement_heldout": float(np.trace(cls_acc.counts) / max(cls_acc.counts.sum(), 1))}
     if ctx.is_main:

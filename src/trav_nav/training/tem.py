@@ -7,6 +7,11 @@ then trains on those features only:
 
 * loss: BCE-with-logits, traversability-mask pixels = 1, all other pixels = 0 (unlabeled
   treated as s = 0: the classifier models g(x) = p(s = 1 | x));
+* which pixels count as unlabeled (``unlabeled``): ``all`` (the paper) or ``plant``, only the
+  pixels the frozen SSM calls plant; the others get :data:`IGNORE` and are left out of the loss,
+  of c and of the calibration. The map asks the TEM about plant voxels only, and with ``all`` the
+  easy negatives (floor, walls, sky) dominate the unlabeled set, so the classifier learns
+  "plant in the path" against "not plant" more than leaves against stems (see the README);
 * c = p(s = 1 | y = 1) ~ mean of sigmoid(logit) over the mask pixels of a held-out split
   (frames in blocks, so that near-duplicate neighbouring frames do not straddle the split);
   deployment uses clamp(sigmoid / c, 0, 1);
@@ -31,6 +36,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from ..classes import PLANT
 from ..model.network import TEM_IN_CHANNELS, TravNet
 from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
@@ -39,6 +45,10 @@ from .distributed import DistContext, barrier, reduce_mean
 from .masks import read_mask
 
 log = logging.getLogger(__name__)
+
+#: Mask value of pixels left out of the TEM loss, of c and of P(z_tau | tau).
+IGNORE = 2
+UNLABELED_CHOICES = ("all", "plant")
 
 
 @dataclass
@@ -56,7 +66,12 @@ class TemConfig:
     heldout_block: int = 10  #: frames per split block
     crop_width: int = 0  #: random crops of the cached features [px]; 0 = whole frames
     crop_height: int = 0
+    unlabeled: str = "all"  #: which unmasked pixels are unlabeled: all (paper) | plant (SSM plant pixels only)
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.unlabeled not in UNLABELED_CHOICES:
+            raise ValueError(f"tem.unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {self.unlabeled!r}")
 
     @classmethod
     def from_dict(cls, d: Dict) -> "TemConfig":
@@ -125,25 +140,63 @@ def _tem_logits(net: TravNet, feats: np.ndarray, device: torch.device) -> torch.
     return net.forward_tem(torch.from_numpy(np.asarray(feats, dtype=np.float32)).to(device))
 
 
+def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
+    """BCE-with-logits of targets 0/1; pixels with target :data:`IGNORE` add nothing.
+
+    ``mean`` divides by the number of counted pixels (an all-ignored batch gives 0 with a graph).
+    """
+    keep = (target != IGNORE).to(logit.dtype)
+    loss = F.binary_cross_entropy_with_logits(logit, target.clamp(0, 1), reduction="none") * keep
+    if reduction == "sum":
+        return loss.sum()
+    if reduction == "mean":
+        return loss.sum() / keep.sum().clamp(min=1.0)
+    raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
+
+
+@torch.no_grad()
+def ssm_plant_mask(net: TravNet, features: np.ndarray, device: torch.device, batch_size: int = 8) -> np.ndarray:
+    """(N, H, W) bool: pixels the frozen SSM's fused output calls plant, from the cached TEM features."""
+    n, _, h, w = features.shape
+    out = np.empty((n, h, w), dtype=bool)
+    for s in range(0, n, batch_size):
+        f = torch.from_numpy(np.asarray(features[s:s + batch_size], dtype=np.float32)).to(device)
+        out[s:s + batch_size] = (net.classify_features(f).argmax(1) == PLANT).cpu().numpy()
+    return out
+
+
+def tem_targets(net: TravNet, features: np.ndarray, masks: np.ndarray, unlabeled: str, device: torch.device) -> np.ndarray:
+    """The TEM's (N, H, W) uint8 targets: the 0/1 masks, with :data:`IGNORE` outside the SSM's plant
+    pixels when ``unlabeled`` is ``plant``; the masks themselves for ``all``."""
+    if unlabeled == "all":
+        return masks
+    if unlabeled != "plant":
+        raise ValueError(f"unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {unlabeled!r}")
+    plant = ssm_plant_mask(net, features, device)
+    log.info("TEM: %.1f %% of the pixels are SSM plant, %.1f %% of the mask pixels", 100 * plant.mean(),
+             100 * plant[masks.astype(bool)].mean() if masks.any() else 0.0)
+    return np.where(plant, masks, IGNORE).astype(np.uint8)
+
+
 @torch.no_grad()
 def heldout_loss(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.ndarray, cfg: TemConfig, ctx: DistContext) -> float:
     total, count = 0.0, 0
     for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
         logit = _tem_logits(net, features[np.sort(b)], ctx.device)
         y = torch.from_numpy(masks[np.sort(b)].astype(np.float32)).to(ctx.device)[:, None]
-        total += float(F.binary_cross_entropy_with_logits(logit, y, reduction="sum"))
-        count += y.numel()
+        total += float(pu_bce(logit, y, reduction="sum"))
+        count += int((y != IGNORE).sum())
     return reduce_mean(total / max(count, 1), count, ctx)
 
 
 @torch.no_grad()
 def estimate_c(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.ndarray, device: torch.device,
                batch_size: int = 8) -> float:
-    """c = mean sigmoid(TEM logit) over the mask pixels of frames ``index`` (Elkan & Noto's estimator e1)."""
+    """c = mean sigmoid(TEM logit) over the mask pixels (== 1) of frames ``index`` (Elkan & Noto's estimator e1)."""
     total, count = 0.0, 0
     for b in _batches(np.sort(index), batch_size):
         g = torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy()
-        m = masks[b].astype(bool)
+        m = masks[b] == 1
         total += float(g[m].sum(dtype=np.float64))
         count += int(m.sum())
     if count == 0:
@@ -153,7 +206,8 @@ def estimate_c(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.
 
 def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemConfig, ckpt_dir: Path, ctx: DistContext,
               resume: bool = False) -> Dict:
-    """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8 0/1.
+    """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8
+    0/1 or :data:`IGNORE` (see :func:`tem_targets`).
 
     At the end ``net`` holds the best TEM. Returns a summary with the history, c, the split and
     the traversability likelihood P(bin | tau) over all frames.
@@ -168,7 +222,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
         import torch.distributed as dist
     opt = torch.optim.Adam(tem_params, lr=cfg.lr)
     train_idx, held_idx = split_blocks(len(features), cfg.heldout_fraction, cfg.heldout_block)
-    if held_idx.size == 0 or not masks[held_idx].any():
+    if held_idx.size == 0 or not (masks[held_idx] == 1).any():
         log.warning("TEM: the held-out split has no mask pixels; early stopping and c use the training frames")
         held_idx = train_idx
     history: Dict[str, list] = {"train_loss": [], "val_loss": [], "lr": []}
@@ -197,7 +251,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
             f, m = _crop(features, masks, b, rng, cfg.crop_width, cfg.crop_height)
             logit = _tem_logits(net, f, ctx.device)
             y = torch.from_numpy(m.astype(np.float32)).to(ctx.device)[:, None]
-            loss = F.binary_cross_entropy_with_logits(logit, y)
+            loss = pu_bce(logit, y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if ctx.distributed:
@@ -232,18 +286,22 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     c = float(min(max(c, 1e-3), 1.0))
     return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "c": c, "seconds": time.time() - t0,
             "train_frames": int(len(train_idx)), "heldout_frames": int(len(held_idx)),
-            "mask_pixel_fraction": float(masks.mean()) if masks.size else 0.0}
+            "mask_pixel_fraction": float((masks == 1).mean()) if masks.size else 0.0,
+            "ignored_pixel_fraction": float((masks == IGNORE).mean()) if masks.size else 0.0}
 
 
 @torch.no_grad()
-def traversability_table(net: TravNet, features: np.ndarray, masks: np.ndarray, c: float, index: Sequence[int],
-                         device: torch.device, batch_size: int = 8, num_bins: int = 20, prior: float = 1.0) -> np.ndarray:
-    """P(z_tau | tau) (2, num_bins) of the normalised traversability clamp(sigmoid / c, 0, 1) on frames ``index``."""
+def traversability_counts(net: TravNet, features: np.ndarray, masks: np.ndarray, c: float, index: Sequence[int],
+                          device: torch.device, batch_size: int = 8, num_bins: int = 20) -> TraversabilityLikelihoodAccumulator:
+    """Histograms of the normalised traversability clamp(sigmoid / c, 0, 1) over the mask == 1 and
+    mask == 0 pixels of frames ``index`` (P(z_tau | tau) is their ``likelihood``); pixels with mask
+    :data:`IGNORE` are not counted."""
     acc = TraversabilityLikelihoodAccumulator(num_bins)
     for b in _batches(np.sort(np.asarray(index)), batch_size):
         g = torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy()
-        acc.add(np.clip(g / c, 0.0, 1.0), masks[b])
-    return acc.likelihood(prior)
+        m = masks[b]
+        acc.add(np.clip(g / c, 0.0, 1.0), m == 1, valid=m != IGNORE)
+    return acc
 
 
 def load_masks(mask_dir: Path, frames: Sequence[int], width: int, height: int) -> np.ndarray:
