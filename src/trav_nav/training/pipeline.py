@@ -410,6 +410,9 @@ def write_training_report(cfg: Config, path: Path) -> None:
     t = report.get("train_tem", {})
     if t:
         lines.append(f"- c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels).")
+        if "unlabeled" in t:
+            lines.append(f"- TEM unlabelled set: {t['unlabeled']} ({100 * t.get('ignored_pixel_fraction', 0.0):.1f} % of the pixels "
+                         "left out of the loss, c and P(z_tau | tau)).")
     cal = report.get("calibration", {})
     if "eval_ssm_accuracy_vs_gt_heldout" in cal:
         lines.append(f"- SSM pixel accuracy on held-out Greenhouse A views vs simulator GT: "
