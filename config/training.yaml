@@ -89,7 +89,8 @@ tem:
   heldout_block: 10
   crop_width: 240                # random crops of the cached 480x256 features [px]
   crop_height: 128
-  unlabeled: all                 # unlabeled pixels of the PU loss: all (paper) | plant (only the SSM's plant pixels; the rest is ignored)
+  unlabeled: plant               # unlabeled pixels of the PU loss, c and P(z_tau|tau): all (paper) | plant (only the SSM's plant
+                                 # pixels; the rest ignored). plant: map frees 65 % of stem voxel-frames instead of 89 % (README)
 
 calibration:
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
