@@ -35,7 +35,7 @@
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-tqdm</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-matplotlib</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-skimage</exec_depend>
-  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-sklearn</exec_depend>
+  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-sklearn</exec_depend>  <!-- brings python3-threadpoolctl -->
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-pytorch-pip</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-mujoco-pip</exec_depend>
   <exec_depend>move_base</exec_depend>

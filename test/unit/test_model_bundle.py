@@ -215,3 +215,13 @@ def test_argmax_labels_matches_torch_argmax_and_takes_the_first_on_ties():
     labels = argmax_labels(probs)
     assert labels.dtype == torch.uint8 and labels[0, 0] == 1
     torch.testing.assert_close(labels.long(), torch.argmax(probs, 0))
+
+
+def test_loading_a_bundle_runs_numpy_blas_on_one_thread(saved):
+    # numpy's spinning BLAS workers took the cores from torch between two forwards (the network
+    # ran at half speed in the perception pipeline); load_bundle limits them process-wide.
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    load_bundle(saved[0], warmup=1)
+    blas = [d for d in threadpoolctl.threadpool_info() if d["user_api"] == "blas"]
+    assert blas, "numpy loaded no BLAS that threadpoolctl can see"
+    assert all(d["num_threads"] == 1 for d in blas)

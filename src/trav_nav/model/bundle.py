@@ -40,7 +40,7 @@ import trav_nav
 from trav_nav.classes import CLASS_COLOURS, SSM_CLASSES
 from trav_nav.io_utils import write_bytes_atomic
 from trav_nav.model.network import IMAGENET_MEAN, IMAGENET_STD, DeployModel, TravNet
-from trav_nav.model.runtime import optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
+from trav_nav.model.runtime import limit_blas_threads, optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -404,7 +404,7 @@ def _load_script(path: PathLike, doc: Dict[str, Any], model_bytes: bytes, device
 
 
 def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", threads: Optional[int] = None,
-                optimize: bool = True, tune_memory: bool = True, warmup: int = 2) -> ModelBundle:
+                optimize: bool = True, tune_memory: bool = True, warmup: int = 2, limit_blas: bool = True) -> ModelBundle:
     """Load and check a bundle.
 
     Args:
@@ -415,6 +415,9 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
             outputs equal the unoptimised module's within float tolerance.
         tune_memory: keep freed heap memory for reuse (glibc ``mallopt``; process-wide), which
             avoids the first-touch page faults that dominate CPU inference (DESIGN.md).
+        limit_blas: run numpy's BLAS on one thread (process-wide): its spinning workers otherwise
+            take the cores from torch between two forwards and halve the network's speed
+            (:func:`trav_nav.model.runtime.limit_blas_threads`).
         warmup: forward passes on a blank image at load time; the first one also checks the
             output shapes against the metadata. At least one is always run.
     Raises:
@@ -422,6 +425,8 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
     """
     if tune_memory:
         tune_malloc()
+    if limit_blas:
+        limit_blas_threads(1)
     if threads is not None:
         torch.set_num_threads(int(threads))
     device = torch.device(device)

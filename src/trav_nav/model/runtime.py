@@ -5,6 +5,14 @@ faults of newly mapped buffers (DESIGN.md). glibc returns large freed blocks to 
 (``mmap``/``trim`` thresholds); raising the thresholds keeps them in the heap for the next
 frame. :func:`tune_malloc` does at run time what the environment variables
 ``MALLOC_MMAP_THRESHOLD_``/``MALLOC_TRIM_THRESHOLD_``/``MALLOC_TOP_PAD_`` do at start-up.
+
+numpy's BLAS (OpenBLAS) keeps its worker threads spinning for a while after each call, and the
+perception pipeline makes many small BLAS calls (point transforms) between two forwards: the
+spinning threads then take the cores from torch's, and the network ran at half speed on 2 cores
+(89 ms instead of 52 ms per 480x256 frame, ``bench/bench_mapping.py``). Those calls are far too
+small to gain from threads, so :func:`limit_blas_threads` runs them on one thread, what
+``OPENBLAS_NUM_THREADS=1`` would do at start-up (through threadpoolctl, which finds whichever
+BLAS numpy loaded).
 """
 
 import ctypes
@@ -26,6 +34,7 @@ TRIM_THRESHOLD = 1_000_000_000  # bytes
 TOP_PAD = 256 * 1024 * 1024  # bytes
 
 _tuned = False
+_blas_limited = False
 
 
 def tune_malloc() -> bool:
@@ -49,6 +58,24 @@ def tune_malloc() -> bool:
         # glibc rejects an mmap threshold above HEAP_MAX/2 on some versions; retry with its maximum
         mallopt(_M_MMAP_THRESHOLD, 32 * 1024 * 1024)
     _tuned = True
+    return True
+
+
+def limit_blas_threads(threads: int = 1) -> bool:
+    """Limit numpy's BLAS to ``threads`` threads (process-wide; idempotent per process). Returns
+    False, with a warning, where threadpoolctl finds no BLAS to limit or is not installed."""
+    global _blas_limited
+    if _blas_limited:
+        return True
+    try:
+        from threadpoolctl import threadpool_info, threadpool_limits
+    except ImportError:
+        LOG.warning("threadpoolctl is not installed: numpy's BLAS threads may slow CPU inference (requirements.txt)")
+        return False
+    if not any(d.get("user_api") == "blas" for d in threadpool_info()):
+        return False
+    threadpool_limits(limits=int(threads), user_api="blas")
+    _blas_limited = True
     return True
 
 
