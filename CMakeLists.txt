@@ -27,9 +27,9 @@ if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   # forward_leaves.test (closed loop through the whole leaf-covered path with the ROS nodes and
   # the trained bundle) is run by hand: with the committed bundle (tem.unlabeled: plant) it passed
-  # 5 of 5 runs on this machine, but with the previous one it passed 3 of 4 and the fourth (a CI run)
+  # 7 of 7 runs on this machine, but with the previous one it passed 3 of 4 and the fourth (a CI run)
   # stopped for good at 5.2 m, at leaf stalks the TEM does not free (README, "Known limitations").
-  # Five runs do not make it safe to gate CI on.
+  # Seven runs do not make it safe to gate CI on.
   # The in-process trials of the same drive run in CI with ground-truth perception
   # (test/unit/test_control_closed_loop.py).
   add_rostest(test/rostest/conversion_roundtrip.test)
