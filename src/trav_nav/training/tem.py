@@ -66,7 +66,7 @@ class TemConfig:
     heldout_block: int = 10  #: frames per split block
     crop_width: int = 0  #: random crops of the cached features [px]; 0 = whole frames
     crop_height: int = 0
-    unlabeled: str = "all"  #: which unmasked pixels are unlabeled: all (paper) | plant (SSM plant pixels only)
+    unlabeled: str = "all"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; training.yaml's default)
     seed: int = 0
 
     def __post_init__(self) -> None:
