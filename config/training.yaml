@@ -3,9 +3,10 @@
 # Each step saves the resolved configuration as <work_dir>/config.<step>.yaml.
 #
 # Budget (this 2-core CPU, DESIGN.md costs: ~0.26 s per 240x128 training image at s=2.0,
-# ~0.15 s per 480x256 inference): `make model` from nothing with these settings took 24 min
-# (1453 s: data 85, source models 638, pseudo-labels 95, SSM 346, masks 14, TEM 262, calibration 11
-# s) on a machine doing little else; other work on the 2 cores stretches the training steps.
+# ~0.15 s per 480x256 inference): `make model` from nothing with these settings took 27 min
+# (1592 s: data 67, source models 646, pseudo-labels 109, SSM 361, masks 15, TEM 362, calibration
+# 30 s) on a machine doing little else, and gave the committed bundle bit for bit; other work on the
+# 2 cores stretches the training steps.
 
 work_dir: build/model_run        # all intermediate outputs
 device: cpu                      # cpu | cuda | cuda:N (multi-GPU: torchrun --nproc_per_node=N)
