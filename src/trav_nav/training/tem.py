@@ -136,8 +136,12 @@ def _batches(index: np.ndarray, size: int):
         yield index[s:s + size]
 
 
+def _feature_tensor(feats: np.ndarray, device: torch.device) -> torch.Tensor:
+    return torch.from_numpy(np.asarray(feats, dtype=np.float32)).to(device)
+
+
 def _tem_logits(net: TravNet, feats: np.ndarray, device: torch.device) -> torch.Tensor:
-    return net.forward_tem(torch.from_numpy(np.asarray(feats, dtype=np.float32)).to(device))
+    return net.forward_tem(_feature_tensor(feats, device))
 
 
 def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
@@ -159,9 +163,8 @@ def ssm_plant_mask(net: TravNet, features: np.ndarray, device: torch.device, bat
     """(N, H, W) bool: pixels the frozen SSM's fused output calls plant, from the cached TEM features."""
     n, _, h, w = features.shape
     out = np.empty((n, h, w), dtype=bool)
-    for s in range(0, n, batch_size):
-        f = torch.from_numpy(np.asarray(features[s:s + batch_size], dtype=np.float32)).to(device)
-        out[s:s + batch_size] = (net.classify_features(f).argmax(1) == PLANT).cpu().numpy()
+    for b in _batches(np.arange(n), batch_size):
+        out[b] = (net.classify_features(_feature_tensor(features[b], device)).argmax(1) == PLANT).cpu().numpy()
     return out
 
 
