@@ -22,7 +22,22 @@ APT_PACKAGES := catkin ros-core ros-cmake-modules python3-catkin python3-catkin-
   python3-std-msgs python3-visualization-msgs python3-diagnostic-msgs python3-rosgraph-msgs \
   ros-sensor-msgs ros-geometry-msgs ros-nav-msgs ros-std-msgs ros-visualization-msgs \
   ros-diagnostic-msgs ros-tf2-msgs python3-venv python3-dev python3-pip \
-  libosmesa6 libgl1-mesa-dri libegl1 xvfb
+  python3-map-msgs python3-actionlib-msgs python3-std-srvs \
+  libosmesa6 libgl1-mesa-dri libegl1 xvfb rviz x11-apps
+
+# move_base: a Noetic robot has it from `apt install ros-noetic-navigation`. Debian 12 packages no
+# navigation, so where no move_base is installed the navigation stack is built from source
+# (NAVIGATION_SRC: a tarball or a folder; by default the vendored copy beside the clone) into an
+# underlay workspace cached outside the clone, keyed by the source's sha256, and reused by every
+# clone and CI run on this machine (scripts/build_underlay; ~5 min on 2 cores, once).
+NAVIGATION_SRC ?= $(abspath $(ROOT)/../shared/vendor/navigation-1.17.3-9ad6441.tar.gz)
+UNDERLAY_CACHE ?= $(or $(XDG_CACHE_HOME),$(HOME)/.cache)/trav_nav
+NAV_APT_PACKAGES := libdynamic-reconfigure-config-init-mutex-dev python3-dynamic-reconfigure \
+  liblaser-geometry-dev libmap-msgs-dev libmove-base-msgs-dev libmessage-filters-dev \
+  libtf2-sensor-msgs-dev libangles-dev libstd-srvs-dev libtf2-eigen-dev python3-std-srvs \
+  python3-map-msgs python3-angles libpcl-conversions-dev python3-tf2-geometry-msgs pluginlib-dev \
+  libnav-msgs-dev libsensor-msgs-dev libvisualization-msgs-dev python3-move-base-msgs g++ cmake
+SYSTEM_MOVE_BASE := $(firstword $(wildcard /usr/share/move_base/package.xml /opt/ros/*/share/move_base/package.xml))
 
 # Environment for every command that runs our code: the venv first on PATH, the catkin
 # workspace sourced, headless MuJoCo, and malloc settings that keep freed memory for reuse
@@ -32,7 +47,7 @@ RUN_ENV := export PATH=$(VENV)/bin:$$PATH MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osm
   PYTHONDONTWRITEBYTECODE=1 ROS_HOME=$(ROOT)/.ws/ros_home; \
   source $(WS)/devel/setup.bash;
 
-.PHONY: all setup demo test lint unit rostest bench model reproduce map-threshold navigation-report sim-sheet clean
+.PHONY: FORCE all setup demo test lint unit rostest bench model reproduce map-threshold navigation-report sim-sheet clean
 
 all: test
 
@@ -53,11 +68,30 @@ $(STAMPS)/venv: $(STAMPS)/apt requirements.txt
 	@$(PY) -m pip install -q --disable-pip-version-check $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX) --extra-index-url https://pypi.org/simple) -r requirements.txt
 	@touch $@
 
-$(STAMPS)/ws: $(STAMPS)/venv package.xml CMakeLists.txt setup.py
+# $(STAMPS)/underlay holds the underlay's setup.bash (empty: none needed). It is checked on every
+# run (cheap once built) and rewritten only when it changes, so the workspace rebuilds only then.
+$(STAMPS)/underlay: $(STAMPS)/apt FORCE
+	@if [ -n "$(SYSTEM_MOVE_BASE)" ]; then new=; \
+	elif [ -e "$(NAVIGATION_SRC)" ]; then \
+	  if ! dpkg -s $(NAV_APT_PACKAGES) >/dev/null 2>&1; then \
+	    echo "== installing the navigation stack's build dependencies"; \
+	    $(SUDO) apt-get update -qq; \
+	    DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(NAV_APT_PACKAGES) >/dev/null; \
+	  fi; \
+	  new=$$(bash $(ROOT)/scripts/build_underlay "$(NAVIGATION_SRC)" "$(UNDERLAY_CACHE)" | tail -1); \
+	else new=; echo "WARNING: no move_base installed and no navigation source at NAVIGATION_SRC=$(NAVIGATION_SRC):" \
+	  "the move_base tests will report a skip (on Noetic: apt install ros-noetic-navigation)"; fi; \
+	if [ ! -f $@ ] || [ "$$(cat $@)" != "$$new" ]; then echo "$$new" > $@; fi
+
+$(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup.py
 	@echo "== catkin workspace ($(WS))"
 	@mkdir -p $(WS)/src
 	@ln -sfn $(ROOT) $(WS)/src/trav_nav
-	@export PATH=$(VENV)/bin:$$PATH; cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(VENV)/bin/python3 -DCMAKE_BUILD_TYPE=Release > $(WS)/catkin_make.log 2>&1 \
+	@# A workspace configured against another underlay (or none) keeps that chain in its cache.
+	@if [ "$$(cat $(WS)/.underlay 2>/dev/null)" != "$$(cat $(STAMPS)/underlay)" ]; then rm -rf $(WS)/build $(WS)/devel; fi
+	@cp $(STAMPS)/underlay $(WS)/.underlay
+	@underlay=$$(cat $(STAMPS)/underlay); if [ -n "$$underlay" ]; then source "$$underlay"; fi; \
+	  export PATH=$(VENV)/bin:$$PATH; cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(VENV)/bin/python3 -DCMAKE_BUILD_TYPE=Release > $(WS)/catkin_make.log 2>&1 \
 	  || { tail -40 $(WS)/catkin_make.log; exit 1; }
 	@touch $@
 
@@ -74,6 +108,9 @@ unit: setup
 
 rostest: setup
 	@echo "== rostests"
+	@# A machine that has the navigation source must run the move_base tests, not skip them.
+	@$(RUN_ENV) if [ -e "$(NAVIGATION_SRC)" ] && ! python -c "import rospkg; rospkg.RosPack().get_path('move_base')" 2>/dev/null; then \
+	  echo "move_base is missing although $(NAVIGATION_SRC) exists: the underlay build did not take (make setup)"; exit 1; fi
 	@$(RUN_ENV) bash $(ROOT)/test/run_rostests.sh
 
 test: lint unit rostest
@@ -95,8 +132,10 @@ reproduce: setup
 map-threshold: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --out out/map_threshold
 
+# In-process forward-motion experiments (~5 min), then subgoal navigation with the real move_base
+# through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> out/navigation/.
 navigation-report: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report && python -m trav_nav.cli subgoal-report
 
 sim-sheet: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli sim-sheet --out out/sim_contact_sheet.png
