@@ -30,7 +30,6 @@
     <arg name="geometry_only" value="$(arg geometry_only)"/>
     <arg name="speed" value="$(arg speed)"/>
     <arg name="device" value="$(arg device)"/>
-    <arg name="use_sim_time" value="true"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find trav_nav)/config/trav_nav.rviz"/>

@@ -1,7 +1,8 @@
 <launch>
   <!-- The paper's first navigation experiment on a robot: perception + the forward safety
        controller (constant 0.1 m/s; stops for obstacle points in a box in front of the robot,
-       for a stale obstacle cloud and for missing tf). Remap the topics to your robot's. -->
+       for a stale obstacle cloud and for missing tf). Remap the topics to your robot's.
+       /use_sim_time is left alone: sim.launch sets it for the simulator (demo.launch). -->
   <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
   <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic"/>
   <arg name="depth" default="camera/depth_registered/image_raw" doc="registered depth topic (16UC1 mm or 32FC1 m)"/>
@@ -14,10 +15,7 @@
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline (all voxels are obstacles)"/>
   <arg name="speed" default="0.1" doc="forward speed [m/s]"/>
   <arg name="device" default="cpu" doc="torch device for the network"/>
-  <arg name="use_sim_time" default="false" doc="true when a simulator or a bag publishes /clock"/>
   <arg name="safety_params" default="$(find trav_nav)/config/safety_controller.yaml" doc="safety controller parameters"/>
-
-  <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
   <include file="$(find trav_nav)/launch/perception.launch">
     <arg name="bundle" value="$(arg bundle)"/>

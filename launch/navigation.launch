@@ -1,7 +1,9 @@
 <launch>
   <!-- Subgoal navigation as in the paper's move_base experiment: perception (obstacle and
        clearing clouds) + move_base (costmaps from the clouds and a 1.0 m laser) + rviz.
-       Give subgoals with rviz's "2D Nav Goal" tool (PoseStamped on /move_base_simple/goal). -->
+       Give subgoals with rviz's "2D Nav Goal" tool (PoseStamped on /move_base_simple/goal).
+       For a robot (or a bag): this file never sets /use_sim_time; a simulator's launch file does
+       (sim.launch), and sim_navigation.launch joins the two. -->
   <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
   <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic"/>
   <arg name="depth" default="camera/depth_registered/image_raw" doc="registered depth topic (16UC1 mm or 32FC1 m)"/>
@@ -15,11 +17,8 @@
   <arg name="base_frame" default="base_link" doc="robot base frame"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
   <arg name="device" default="cpu" doc="torch device for the network"/>
-  <arg name="use_sim_time" default="false" doc="true when a simulator or a bag publishes /clock"/>
   <arg name="rviz" default="true" doc="start rviz with config/trav_nav.rviz"/>
   <arg name="optional_move_base" default="false" doc="true: idle with a warning where move_base is not installed"/>
-
-  <param name="/use_sim_time" value="$(arg use_sim_time)"/>
 
   <include file="$(find trav_nav)/launch/perception.launch">
     <arg name="bundle" value="$(arg bundle)"/>
