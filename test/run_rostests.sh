@@ -4,13 +4,17 @@
 set -uo pipefail
 ws="$(cd "$(dirname "$0")/../.ws" && pwd)"
 cd "$ws"
-rm -rf build/test_results/trav_nav
+rm -rf build/test_results/trav_nav "${ROS_HOME:-$HOME/.ros}/test_results/trav_nav"
 catkin_make run_tests_trav_nav > "$ws/run_tests.log" 2>&1
 rc=$?
 if [ $rc -ne 0 ]; then tail -60 "$ws/run_tests.log"; fi
 summary=$(catkin_test_results build/test_results/trav_nav 2>&1)
 status=$?
-echo "$summary" | grep -vE '^Skipping' || true
+# rosunit records a unittest skip as a pass: tests that skip leave <results xml>.skipped with the
+# reason (test/rostest/move_base_check.py), counted here so that the summary shows them as skips.
+mapfile -t skipped < <(find build/test_results/trav_nav "${ROS_HOME:-$HOME/.ros}/test_results/trav_nav" -name '*.skipped' 2>/dev/null)
+echo "$summary" | grep -vE '^Skipping' | sed -E "s/^(Summary: .*)$/\1, ${#skipped[@]} skipped/" || true
+for f in "${skipped[@]}"; do echo "SKIPPED $(basename "$f" .xml.skipped): $(cat "$f")"; done
 total=$(echo "$summary" | sed -nE 's/^Summary: ([0-9]+) tests.*/\1/p')
 if [ "${total:-0}" = 0 ]; then echo "rostest: no test ran"; exit 1; fi
 if [ $status -ne 0 ] || [ $rc -ne 0 ]; then

@@ -17,6 +17,8 @@ Parameters (``~``, world frame = the simulator's; odom = the start pose):
   goal_tolerance [m]; timeout [s] sim time; min_leaf_voxels: leaf columns that must have been checked.
 """
 
+import copy
+import os
 import sys
 import threading
 import unittest
@@ -27,6 +29,7 @@ import rospy
 import rostest
 import tf2_ros
 from geometry_msgs.msg import PoseStamped
+from map_msgs.msg import OccupancyGridUpdate
 from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import PointCloud2
 
@@ -35,9 +38,21 @@ from trav_nav.geometry import make_transform
 from trav_nav.ros.conversions import cloud_to_points
 
 LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid
-BAND = (0.1, 1.0)  # [m] the costmap obstacle cloud's min/max_obstacle_height (config/costmap_common_params.yaml)
+BAND = (0.1, 0.6)  # [m] the costmap obstacle cloud's min/max_obstacle_height (config/costmap_common_params.yaml)
 VOXEL = 0.1  # [m] voxel size of the perception node
-SKIP_REASON = "move_base not installed (Debian 12 does not package navigation)"
+SKIP_REASON = "move_base not installed (no ros-noetic-navigation, and no navigation source for make setup to build)"
+
+
+def report_skip(reason: str) -> None:
+    """rosunit records a unittest skip as a pass in its XML: leave ``<results xml>.skipped`` (the
+    reason) beside it, which test/run_rostests.sh counts and prints as a skip."""
+    for arg in sys.argv:
+        if arg.startswith(rostest.XML_OUTPUT_FLAG):
+            path = arg[len(rostest.XML_OUTPUT_FLAG):]
+            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+            with open(path + ".skipped", "w") as f:
+                f.write(reason + "\n")
+    print(f"SKIPPED: {reason}")
 
 
 def move_base_installed() -> bool:
@@ -48,7 +63,22 @@ def move_base_installed() -> bool:
         return False
 
 
-def grid_cells_world(grid: OccupancyGrid, T_world_grid: np.ndarray):
+class Grid:
+    """A costmap as costmap_2d publishes it: the whole grid now and then, updates in between."""
+
+    def __init__(self, msg: OccupancyGrid):
+        self.header, self.info = msg.header, msg.info
+        self.data = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+
+    def apply(self, msg: OccupancyGridUpdate) -> bool:
+        if msg.y + msg.height > self.data.shape[0] or msg.x + msg.width > self.data.shape[1]:
+            return False
+        self.data[msg.y:msg.y + msg.height, msg.x:msg.x + msg.width] = np.asarray(msg.data, np.int8).reshape(msg.height, msg.width)
+        self.header = msg.header
+        return True
+
+
+def grid_cells_world(grid: Grid, T_world_grid: np.ndarray):
     """(N, 2) world x, y of every cell centre and the (N,) int8 values (grid frame -> world)."""
     info = grid.info
     w, h, res = info.width, info.height, info.resolution
@@ -56,7 +86,7 @@ def grid_cells_world(grid: OccupancyGrid, T_world_grid: np.ndarray):
     x = info.origin.position.x + (j.ravel() + 0.5) * res
     y = info.origin.position.y + (i.ravel() + 0.5) * res
     pts = np.column_stack([x, y, np.zeros_like(x), np.ones_like(x)]) @ T_world_grid.T
-    return pts[:, :2], np.asarray(grid.data, dtype=np.int8)
+    return pts[:, :2], grid.data.ravel()
 
 
 class MoveBaseSubgoal(unittest.TestCase):
@@ -91,6 +121,8 @@ class MoveBaseSubgoal(unittest.TestCase):
         rospy.Subscriber("odom", Odometry, cls._on_odom, queue_size=5)
         for name in ("global", "local"):
             rospy.Subscriber(f"move_base/{name}_costmap/costmap", OccupancyGrid, cls._on_grid, callback_args=name, queue_size=1)
+            rospy.Subscriber(f"move_base/{name}_costmap/costmap_updates", OccupancyGridUpdate, cls._on_grid_update,
+                             callback_args=name, queue_size=10)
         rospy.Subscriber("map_cloud", PointCloud2, cls._on_map_cloud, queue_size=1, buff_size=2**24)
         cls.goal_pub = rospy.Publisher("move_base_simple/goal", PoseStamped, queue_size=1, latch=True)
 
@@ -107,7 +139,22 @@ class MoveBaseSubgoal(unittest.TestCase):
     @classmethod
     def _on_grid(cls, msg, name):
         with cls.lock:
-            cls.grids[name] = msg
+            cls.grids[name] = Grid(msg)
+        cls._check_grid(name)
+
+    @classmethod
+    def _on_grid_update(cls, msg, name):
+        with cls.lock:
+            grid = cls.grids.get(name)
+            ok = grid is not None and grid.apply(msg)
+        if ok:
+            cls._check_grid(name)
+
+    @classmethod
+    def _check_grid(cls, name):
+        with cls.lock:
+            msg = copy.copy(cls.grids[name])
+            msg.data = msg.data.copy()  # updates arrive on another thread
             free, obst = cls.free_xy, cls.obstacle_xy
         T = cls.T_world_frame(msg.header.frame_id, rospy.Time(0))
         if T is None or len(free) == 0 or not hasattr(cls, "p"):
@@ -166,6 +213,7 @@ class MoveBaseSubgoal(unittest.TestCase):
 
     def test_subgoal_through_leaves(self):
         if not self.installed:
+            report_skip(SKIP_REASON)
             self.skipTest(SKIP_REASON)
         p = self.p
         self._wait(lambda: self.gt is not None and self.odom is not None and "global" in self.grids, 60.0, "simulator and move_base up")
