@@ -16,6 +16,7 @@ catkin_install_python(PROGRAMS
   scripts/scan_filter
   scripts/${PROJECT_NAME}
   scripts/greenhouse_sim
+  scripts/subgoal_trial
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

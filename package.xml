@@ -39,6 +39,10 @@
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-pytorch-pip</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-mujoco-pip</exec_depend>
   <exec_depend>move_base</exec_depend>
+  <exec_depend>map_msgs</exec_depend>
+  <exec_depend>actionlib_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rosnode</exec_depend>
   <exec_depend>rviz</exec_depend>
 
   <test_depend>rostest</test_depend>

@@ -1,0 +1,343 @@
+"""ROS node ``subgoal_trial``: one trial of the paper's subgoal navigation experiment.
+
+Runs in a graph of ``greenhouse_sim`` + ``perception_node`` + ``move_base``
+(``launch/subgoal_trial.launch``). Sends subgoals on ``move_base_simple/goal`` one after the
+other, as a person does with rviz's 2D Nav Goal tool (geometry_msgs/PoseStamped in ``odom``),
+and watches the robot with the simulator's ground truth. The logic (outcomes, progress,
+interventions) is :class:`trav_nav.control.subgoal_trials.SubgoalMonitor`, ROS-free; this node
+only feeds it and writes its result.
+
+Per subgoal: reached when ground truth is within ``goal_tolerance``; when the distance to it has
+not shrunk by ``progress_distance`` for ``stuck_time`` (sim seconds), or move_base aborts the
+goal, the operator intervenes once (``/move_base/clear_costmaps``, then the same goal again);
+the next time the trial is stuck. ``kill_time`` >= 0: the perception node is killed that many
+seconds after the first goal, once the robot moves, and the trial measures how soon move_base
+stops the base (``Sensor data is out of date``).
+
+Subscribes ``ground_truth/odom``, ``collisions`` (the simulator's JSON events), ``cmd_vel``,
+``obstacle_cloud`` (receive times only), ``move_base/status``, ``move_base/NavfnROS/plan``,
+``move_base/global_costmap/costmap``, ``/rosout_agg`` (move_base's warnings, counted).
+Writes ``~result`` (JSON, atomically) and exits; ``required="true"`` in the launch file ends
+the graph with it.
+"""
+
+import json
+import re
+import sys
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+import rospy
+import tf2_ros
+from actionlib_msgs.msg import GoalStatus, GoalStatusArray
+from geometry_msgs.msg import PoseStamped, Twist
+from map_msgs.msg import OccupancyGridUpdate
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rosgraph_msgs.msg import Log
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Empty
+
+from trav_nav.control.subgoal_trials import SubgoalMonitor
+from trav_nav.geometry import invert, make_transform
+from trav_nav.io_utils import write_json_atomic
+
+from .params import load_params
+
+NODE = "subgoal_trial"
+
+
+@dataclass
+class SubgoalTrialParams:
+    """``~`` parameters; keys equal field names. Positions in the simulator's world frame [m]."""
+
+    subgoals: List[list] = field(default_factory=list)  # [[x, y], ...] in world
+    goal_tolerance: float = 0.3  # [m] ground truth this close = reached
+    stuck_time: float = 40.0  # [s] sim time without progress -> intervention, then stuck
+    progress_distance: float = 0.2  # [m] the distance to the goal must shrink this much
+    max_interventions: int = 1  # calls of /move_base/clear_costmaps (the paper: at most once)
+    timeout: float = 400.0  # [s] sim time for the whole trial
+    kill_time: float = -1.0  # [s] after the first goal: kill the perception node (< 0: never)
+    kill_node: str = "/perception_node"
+    kill_observe: float = 6.0  # [s] watch this long after the kill, then end the trial
+    startup_timeout: float = 120.0  # [s] wall time for the simulator, tf and move_base to come up
+    result: str = ""  # JSON output file (required)
+    costmap_crop: List[float] = field(default_factory=lambda: [-2.0, 10.0, -3.0, 6.0])  # world x0, x1, y0, y1 kept
+
+
+class SubgoalTrialNode:
+    def __init__(self, params: SubgoalTrialParams) -> None:
+        if not params.result:
+            raise ValueError("~result (the JSON output file) is required")
+        if not params.subgoals or any(len(g) != 2 for g in params.subgoals):
+            raise ValueError(f"~subgoals must be a non-empty list of [x, y], got {params.subgoals!r}")
+        self.p = params
+        self.lock = threading.Lock()
+        self.monitor = SubgoalMonitor(
+            [tuple(map(float, g)) for g in params.subgoals],
+            goal_tolerance=params.goal_tolerance,
+            stuck_time=params.stuck_time,
+            progress_distance=params.progress_distance,
+            max_interventions=params.max_interventions,
+        )
+        self.gt: Optional[tuple] = None
+        self.trajectory: List[list] = []
+        self.collisions: List[dict] = []
+        self.warnings: Counter = Counter()
+        self.plan_odom: List[list] = []
+        self.costmap: Optional[tuple] = None  # (MapMetaData, (H, W) int8) with the updates applied
+        self.local_costmap: Optional[tuple] = None
+        self.statuses: List[GoalStatus] = []
+        self.last_cloud = -1.0
+        self.cmd_log: List[list] = []  # [t, v, w] after a kill
+        self.last_cmd = (0.0, 0.0)
+        self.killed_at = -1.0
+        self.cloud_before_kill = -1.0
+        self.tf_buffer = tf2_ros.Buffer()
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.goal_pub = rospy.Publisher("move_base_simple/goal", PoseStamped, queue_size=1, latch=True)
+        rospy.Subscriber("ground_truth/odom", Odometry, self._on_gt, queue_size=5)
+        rospy.Subscriber("collisions", String, self._on_collision, queue_size=50)
+        rospy.Subscriber("cmd_vel", Twist, self._on_cmd, queue_size=10)
+        rospy.Subscriber("obstacle_cloud", PointCloud2, self._on_cloud, queue_size=1, buff_size=2**24)
+        rospy.Subscriber("move_base/status", GoalStatusArray, self._on_status, queue_size=5)
+        rospy.Subscriber("move_base/NavfnROS/plan", Path, self._on_plan, queue_size=1)
+        # costmap_2d publishes the whole grid once (and on resize), then only the changed window
+        rospy.Subscriber("move_base/global_costmap/costmap", OccupancyGrid, self._on_costmap, queue_size=1)
+        rospy.Subscriber("move_base/global_costmap/costmap_updates", OccupancyGridUpdate, self._on_costmap_update, queue_size=10)
+        # the rolling local costmap is sent whole whenever its origin moves
+        rospy.Subscriber("move_base/local_costmap/costmap", OccupancyGrid, self._on_local_costmap, queue_size=1)
+        rospy.Subscriber("/rosout_agg", Log, self._on_log, queue_size=100)
+
+    # --- callbacks (store only) ---
+    def _on_gt(self, msg: Odometry) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        t = msg.header.stamp.to_sec()
+        yaw = 2.0 * np.arctan2(q.z, q.w)
+        with self.lock:
+            self.gt = (p.x, p.y, t, msg.twist.twist.linear.x)
+            if not self.trajectory or t - self.trajectory[-1][0] >= 0.25:
+                v, w = self.last_cmd
+                self.trajectory.append([round(t, 2), round(p.x, 3), round(p.y, 3), round(float(yaw), 3), round(v, 3), round(w, 3)])
+
+    def _on_collision(self, msg: String) -> None:
+        try:
+            event = json.loads(msg.data)
+        except ValueError:
+            return
+        with self.lock:
+            self.collisions.append(event)
+
+    def _on_cmd(self, msg: Twist) -> None:
+        with self.lock:
+            self.last_cmd = (msg.linear.x, msg.angular.z)
+            if self.killed_at >= 0:
+                self.cmd_log.append([rospy.get_time(), msg.linear.x, msg.angular.z])
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        with self.lock:
+            self.last_cloud = rospy.get_time()
+
+    def _on_status(self, msg: GoalStatusArray) -> None:
+        with self.lock:
+            self.statuses = list(msg.status_list)
+
+    def _on_plan(self, msg: Path) -> None:
+        with self.lock:
+            self.plan_odom = [[p.pose.position.x, p.pose.position.y] for p in msg.poses]
+
+    def _on_costmap(self, msg: OccupancyGrid) -> None:
+        grid = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+        with self.lock:
+            self.costmap = (msg.info, grid)
+
+    def _on_local_costmap(self, msg: OccupancyGrid) -> None:
+        grid = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+        with self.lock:
+            self.local_costmap = (msg.info, grid)
+
+    def _on_costmap_update(self, msg: OccupancyGridUpdate) -> None:
+        with self.lock:
+            if self.costmap is None:
+                return
+            grid = self.costmap[1]
+            if msg.y + msg.height > grid.shape[0] or msg.x + msg.width > grid.shape[1]:
+                return  # an update for a grid we have not received yet
+            grid[msg.y:msg.y + msg.height, msg.x:msg.x + msg.width] = np.asarray(msg.data, dtype=np.int8).reshape(msg.height, msg.width)
+
+    def _on_log(self, msg: Log) -> None:
+        if msg.name != "/move_base" or msg.level < Log.WARN:
+            return
+        text = re.sub(r"-?\d+(\.\d+)?", "#", msg.msg.strip())  # one key per kind of message
+        with self.lock:
+            self.warnings[text[:160]] += 1
+
+    # --- helpers ---
+    def T_world_odom(self) -> Optional[np.ndarray]:
+        try:
+            t = self.tf_buffer.lookup_transform("world", "odom", rospy.Time(0), rospy.Duration(0.5))
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
+            return None
+        tr, q = t.transform.translation, t.transform.rotation
+        return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+
+    def send_goal(self, xy) -> None:
+        T = self.T_world_odom()
+        goal_odom = invert(T) @ np.array([xy[0], xy[1], 0.0, 1.0])
+        yaw = float(np.arctan2(T[1, 0], T[0, 0]))  # heading +x of world, in odom
+        msg = PoseStamped()
+        msg.header.frame_id = "odom"
+        msg.header.stamp = rospy.Time.now()
+        msg.pose.position.x, msg.pose.position.y = float(goal_odom[0]), float(goal_odom[1])
+        msg.pose.orientation.z, msg.pose.orientation.w = float(np.sin(-yaw / 2)), float(np.cos(-yaw / 2))
+        self.goal_sent = rospy.get_time()
+        self.goal_pub.publish(msg)
+        rospy.loginfo("subgoal_trial: goal (%.2f, %.2f) world", xy[0], xy[1])
+
+    def goal_aborted(self) -> bool:
+        """move_base aborted (or rejected) the goal sent last."""
+        with self.lock:
+            statuses = list(self.statuses)
+        sent = getattr(self, "goal_sent", 1e18) - 0.5
+        return any(s.goal_id.stamp.to_sec() >= sent and s.status in (GoalStatus.ABORTED, GoalStatus.REJECTED) for s in statuses)
+
+    def intervene(self) -> None:
+        rospy.logwarn("subgoal_trial: no progress: operator intervention, /move_base/clear_costmaps")
+        try:
+            rospy.wait_for_service("move_base/clear_costmaps", timeout=5.0)
+            rospy.ServiceProxy("move_base/clear_costmaps", Empty)()
+        except (rospy.ROSException, rospy.ServiceException) as exc:
+            rospy.logerr("subgoal_trial: clear_costmaps failed: %s", exc)
+
+    def kill_perception(self) -> None:
+        import rosnode
+
+        with self.lock:
+            self.cloud_before_kill = self.last_cloud
+            self.killed_at = rospy.get_time()
+        rospy.logwarn("subgoal_trial: killing %s", self.p.kill_node)
+        rosnode.kill_nodes([self.p.kill_node])
+
+    # --- main loop ---
+    def wait_up(self) -> None:
+        """Until ground truth, a costmap, a cloud and tf world -> odom arrived (wall-clock limit:
+        sim time may not run yet)."""
+        t_end = time.monotonic() + self.p.startup_timeout
+        while not rospy.is_shutdown():
+            with self.lock:
+                ok = self.gt is not None and self.costmap is not None and self.last_cloud >= 0
+            if ok and self.T_world_odom() is not None:
+                return
+            if time.monotonic() > t_end:
+                raise RuntimeError("simulator, perception or move_base not up within %.0f s" % self.p.startup_timeout)
+            time.sleep(0.2)
+
+    def run(self) -> dict:
+        self.wait_up()
+        rate = rospy.Rate(10)
+        t0 = rospy.get_time()
+        mon = self.monitor
+        self.send_goal(mon.current_goal)
+        kill_done = False
+        while not rospy.is_shutdown():
+            now = rospy.get_time()
+            with self.lock:
+                x, y, _, speed = self.gt
+            event = mon.update(now - t0, (x, y), aborted=self.goal_aborted())
+            if event == "next_goal":
+                self.send_goal(mon.current_goal)
+            elif event == "intervene":
+                self.intervene()
+                self.send_goal(mon.current_goal)
+            if mon.done:
+                break
+            if self.p.kill_time >= 0:
+                if not kill_done and now - t0 >= self.p.kill_time and abs(speed) > 0.05:
+                    self.kill_perception()
+                    kill_done = True
+                if kill_done and now - self.killed_at >= self.p.kill_observe:
+                    mon.finish("killed")
+                    break
+            if now - t0 > self.p.timeout:
+                mon.finish("timeout")
+                break
+            rate.sleep()
+        return self.result(t0)
+
+    def result(self, t0: float) -> dict:
+        T = self.T_world_odom()
+        with self.lock:
+            plan = self.plan_odom
+            grid = None if self.costmap is None else (self.costmap[0], self.costmap[1].copy())
+            local = self.local_costmap
+            out = {
+                "monitor": self.monitor.as_dict(),
+                "trajectory": [[round(r[0] - t0, 2), *r[1:]] for r in self.trajectory if r[0] >= t0 - 1.0],  # t, x, y, yaw, cmd v, cmd w
+                "collisions": list(self.collisions),
+                "move_base_warnings": dict(self.warnings),
+            }
+            if self.killed_at >= 0:
+                out["kill"] = {
+                    "killed_at": self.killed_at - t0,
+                    "last_cloud": self.cloud_before_kill - t0 if self.cloud_before_kill >= 0 else None,
+                    "cmd_vel": [[t - t0, v, w] for t, v, w in self.cmd_log],
+                }
+        if T is not None and plan:
+            pts = np.column_stack([np.asarray(plan), np.zeros(len(plan)), np.ones(len(plan))]) @ T.T
+            out["plan"] = np.round(pts[:, :2], 3).tolist()
+        if T is not None and grid is not None:
+            out["costmap"] = crop_costmap(grid, T, self.p.costmap_crop)
+        if T is not None and local is not None:
+            info = local[0]
+            o = T @ np.array([info.origin.position.x, info.origin.position.y, 0.0, 1.0])
+            size = info.width * info.resolution
+            out["local_costmap"] = crop_costmap(local, T, [o[0], o[0] + size, o[1], o[1] + size])
+        return out
+
+
+def crop_costmap(costmap, T_world_odom: np.ndarray, crop) -> dict:
+    """The part of an odom-aligned costmap ``(MapMetaData, (H, W) int8 grid)`` inside the world box
+    ``crop`` = [x0, x1, y0, y1].
+
+    The simulator's odom differs from world by a planar transform; the crop is resampled on a
+    world-aligned grid of the costmap's resolution (nearest cell)."""
+    info, data = costmap
+    res = info.resolution
+    x0, x1, y0, y1 = crop
+    xs = np.arange(x0 + res / 2, x1, res)
+    ys = np.arange(y0 + res / 2, y1, res)
+    X, Y = np.meshgrid(xs, ys)
+    world = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size), np.ones(X.size)], axis=1)
+    odom = world @ invert(T_world_odom).T
+    j = np.floor((odom[:, 0] - info.origin.position.x) / res).astype(int)
+    i = np.floor((odom[:, 1] - info.origin.position.y) / res).astype(int)
+    inside = (i >= 0) & (i < info.height) & (j >= 0) & (j < info.width)
+    values = np.full(X.size, -1, np.int16)
+    values[inside] = data[i[inside], j[inside]]
+    return {"x0": x0, "y0": y0, "resolution": res, "shape": list(X.shape), "data": values.reshape(X.shape).tolist()}
+
+
+def main() -> None:
+    rospy.init_node(NODE)
+    try:
+        params = load_params(SubgoalTrialParams, NODE)
+        node = SubgoalTrialNode(params)
+    except (ValueError, TypeError) as exc:
+        rospy.logfatal("subgoal_trial: bad parameters: %s", exc)
+        raise SystemExit(2) from None
+    try:
+        result = node.run()
+    except RuntimeError as exc:
+        rospy.logfatal("subgoal_trial: %s", exc)
+        result = {"error": str(exc)}
+    write_json_atomic(params.result, result)
+    rospy.loginfo("subgoal_trial: %s -> %s", result.get("monitor", {}).get("outcome", "error"), params.result)
+    rospy.signal_shutdown("trial done")
+    sys.exit(0)
+
+
+__all__ = ["SubgoalTrialNode", "SubgoalTrialParams", "crop_costmap", "main"]
