@@ -5,6 +5,9 @@ global_costmap:
   global_frame: odom
   robot_base_frame: base_link
   rolling_window: false
+  track_unknown_space: true   # unseen cells are NO_INFORMATION, which navfn (allow_unknown) costs
+                              # 253 a cell against 50 for a seen free one: it plans into the unseen
+                              # path ahead but no longer detours through the unseen plant rows
   width: 24.0                 # [m] covers a 7.5 m path and the rows around it
   height: 24.0                # [m]
   origin_x: -12.0             # [m] start pose at the centre
@@ -14,4 +17,5 @@ global_costmap:
   publish_frequency: 1.0      # [Hz]
   plugins:
     - {name: obstacle_layer, type: "costmap_2d::ObstacleLayer"}
+    - {name: low_obstacle_layer, type: "costmap_2d::ObstacleLayer"}
     - {name: inflation_layer, type: "costmap_2d::InflationLayer"}

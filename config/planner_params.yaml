@@ -12,9 +12,10 @@ DWAPlannerROS:
   max_vel_y: 0.0
   min_vel_y: 0.0
   max_vel_trans: 0.2          # [m/s]
-  min_vel_trans: 0.02         # [m/s]
+  min_vel_trans: 0.05         # [m/s] every trajectory moves: turning radius >= 0.05 / 0.6 = 0.08 m
   max_vel_theta: 0.6          # [rad/s]
-  min_vel_theta: 0.1          # [rad/s]
+  min_vel_theta: 1.0          # [rad/s] > max_vel_theta: no turning on the spot. Between pipes 0.29 m
+                              # from the body, turning round for a detour hit them (corners reach 0.39 m)
   acc_lim_x: 0.5              # [m/s^2]
   acc_lim_y: 0.0
   acc_lim_theta: 1.5          # [rad/s^2]

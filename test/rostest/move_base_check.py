@@ -5,9 +5,10 @@ greenhouse_sim + perception_node + move_base (config/ costmaps: obstacle cloud, 
 1.0 m laser). A subgoal is sent on /move_base_simple/goal, as rviz's 2D Nav Goal does, through a
 leaf-covered stretch of the path; a post stands further along the path. Checks:
   * the subgoal is reached (ground-truth base_link within ``goal_tolerance``);
-  * no lethal cell, in either costmap, at the traversable leaves over the path: voxel columns of
-    the latest map_cloud with traversable plant and no obstacle voxel in the costmap's height
-    window, compared with every costmap update during the drive (and there must be some);
+  * no lethal cell, in either costmap, at the traversable leaves over the path: voxel columns that
+    the map_cloud has shown for SETTLE seconds with traversable plant and no obstacle voxel in the
+    costmaps' height windows, compared with every costmap update during the drive (and there must
+    be some);
   * lethal cells at the post.
 Skips with a clear reason where move_base is not installed (Debian 12 packages no navigation).
 
@@ -39,6 +40,8 @@ from trav_nav.ros.conversions import cloud_to_points
 
 LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid
 BAND = (0.1, 0.6)  # [m] the costmap obstacle cloud's min/max_obstacle_height (config/costmap_common_params.yaml)
+LOW_BAND_MIN = 0.07  # [m] low_obstacle_layer marks obstacle voxels from here up
+SETTLE = 2.0  # [s] a column counts once the map has called it free this long (the costmaps update at 2-5 Hz)
 VOXEL = 0.1  # [m] voxel size of the perception node
 SKIP_REASON = "move_base not installed (no ros-noetic-navigation, and no navigation source for make setup to build)"
 
@@ -111,8 +114,7 @@ class MoveBaseSubgoal(unittest.TestCase):
         cls.gt = None  # (x, y) world
         cls.odom = None  # (x, y) odom
         cls.grids = {}
-        cls.free_xy = np.zeros((0, 2))  # latest map: world (x, y) of traversable-plant voxels in BAND
-        cls.obstacle_xy = np.zeros((0, 2))  # ... and of obstacle voxels in BAND
+        cls.free_since = {}  # traversable-leaf column (i, j) -> sim time since which the map calls it free
         cls.checked_columns = 0  # traversable-leaf columns compared with a costmap
         cls.violations = []  # (costmap, x, y) lethal cells at traversable-leaf columns
         cls.tf_buffer = tf2_ros.Buffer()
@@ -152,47 +154,44 @@ class MoveBaseSubgoal(unittest.TestCase):
 
     @classmethod
     def _check_grid(cls, name):
+        now = rospy.get_time()
         with cls.lock:
             msg = copy.copy(cls.grids[name])
             msg.data = msg.data.copy()  # updates arrive on another thread
-            free, obst = cls.free_xy, cls.obstacle_xy
+            col_set = {c for c, t in cls.free_since.items() if now - t >= SETTLE}
         T = cls.T_world_frame(msg.header.frame_id, rospy.Time(0))
-        if T is None or len(free) == 0 or not hasattr(cls, "p"):
-            return
-        p = cls.p
-        # Traversable-leaf columns: voxel columns with free plant and no obstacle voxel in BAND,
-        # over the path corridor and away from the post.
-        cols = np.unique(np.floor(free / VOXEL).astype(np.int64), axis=0)
-        blocked = {tuple(c) for c in np.floor(obst / VOXEL).astype(np.int64)}
-        centre = (cols + 0.5) * VOXEL
-        keep = np.array([tuple(c) not in blocked for c in cols], bool) if len(cols) else np.zeros(0, bool)
-        keep &= np.abs(centre[:, 1] - p["path_y"]) < p["corridor_half_width"]
-        keep &= np.hypot(centre[:, 0] - p["post_x"], centre[:, 1] - p["path_y"]) > p["post_radius"] + 0.3
-        cols = cols[keep]
-        if len(cols) == 0:
+        if T is None or not col_set:
             return
         xy, values = grid_cells_world(msg, T)
         cell_cols = np.floor(xy / VOXEL).astype(np.int64)
         lethal = values == LETHAL
-        col_set = {tuple(c) for c in cols}
         bad = [i for i in np.flatnonzero(lethal) if tuple(cell_cols[i]) in col_set]
         with cls.lock:
-            cls.checked_columns += len(cols)
+            cls.checked_columns += len(col_set)
             cls.violations.extend((name, round(float(xy[i, 0]), 2), round(float(xy[i, 1]), 2)) for i in bad)
 
     @classmethod
     def _on_map_cloud(cls, msg):
-        """Latest world (x, y) of free-plant and obstacle voxels in the costmap's height window."""
+        """Traversable-leaf columns of the latest map: free plant in BAND and no obstacle voxel
+        from LOW_BAND_MIN to the top of BAND, over the path corridor and away from the post."""
         points, extras = cloud_to_points(msg)
         T = cls.T_world_frame(msg.header.frame_id, msg.header.stamp)
-        if "rgb" not in extras or T is None:
+        if "rgb" not in extras or T is None or not hasattr(cls, "p"):
             return
+        p = cls.p
         world = np.column_stack([points, np.ones(len(points))]) @ T.T
-        band = (world[:, 2] >= BAND[0]) & (world[:, 2] <= BAND[1])
+        z = world[:, 2]
         free = np.all(extras["rgb"] == np.array(TRAVERSABLE_PLANT_COLOUR, np.uint8), axis=1)  # the map's colour of free voxels
+        cols = {tuple(c) for c in np.floor(world[free & (z >= BAND[0]) & (z <= BAND[1]), :2] / VOXEL).astype(np.int64)}
+        cols -= {tuple(c) for c in np.floor(world[~free & (z >= LOW_BAND_MIN) & (z <= BAND[1]), :2] / VOXEL).astype(np.int64)}
+        keep = set()
+        for c in cols:
+            x, y = (c[0] + 0.5) * VOXEL, (c[1] + 0.5) * VOXEL
+            if abs(y - p["path_y"]) < p["corridor_half_width"] and np.hypot(x - p["post_x"], y - p["path_y"]) > p["post_radius"] + 0.3:
+                keep.add(c)
+        now = msg.header.stamp.to_sec()
         with cls.lock:
-            cls.free_xy = world[band & free, :2]
-            cls.obstacle_xy = world[band & ~free, :2]
+            cls.free_since = {c: cls.free_since.get(c, now) for c in keep}
 
     @classmethod
     def T_world_frame(cls, frame, stamp):

@@ -98,7 +98,82 @@ def test_costmaps_use_odom_and_inflate_last(name, rolling):
     assert params["global_frame"] == "odom" and params["robot_base_frame"] == "base_link"
     assert params["rolling_window"] is rolling
     plugins = [p["name"] for p in params["plugins"]]
-    assert plugins[-1] == "inflation_layer" and "obstacle_layer" in plugins
+    assert plugins[-1] == "inflation_layer" and "low_obstacle_layer" in plugins
+
+
+def _plugins(name):
+    (ns, params), = _load(name).items()
+    return params, [p["name"] for p in params["plugins"]]
+
+
+def test_local_costmap_has_every_source_and_does_not_track_unknown():
+    params, plugins = _plugins("local_costmap_params.yaml")
+    assert plugins == ["obstacle_layer", "low_obstacle_layer", "inflation_layer"]
+    # DWA scores NO_INFORMATION under the footprint as a collision; the camera's blind spot is unknown.
+    assert params["track_unknown_space"] is False
+
+
+def test_global_costmap_tracks_unknown_space():
+    params, plugins = _plugins("global_costmap_params.yaml")
+    assert plugins == ["obstacle_layer", "low_obstacle_layer", "inflation_layer"]
+    # Unseen rows must cost more than seen floor, or navfn plans through them.
+    assert params["track_unknown_space"] is True
+    assert _load("planner_params.yaml")["NavfnROS"]["allow_unknown"] is True  # the path ahead is unseen at first
+
+
+def test_low_layer_marks_the_floor_band_and_clears_only_along_camera_rays(common):
+    layer = common["low_obstacle_layer"]
+    srcs = {n: layer[n] for n in layer["observation_sources"].split()}
+    marking = [s for s in srcs.values() if s["marking"]]
+    clearing = [s for s in srcs.values() if s["clearing"]]
+    assert [s["topic"] for s in marking] == ["obstacle_cloud"]
+    assert all(s["clearing"] is False for s in marking)
+    # The laser's 2D rays pass over the pipes beside the robot: it must not clear this layer.
+    assert [s["topic"] for s in clearing] == ["clearing_cloud"] and all(s["data_type"] == "PointCloud2" for s in clearing)
+    band = marking[0]["min_obstacle_height"], marking[0]["max_obstacle_height"]
+    pipe_top = 0.146  # trav_nav.sim.greenhouse: pipes of radius 0.026 at z 0.12
+    assert 0.05 < band[0] < 0.1 and pipe_top < band[1] <= 0.3  # floor voxels' centroids < 0.05 m, laser plane 0.3 m
+
+
+def test_obstacle_band_covers_the_body_not_the_leaves_above_it(sources):
+    body_top = 0.54  # trav_nav.sim.robot: clearance 0.04 + height 0.5
+    top = _by_topic(sources, "obstacle_cloud")["max_obstacle_height"]
+    assert body_top < top <= body_top + 0.1
+
+
+def test_inflation_covers_the_padded_footprint(common):
+    pad = common["footprint_padding"]
+    circumscribed = max(((abs(x) + pad) ** 2 + (abs(y) + pad) ** 2) ** 0.5 for x, y in common["footprint"])
+    assert common["inflation_layer"]["inflation_radius"] >= circumscribed
+
+
+def test_recoveries_clear_layers_that_exist_and_a_stuck_goal_ends():
+    mb = _load("move_base_params.yaml")
+    _, local = _plugins("local_costmap_params.yaml")
+    _, glob = _plugins("global_costmap_params.yaml")
+    names = [b["name"] for b in mb["recovery_behaviors"]]
+    assert names, "no recovery behaviours"
+    for b in mb["recovery_behaviors"]:
+        if b["type"] == "clear_costmap_recovery/ClearCostmapRecovery":
+            layers = mb[b["name"]]["layer_names"]  # the default, [obstacles], names no layer of ours
+            assert layers and set(layers) <= set(local) | set(glob), (b["name"], layers)
+            assert "low_obstacle_layer" not in layers  # the only memory of the pipes beside the robot
+    assert mb["oscillation_timeout"] > 0  # 0 keeps a pinned robot's goal ACTIVE for ever
+    assert 0 < mb["planner_frequency"] <= 0.5
+
+
+def test_only_the_simulator_launch_sets_use_sim_time():
+    for f in sorted(LAUNCH.glob("*.launch")):
+        root = ET.parse(f).getroot()
+        sets = [p for p in root.iter("param") if p.get("name") in ("/use_sim_time", "use_sim_time")]
+        assert bool(sets) == (f.name == "sim.launch"), f.name
+
+
+def test_sim_navigation_launch_joins_simulator_perception_and_move_base():
+    root = ET.parse(LAUNCH / "sim_navigation.launch").getroot()
+    included = [Path(i.get("file")).name for i in root.iter("include")]
+    assert included == ["sim.launch", "perception.launch", "move_base.launch"]
+    assert any(n.get("pkg") == "rviz" and "$(arg rviz)" in (n.get("if") or "") for n in root.iter("node"))
 
 
 def test_move_base_planners_have_parameters():
@@ -109,6 +184,9 @@ def test_move_base_planners_have_parameters():
         assert short in planners, f"{mb[key]} has no parameters in planner_params.yaml"
     dwa = planners["DWAPlannerROS"]
     assert dwa["min_vel_x"] >= 0.0 and dwa["max_vel_y"] == 0.0  # differential drive, forward only
+    # No turning on the spot between the pipes: a trajectory slower than min_vel_trans is only
+    # valid with |w| >= min_vel_theta, which exceeds max_vel_theta.
+    assert dwa["min_vel_theta"] > dwa["max_vel_theta"] and dwa["min_vel_trans"] > 0
 
 
 def test_move_base_launch_loads_common_params_into_both_costmaps():
