@@ -1,7 +1,8 @@
 # Planners used by move_base_params.yaml. A small differential-drive robot, slow speeds as in
 # the paper (0.1 m/s forward motion experiment), narrow straight paths between plant rows.
 NavfnROS:
-  allow_unknown: true         # plan through cells not seen yet
+  allow_unknown: true         # plan through cells not seen yet (the path behind the leaves); the global
+                              # costmap tracks unknown, so such a cell costs 253 against 50 for seen floor
   default_tolerance: 0.2      # [m]
   visualize_potential: false
 
@@ -12,8 +13,9 @@ DWAPlannerROS:
   max_vel_y: 0.0
   min_vel_y: 0.0
   max_vel_trans: 0.2          # [m/s]
-  min_vel_trans: 0.05         # [m/s] every trajectory moves: turning radius >= 0.05 / 0.6 = 0.08 m
-  max_vel_theta: 0.6          # [rad/s]
+  min_vel_trans: 0.08         # [m/s] every trajectory moves: turning radius >= 0.08 / 0.4 = 0.2 m
+  max_vel_theta: 0.4          # [rad/s] (0.6 with min_vel_trans 0.05: arcs of 0.1 m radius turned the
+                              # robot 90 deg in the path and into a pipe, house 1 path 0)
   min_vel_theta: 1.0          # [rad/s] > max_vel_theta: no turning on the spot. Between pipes 0.29 m
                               # from the body, turning round for a detour hit them (corners reach 0.39 m)
   acc_lim_x: 0.5              # [m/s^2]

@@ -14,7 +14,7 @@ from typing import Dict, List, Optional, Tuple
 SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "demo": ("trav_nav.control.demo", "closed-loop forward-motion demo on the simulated greenhouse (table + top-down PNG)"),
     "navigation-report": ("trav_nav.control.navigation_report", "all closed-loop experiments: leaves, a post, perception killed"),
-    "subgoal-report": ("trav_nav.control.subgoal_trials", "subgoal navigation with the real move_base through the ROS nodes (the paper's table)"),
+    "subgoal-report": ("trav_nav.control.subgoal_trials", "subgoal navigation with the real move_base and the ROS nodes (paper table)"),
     "rviz-screenshot": ("trav_nav.ros.rviz_screenshot", "headless screenshot of rviz (config/trav_nav.rviz) during a subgoal run"),
     "map-threshold": ("trav_nav.control.map_threshold", "voxel-level traversability vs the map's threshold, per part (stems, fruit, ...)"),
     "evaluate": ("trav_nav.training.evaluate", "the paper's 'Performance of TEM' table, curves and baselines on Greenhouse A"),

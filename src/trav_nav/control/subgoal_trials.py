@@ -30,7 +30,7 @@ import shutil
 import socket
 import subprocess
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -224,6 +224,7 @@ def run_trial(cfg: SubgoalTrialConfig, out_dir: Path, wall_timeout: Optional[flo
     launch failed, or ran past ``wall_timeout``) comes back with ``error`` set."""
     if shutil.which("roslaunch") is None:
         raise RuntimeError("roslaunch not found: source the catkin workspace (make setup) first")
+    out_dir = Path(out_dir).resolve()  # roslaunch runs its nodes in ROS_HOME: pass absolute paths
     out_dir.mkdir(parents=True, exist_ok=True)
     result = out_dir / f"{cfg.name}.json"
     if result.exists():
@@ -306,7 +307,8 @@ def summarize(cfg: SubgoalTrialConfig, data: Dict[str, Any]) -> Dict[str, Any]:
         s["post_contact"] = post_contact
         s["gap_to_post_m"] = round(cfg.post_x - 0.3 - mon["end_xy"][0], 3)  # body front to the post's centre line
     if cfg.scenario == "kill" and "kill" in data:
-        s["stop_latency_s"] = kill_latency(data["kill"])
+        latency = kill_latency(data["kill"])
+        s["stop_latency_s"] = None if latency is None else round(latency, 3)
     return s
 
 
@@ -356,10 +358,12 @@ def markdown(results: List[Dict[str, Any]], title: str) -> str:
     for r in table_rows(results):
         name = "Ours (move_base, traversability map)" if r["mode"] == "traversability" else "Geometry-only baseline"
         err = f" ({r['errors']} without result)" if r["errors"] else ""
-        lines.append(f"| {name} | {r['trials']} | {r['traversed']} ({r['intervened']}) | {r['stuck']}{err} | {r['contacts']} | {r['interventions']} |")
+        lines.append(f"| {name} | {r['trials']} | {r['traversed']} ({r['intervened']}) | {r['stuck']}{err} | {r['contacts']} "
+                     f"| {r['interventions']} |")
     p = PAPER_ROW
     lines.append(f"| Paper (move_base) | {p['trials']} | {p['traversed']} ({p['intervened']}) | {p['stuck']} | - | - |")
-    lines += ["", "| Trial | Outcome | Subgoals | Time [s] | End (x, y) | Contacts | Notes |", "| --- | --- | ---: | ---: | --- | ---: | --- |"]
+    lines += ["", "| Trial | Outcome | Subgoals | Time [s] | End (x, y) | Contacts | Notes |",
+              "| --- | --- | ---: | ---: | --- | ---: | --- |"]
     for r in results:
         s, c = r["summary"], r["config"]
         notes = []
@@ -372,8 +376,9 @@ def markdown(results: List[Dict[str, Any]], title: str) -> str:
         if s["outcome"] == "error":
             notes.append(s.get("error", ""))
         end = s.get("end_xy") or ["-", "-"]
-        lines.append(f"| {c['scenario']} {c['mode']} {c['variant']} house {c['house_seed']} path {c['path_index']} | {s['outcome']} | "
-                     f"{s.get('goals', '-')} | {s.get('time_s', '-')} | ({end[0]}, {end[1]}) | {s.get('contacts', '-')} | {'; '.join(notes)} |")
+        trial = f"{c['scenario']} {c['mode']} {c['variant']} house {c['house_seed']} path {c['path_index']}"
+        lines.append(f"| {trial} | {s['outcome']} | {s.get('goals', '-')} | {s.get('time_s', '-')} | ({end[0]}, {end[1]}) | "
+                     f"{s.get('contacts', '-')} | {'; '.join(notes)} |")
     warnings: Dict[str, int] = {}
     for r in results:
         for k, v in r.get("move_base_warnings", {}).items():

@@ -51,7 +51,8 @@ def xwd_to_rgb(data: bytes) -> np.ndarray:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="docs/rviz_subgoal.png", help="PNG file (default: %(default)s)")
-    parser.add_argument("--delay", type=float, default=75.0, help="wall seconds after the start before the shot (default: %(default)s)")
+    parser.add_argument("--delay", type=float, default=40.0,
+                        help="wall seconds after the start before the shot (default: %(default)s; the trial ends after about 70)")
     parser.add_argument("--house-seed", type=int, default=2, help="house (default: %(default)s; the bundle was trained on 0)")
     parser.add_argument("--variant", default="A", choices=("A", "B"))
     parser.add_argument("--size", default="1312x900", help="screen size WxH (default: %(default)s, the rviz config's window)")
@@ -71,7 +72,8 @@ def run(args) -> int:
     launch_args = [a for a in cfg.launch_args(tmp / "trial.json")] + ["rviz:=true"]
     port = 11400 + args.display
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_HOSTNAME="127.0.0.1", LIBGL_ALWAYS_SOFTWARE="1")
-    cmd = ["xvfb-run", "-n", str(args.display), "-s", f"-screen 0 {args.size}x24",
+    auth = tmp / "Xauthority"  # xvfb-run's cookie; xwd needs it to open the display
+    cmd = ["xvfb-run", "-n", str(args.display), "-f", str(auth), "-s", f"-screen 0 {args.size}x24",
            "roslaunch", "-p", str(port), "trav_nav", "subgoal_trial.launch", *launch_args]
     log = open(tmp / "launch.log", "w")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
@@ -82,7 +84,8 @@ def run(args) -> int:
                 sys.stderr.write(f"trav_nav rviz-screenshot: the launch ended early (exit {proc.returncode}); log: {tmp / 'launch.log'}\n")
                 return 1
             time.sleep(1.0)
-        dump = subprocess.run(["xwd", "-root", "-silent", "-display", f":{args.display}"], capture_output=True, check=True).stdout
+        dump = subprocess.run(["xwd", "-root", "-silent", "-display", f":{args.display}"], capture_output=True, check=True,
+                              env=dict(os.environ, XAUTHORITY=str(auth))).stdout
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGINT)

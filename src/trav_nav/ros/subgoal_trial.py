@@ -22,6 +22,7 @@ the graph with it.
 """
 
 import json
+import os
 import re
 import sys
 import threading
@@ -65,14 +66,14 @@ class SubgoalTrialParams:
     kill_node: str = "/perception_node"
     kill_observe: float = 6.0  # [s] watch this long after the kill, then end the trial
     startup_timeout: float = 120.0  # [s] wall time for the simulator, tf and move_base to come up
-    result: str = ""  # JSON output file (required)
+    result: str = ""  # JSON output file (required; absolute: roslaunch starts nodes in ROS_HOME)
     costmap_crop: List[float] = field(default_factory=lambda: [-2.0, 10.0, -3.0, 6.0])  # world x0, x1, y0, y1 kept
 
 
 class SubgoalTrialNode:
     def __init__(self, params: SubgoalTrialParams) -> None:
-        if not params.result:
-            raise ValueError("~result (the JSON output file) is required")
+        if not params.result or not os.path.isabs(params.result):
+            raise ValueError(f"~result must be an absolute path of the JSON output file (nodes run in ROS_HOME), got {params.result!r}")
         if not params.subgoals or any(len(g) != 2 for g in params.subgoals):
             raise ValueError(f"~subgoals must be a non-empty list of [x, y], got {params.subgoals!r}")
         self.p = params
@@ -97,6 +98,7 @@ class SubgoalTrialNode:
         self.last_cmd = (0.0, 0.0)
         self.killed_at = -1.0
         self.cloud_before_kill = -1.0
+        self.goal_sent = float("inf")  # ROS time the last goal was sent
         self.tf_buffer = tf2_ros.Buffer()
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.goal_pub = rospy.Publisher("move_base_simple/goal", PoseStamped, queue_size=1, latch=True)
@@ -202,7 +204,7 @@ class SubgoalTrialNode:
         """move_base aborted (or rejected) the goal sent last."""
         with self.lock:
             statuses = list(self.statuses)
-        sent = getattr(self, "goal_sent", 1e18) - 0.5
+        sent = self.goal_sent - 0.5
         return any(s.goal_id.stamp.to_sec() >= sent and s.status in (GoalStatus.ABORTED, GoalStatus.REJECTED) for s in statuses)
 
     def intervene(self) -> None:
@@ -233,7 +235,7 @@ class SubgoalTrialNode:
             if ok and self.T_world_odom() is not None:
                 return
             if time.monotonic() > t_end:
-                raise RuntimeError("simulator, perception or move_base not up within %.0f s" % self.p.startup_timeout)
+                raise RuntimeError(f"simulator, perception or move_base not up within {self.p.startup_timeout:.0f} s")
             time.sleep(0.2)
 
     def run(self) -> dict:
