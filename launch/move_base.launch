@@ -2,7 +2,7 @@
   <!-- move_base fed by the perception node's obstacle and clearing clouds and the laser scan.
        The same common costmap parameters go into both costmaps; topics and frames are args.
        optional:=true starts move_base through trav_nav's run_if_installed wrapper, which logs a
-       warning and idles where move_base is not installed (Debian 12) instead of failing.
+       warning and idles where move_base is not installed instead of failing (move_base.test then skips).
        filter_scan:=true (default) puts scan_filter between the laser and the costmaps. -->
   <arg name="obstacle_cloud" default="obstacle_cloud" doc="obstacle cloud of the perception node (PointCloud2)"/>
   <arg name="clearing_cloud" default="clearing_cloud" doc="clearing cloud of the perception node (PointCloud2)"/>

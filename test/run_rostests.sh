@@ -13,7 +13,9 @@ status=$?
 # rosunit records a unittest skip as a pass: tests that skip leave <results xml>.skipped with the
 # reason (test/rostest/move_base_check.py), counted here so that the summary shows them as skips.
 mapfile -t skipped < <(find build/test_results/trav_nav "${ROS_HOME:-$HOME/.ros}/test_results/trav_nav" -name '*.skipped' 2>/dev/null)
-echo "$summary" | grep -vE '^Skipping' | sed -E "s/^(Summary: .*)$/\1, ${#skipped[@]} skipped/" || true
+# catkin_test_results' own "N skipped" is always 0 here: ours replaces it (or is appended).
+echo "$summary" | grep -vE '^Skipping' | sed -E -e "/^Summary: .* skipped$/ s/[0-9]+ skipped$/${#skipped[@]} skipped/" \
+  -e "/^Summary: /{/skipped$/!s/$/, ${#skipped[@]} skipped/}" || true
 for f in "${skipped[@]}"; do echo "SKIPPED $(basename "$f" .xml.skipped): $(cat "$f")"; done
 total=$(echo "$summary" | sed -nE 's/^Summary: ([0-9]+) tests.*/\1/p')
 if [ "${total:-0}" = 0 ]; then echo "rostest: no test ran"; exit 1; fi

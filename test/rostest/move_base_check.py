@@ -10,7 +10,8 @@ leaf-covered stretch of the path; a post stands further along the path. Checks:
     costmaps' height windows, compared with every costmap update during the drive (and there must
     be some);
   * lethal cells at the post.
-Skips with a clear reason where move_base is not installed (Debian 12 packages no navigation).
+Skips with a clear reason where move_base is not installed (no ros-noetic-navigation, and no navigation
+source for make setup to build), and leaves <results xml>.skipped for test/run_rostests.sh to count.
 
 Parameters (``~``, world frame = the simulator's; odom = the start pose):
   goal_x [m] world x of the subgoal on the path centre line (y = ``path_y``);

@@ -38,8 +38,8 @@ def main(argv: Optional[List[str]] = None) -> None:
 
     rospy.init_node(executable, argv=[executable] + rest)
     rospy.logwarn(
-        "%s/%s is not installed (Debian 12 does not package ROS navigation); not starting it. "
-        "Install ros-noetic-navigation on a ROS Noetic machine to run it.",
+        "%s/%s is not installed; not starting it. On ROS Noetic: apt install ros-noetic-navigation; "
+        "on Debian 12 (no navigation packages): make setup NAVIGATION_SRC=<navigation source tarball or folder>.",
         package,
         executable,
     )
