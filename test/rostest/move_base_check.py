@@ -37,7 +37,7 @@ from sensor_msgs.msg import PointCloud2
 
 from trav_nav.classes import TRAVERSABLE_PLANT_COLOUR
 from trav_nav.geometry import make_transform
-from trav_nav.ros.conversions import cloud_to_points
+from trav_nav.ros.conversions import apply_grid_update, cloud_to_points, occupancy_grid_to_array
 
 LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid
 BAND = (0.1, 0.6)  # [m] the costmap obstacle cloud's min/max_obstacle_height (config/costmap_common_params.yaml)
@@ -72,12 +72,11 @@ class Grid:
 
     def __init__(self, msg: OccupancyGrid):
         self.header, self.info = msg.header, msg.info
-        self.data = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+        self.data = occupancy_grid_to_array(msg)
 
     def apply(self, msg: OccupancyGridUpdate) -> bool:
-        if msg.y + msg.height > self.data.shape[0] or msg.x + msg.width > self.data.shape[1]:
+        if not apply_grid_update(self.data, msg):
             return False
-        self.data[msg.y:msg.y + msg.height, msg.x:msg.x + msg.width] = np.asarray(msg.data, np.int8).reshape(msg.height, msg.width)
         self.header = msg.header
         return True
 

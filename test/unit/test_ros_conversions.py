@@ -504,3 +504,26 @@ def test_scan_empty_and_malformed():
         scan_to_points(_scan([1.0, 2.0], inc=0.0))
     with pytest.raises(ConversionError, match="non-finite"):
         scan_to_points(_scan([1.0], range_max=float("nan")))
+
+
+def test_occupancy_grid_and_its_updates():
+    from map_msgs.msg import OccupancyGridUpdate
+    from nav_msgs.msg import OccupancyGrid
+
+    from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array
+
+    msg = OccupancyGrid()
+    msg.info.width, msg.info.height = 4, 3
+    msg.data = list(range(12))
+    grid = occupancy_grid_to_array(msg)
+    assert grid.shape == (3, 4) and grid.dtype == np.int8 and grid[2, 1] == 9  # row-major, row = y
+    up = OccupancyGridUpdate(x=1, y=1, width=2, height=2, data=[100, 100, -1, -1])
+    assert apply_grid_update(grid, up)
+    assert grid[1, 1] == 100 and grid[2, 2] == -1 and grid[0, 1] == 1
+    before = grid.copy()
+    assert not apply_grid_update(grid, OccupancyGridUpdate(x=3, y=0, width=2, height=1, data=[5, 5]))  # past the edge
+    assert not apply_grid_update(grid, OccupancyGridUpdate(x=0, y=0, width=2, height=1, data=[5]))  # short data
+    assert np.array_equal(grid, before)
+    msg.data = [0] * 5
+    with pytest.raises(ConversionError, match="4x3"):
+        occupancy_grid_to_array(msg)

@@ -610,3 +610,23 @@ def scan_no_return_endpoints(msg: LaserScan, range_m: Optional[float] = None, nd
     r = float(msg.range_max) if range_m is None else float(range_m)
     no_return = np.isposinf(ranges)
     return _polar_to_points(np.full(int(no_return.sum()), r), angles[no_return], ndim)
+
+
+def occupancy_grid_to_array(msg) -> np.ndarray:
+    """(height, width) int8 copy of a nav_msgs/OccupancyGrid's data (row = y, -1 = unknown)."""
+    info = msg.info
+    if len(msg.data) != info.width * info.height:
+        raise ConversionError(f"OccupancyGrid has {len(msg.data)} cells, its info says {info.width}x{info.height}")
+    return np.array(msg.data, dtype=np.int8).reshape(info.height, info.width)
+
+
+def apply_grid_update(grid: np.ndarray, update) -> bool:
+    """Write a map_msgs/OccupancyGridUpdate (costmap_2d sends one for the changed window between its
+    whole-grid messages) into ``grid`` in place; False, and nothing written, if it does not fit."""
+    if update.y + update.height > grid.shape[0] or update.x + update.width > grid.shape[1]:
+        return False
+    if len(update.data) != update.width * update.height:
+        return False
+    grid[update.y:update.y + update.height, update.x:update.x + update.width] = np.asarray(
+        update.data, dtype=np.int8).reshape(update.height, update.width)
+    return True

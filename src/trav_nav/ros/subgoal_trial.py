@@ -46,6 +46,7 @@ from std_srvs.srv import Empty
 from trav_nav.control.subgoal_trials import SubgoalMonitor
 from trav_nav.geometry import invert, make_transform
 from trav_nav.io_utils import write_json_atomic
+from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array
 
 from .params import load_params
 
@@ -153,23 +154,19 @@ class SubgoalTrialNode:
             self.plan_odom = [[p.pose.position.x, p.pose.position.y] for p in msg.poses]
 
     def _on_costmap(self, msg: OccupancyGrid) -> None:
-        grid = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+        grid = (msg.info, occupancy_grid_to_array(msg))
         with self.lock:
-            self.costmap = (msg.info, grid)
+            self.costmap = grid
 
     def _on_local_costmap(self, msg: OccupancyGrid) -> None:
-        grid = np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+        grid = (msg.info, occupancy_grid_to_array(msg))
         with self.lock:
-            self.local_costmap = (msg.info, grid)
+            self.local_costmap = grid
 
     def _on_costmap_update(self, msg: OccupancyGridUpdate) -> None:
         with self.lock:
-            if self.costmap is None:
-                return
-            grid = self.costmap[1]
-            if msg.y + msg.height > grid.shape[0] or msg.x + msg.width > grid.shape[1]:
-                return  # an update for a grid we have not received yet
-            grid[msg.y:msg.y + msg.height, msg.x:msg.x + msg.width] = np.asarray(msg.data, dtype=np.int8).reshape(msg.height, msg.width)
+            if self.costmap is not None:
+                apply_grid_update(self.costmap[1], msg)  # False: for a grid not received yet
 
     def _on_log(self, msg: Log) -> None:
         if msg.name != "/move_base" or msg.level < Log.WARN:
