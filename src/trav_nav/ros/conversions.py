@@ -25,6 +25,7 @@ from sensor_msgs.msg import CameraInfo, Image, LaserScan, PointCloud2, PointFiel
 from std_msgs.msg import Header
 
 from trav_nav.camera import PinholeCamera
+from trav_nav.geometry import make_transform
 
 __all__ = [
     "ConversionError",
@@ -40,6 +41,9 @@ __all__ = [
     "cloud_to_points",
     "scan_to_points",
     "scan_no_return_endpoints",
+    "occupancy_grid_to_array",
+    "apply_grid_update",
+    "transform_to_matrix",
 ]
 
 logger = logging.getLogger(__name__)
@@ -630,3 +634,10 @@ def apply_grid_update(grid: np.ndarray, update) -> bool:
     grid[update.y:update.y + update.height, update.x:update.x + update.width] = np.asarray(
         update.data, dtype=np.int8).reshape(update.height, update.width)
     return True
+
+
+def transform_to_matrix(transform_stamped) -> np.ndarray:
+    """(4, 4) float64 matrix of a geometry_msgs/TransformStamped (T_target_source)."""
+    t = transform_stamped.transform.translation
+    q = transform_stamped.transform.rotation
+    return make_transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))

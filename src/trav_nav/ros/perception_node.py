@@ -45,7 +45,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
 from trav_nav.camera import PinholeCamera
-from trav_nav.geometry import make_transform
 from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.ros.conversions import (
@@ -56,6 +55,7 @@ from trav_nav.ros.conversions import (
     numpy_to_image,
     points_to_cloud,
     rgb_to_image,
+    transform_to_matrix,
 )
 from trav_nav.ros.params import load_params
 
@@ -133,13 +133,6 @@ def load_model(params: PerceptionParams):
     except Exception as exc:  # BundleError, torch errors, a missing torch install: all fatal here
         hint = " (build it with `make model`, or set ~bundle)" if not path.exists() else ""
         raise BundleLoadFailed(f"cannot load the model bundle {path}: {exc}{hint}") from exc
-
-
-def transform_to_matrix(transform_stamped) -> np.ndarray:
-    """(4, 4) float64 matrix of a geometry_msgs/TransformStamped (T_target_source)."""
-    t = transform_stamped.transform.translation
-    q = transform_stamped.transform.rotation
-    return make_transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
 
 
 class _Stats:

@@ -44,9 +44,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Empty
 
 from trav_nav.control.subgoal_trials import SubgoalMonitor
-from trav_nav.geometry import invert, make_transform
+from trav_nav.geometry import invert
 from trav_nav.io_utils import write_json_atomic
-from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array
+from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array, transform_to_matrix
 
 from .params import load_params
 
@@ -181,8 +181,7 @@ class SubgoalTrialNode:
             t = self.tf_buffer.lookup_transform("world", "odom", rospy.Time(0), rospy.Duration(0.5))
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
             return None
-        tr, q = t.transform.translation, t.transform.rotation
-        return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+        return transform_to_matrix(t)
 
     def send_goal(self, xy) -> None:
         T = self.T_world_odom()
