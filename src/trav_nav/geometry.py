@@ -110,6 +110,12 @@ def unpack_voxel_keys(keys: np.ndarray) -> np.ndarray:
     return out - _KEY_OFFSET
 
 
+def voxel_column_keys(keys: np.ndarray) -> np.ndarray:
+    """(N,) int64 keys of the (x, y) columns of voxel keys: equal for voxels stacked in z, and
+    sorted keys give sorted column keys (each column's voxels adjacent, in z order)."""
+    return np.asarray(keys, dtype=np.int64) >> _KEY_BITS
+
+
 def voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """(N,) int64 voxel keys of (N, 3) points."""
     return pack_voxel_keys(voxel_indices(points, voxel_size))

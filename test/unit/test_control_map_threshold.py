@@ -8,16 +8,19 @@ import pytest
 from trav_nav.classes import NUM_SSM_CLASSES
 from trav_nav.control import map_threshold as mt
 from trav_nav.control.closed_loop import GroundTruthPerception, GroundTruthPrediction
+from trav_nav.mapping.voxel_map import VoxelMapConfig
 from trav_nav.sim.parts import PART_IDS
 
 LEAF, BRANCH, STEM, FRUIT, POST, VOID = (PART_IDS[n] for n in ("leaf", "branch", "stem", "fruit", "post", "void"))
 SHORT = dict(paths=(0,), max_frames=25)
+#: The paper's map: every traversable plant voxel may be freed.
+NO_NET = dict(SHORT, voxel_map=VoxelMapConfig(standing_net=False))
 
 
 def samples(rows):
-    """rows: (plant, p_traversable, part)."""
-    plant, p, part = zip(*rows)
-    return mt.VoxelSamples(np.array(plant, bool), np.array(p, np.float32), np.array(part, np.uint8), frames=1)
+    """rows: (freeable, p_traversable, part)."""
+    freeable, p, part = zip(*rows)
+    return mt.VoxelSamples(np.array(freeable, bool), np.array(p, np.float32), np.array(part, np.uint8), frames=1)
 
 
 def test_curve_counts_free_voxels_per_threshold():
@@ -66,7 +69,7 @@ class EverythingTraversable(GroundTruthPerception):
 
 @pytest.fixture(scope="module")
 def ground_truth_curve():
-    s = mt.collect_samples(mt.MapThresholdConfig(**SHORT), GroundTruthPerception(), 0)
+    s = mt.collect_samples(mt.MapThresholdConfig(**NO_NET), GroundTruthPerception(), 0)
     return s, mt.threshold_curve(s)
 
 
@@ -83,10 +86,22 @@ def test_ground_truth_perception_frees_leaves_and_keeps_stems(ground_truth_curve
 
 
 def test_a_map_that_frees_every_plant_voxel_is_caught():
-    s = mt.collect_samples(mt.MapThresholdConfig(**SHORT), EverythingTraversable(), 0)
+    s = mt.collect_samples(mt.MapThresholdConfig(**NO_NET), EverythingTraversable(), 0)
     c = mt.threshold_curve(s)
     assert min(c["groups"]["stem"]["freed"]) > 0.9  # stems freed at every threshold
     assert max(c["groups"]["artificial"]["freed"]) < 0.01  # artificial parts are not plant (boundary voxels aside)
+
+
+def test_the_safety_net_keeps_most_stems_of_a_map_that_frees_every_plant_voxel(ground_truth_curve):
+    s = mt.collect_samples(mt.MapThresholdConfig(**SHORT), EverythingTraversable(), 0)
+    c = mt.threshold_curve(s)
+    # Stems whose foot the camera saw stand; those seen only above pipes and leaves do not.
+    assert max(c["groups"]["stem"]["freed"]) < 0.4
+    # Its cost with perfect perception: leaves that hang down to the band over a whole column.
+    s = mt.collect_samples(mt.MapThresholdConfig(**SHORT), GroundTruthPerception(), 0)
+    with_net = mt.threshold_curve(s)
+    _, without = ground_truth_curve
+    assert 0.7 < min(with_net["recall"]) < min(without["recall"])
 
 
 def test_evaluate_writes_table_json_and_figure(tmp_path):

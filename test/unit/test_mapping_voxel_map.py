@@ -280,3 +280,102 @@ def test_bad_inputs_raise_clear_errors():
         m.integrate(obs([[0.0, 0.0, 0.0]], [7], [0.5]))
     with pytest.raises(ValueError, match="disagree"):
         Observation(np.zeros((2, 3), np.float32), np.zeros(1, np.uint8), np.zeros(2, np.float32), np.zeros(3))
+
+
+# ------------------------------------------------------------------ the standing-column safety net
+def _column(x, y, z_from, z_to, step=0.1):
+    """Points at the voxel centres of one column from z_from to z_to (inclusive) [m]."""
+    return [[x, y, z] for z in np.arange(z_from, z_to + 1e-6, step)]
+
+
+def _traversable_plant_everywhere(points):
+    """The bundle that the issue met: everything is plant with traversability 1."""
+    return obs(points, [PLANT] * len(points), [1.0] * len(points))
+
+
+def test_a_floor_standing_column_stays_an_obstacle_while_a_hanging_leaf_is_freed():
+    floor = [[x, y, 0.05] for x in (0.05, 0.15, 0.25, 0.35) for y in (0.05, 0.15)]
+    post = _column(0.05, 0.05, 0.15, 1.45)  # stands on the floor (with the floor voxel below it)
+    leaf = _column(0.25, 0.05, 0.35, 0.75)  # hangs from 0.3 m: the band 0.1-0.3 under it is empty
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    for _ in range(3):
+        m.integrate(_traversable_plant_everywhere(floor + post + leaf))
+    s = m.snapshot()
+    post_i = [voxel_of(s, p) for p in post]
+    leaf_i = [voxel_of(s, p) for p in leaf]
+    assert s.standing[post_i].all() and s.obstacle[post_i].all() and not s.free[post_i].any()
+    assert not s.clearing[post_i].any()  # a standing voxel never clears the costmap either
+    assert s.free[leaf_i].all() and not s.standing[leaf_i].any()
+    # The floor voxel under the post is part of its column (and an obstacle, as every non-free voxel).
+    assert s.standing[voxel_of(s, [0.05, 0.05, 0.05])]
+    assert not s.standing[voxel_of(s, [0.35, 0.05, 0.05])]
+
+
+def test_the_net_off_frees_the_post_as_the_paper_does():
+    post = _column(0.05, 0.05, 0.05, 1.45)
+    m = VoxelMap(exact_config(standing_net=False), CLASS_LIK, TRAV_LIK)
+    for _ in range(3):
+        m.integrate(_traversable_plant_everywhere(post))
+    s = m.snapshot()
+    assert s.free.all() and not s.standing.any()
+
+
+def test_a_column_stands_only_if_every_band_cell_is_filled():
+    # 0.1-0.3 m is the cells z = 1 and 2: a leaf reaching down to 0.2 m leaves cell 1 empty.
+    low_leaf = _column(0.05, 0.05, 0.25, 0.65)
+    touching = _column(1.05, 0.05, 0.15, 0.65)  # reaches into cell 1: stands (the net's cost)
+    short_box = _column(2.05, 0.05, 0.05, 0.25)  # a 0.3 m bucket: exactly fills the band
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    m.integrate(_traversable_plant_everywhere(low_leaf + touching + short_box))
+    s = m.snapshot()
+    assert not s.standing[[voxel_of(s, p) for p in low_leaf]].any()
+    assert s.standing[[voxel_of(s, p) for p in touching]].all()
+    assert s.standing[[voxel_of(s, p) for p in short_box]].all()
+    # A wider band (up to 0.5 m) needs cells 1-4: the bucket no longer stands, the touching leaf still does.
+    m = VoxelMap(exact_config(standing_max_height=0.5), CLASS_LIK, TRAV_LIK)
+    m.integrate(_traversable_plant_everywhere(touching + short_box))
+    s = m.snapshot()
+    assert s.standing[[voxel_of(s, p) for p in touching]].all()
+    assert not s.standing[[voxel_of(s, p) for p in short_box]].any()
+
+
+def test_standing_columns_are_found_per_column_in_negative_coordinates_too():
+    from trav_nav.mapping.voxel_map import standing_columns
+
+    idx = np.array([[-3, -2, 1], [-3, -2, 2], [-3, -2, 7], [-3, -1, 1], [0, 0, 2], [0, 0, 1], [5, -9, 0]])
+    from trav_nav.geometry import pack_voxel_keys
+
+    keys = pack_voxel_keys(idx)
+    order = np.argsort(keys)
+    got = standing_columns(keys[order], 1, 3)
+    expected = np.array([True, True, True, False, True, True, False])[order]
+    assert got.tolist() == expected.tolist()
+    assert standing_columns(np.zeros(0, np.int64), 1, 3).shape == (0,)
+
+
+def test_standing_band_is_validated():
+    with pytest.raises(ValueError, match="standing_min_height"):
+        VoxelMapConfig(standing_min_height=0.3, standing_max_height=0.3)
+    with pytest.raises(ValueError, match="standing_min_height"):
+        VoxelMapConfig(standing_min_height=-0.1)
+    assert VoxelMapConfig().standing_cells() == (1, 3)
+    assert VoxelMapConfig(voxel_size=0.05, standing_min_height=0.1, standing_max_height=0.32).standing_cells() == (2, 7)
+
+
+def test_a_column_seen_standing_stays_standing_when_its_foot_goes_out_of_view():
+    # Close to the robot the camera sees only the post's upper part: the foot's voxels go stale
+    # and are removed, the upper voxels are still observed and must stay obstacles.
+    post = _column(0.05, 0.05, 0.05, 1.05)
+    upper = [p for p in post if p[2] > 0.5]
+    m = VoxelMap(exact_config(stale_frames=2), CLASS_LIK, TRAV_LIK)
+    m.integrate(_traversable_plant_everywhere(post))
+    for _ in range(4):
+        m.integrate(_traversable_plant_everywhere(upper + [[0.05, 0.05, 1.15]]))  # and a new voxel on top
+    s = m.snapshot()
+    assert len(s) == len(upper) + 1  # the foot is gone
+    assert s.standing.all() and not s.free.any()
+    # Once every voxel of the column is gone, the memory is gone too.
+    for _ in range(3):
+        m.integrate(_traversable_plant_everywhere([[3.05, 0.05, 0.55]]))
+    m.integrate(_traversable_plant_everywhere(upper))
+    assert not m.snapshot().standing.any() and m.snapshot().free.all()

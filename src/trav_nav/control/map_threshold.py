@@ -15,7 +15,8 @@ simulator's part ids (leaf, branch, stem, post, ...). After every frame, every v
 deployed map inside ``region`` (the space the robot is about to drive through, base_link) is one
 sample: its fused class, its P(traversable) and the part that dominates it. The region spans
 the path and the stem lines of both rows, so that stems and fruit are scored next to the leaves.
-A voxel is free at threshold t when its class is plant and P(traversable) > t, as in the map.
+A voxel is free at threshold t when its class is plant, P(traversable) > t and (with the map's
+safety net on) its column does not stand on the floor, as in the map.
 Per t:
 
 * traversable voxels (ground-truth leaf or branch) freed: true positives; kept as obstacles: false
@@ -116,7 +117,7 @@ def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
 class VoxelSamples:
     """Scored voxel-frames: the deployed map's class and P(traversable), the ground-truth part."""
 
-    plant: np.ndarray  # (N,) bool fused class is plant
+    freeable: np.ndarray  # (N,) bool fused class plant and, with the map's safety net on, not in a standing column
     p_traversable: np.ndarray  # (N,) float32
     part: np.ndarray  # (N,) uint8 dominant ground-truth part (0 = void: not matched)
     frames: int = 0
@@ -125,7 +126,7 @@ class VoxelSamples:
     def concatenate(items: List["VoxelSamples"]) -> "VoxelSamples":
         if not items:
             return VoxelSamples(np.zeros(0, bool), np.zeros(0, np.float32), np.zeros(0, np.uint8))
-        return VoxelSamples(np.concatenate([s.plant for s in items]), np.concatenate([s.p_traversable for s in items]),
+        return VoxelSamples(np.concatenate([s.freeable for s in items]), np.concatenate([s.p_traversable for s in items]),
                             np.concatenate([s.part for s in items]), sum(s.frames for s in items))
 
 
@@ -180,7 +181,8 @@ def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> Voxe
         j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
         matched = truth.keys[j] == keys
         part[matched] = truth.labels[j[matched]]
-    return VoxelSamples(snap.labels[inside] == PLANT, snap.p_traversable[inside].astype(np.float32), part, frames=1)
+    freeable = (snap.labels[inside] == PLANT) & ~snap.standing[inside]
+    return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1)
 
 
 def threshold_curve(samples: VoxelSamples, thresholds: Optional[np.ndarray] = None) -> Dict[str, Any]:
@@ -196,8 +198,8 @@ def threshold_curve(samples: VoxelSamples, thresholds: Optional[np.ndarray] = No
     negative = ~positive & known
 
     def freed(mask: np.ndarray) -> np.ndarray:
-        """(T,) voxel-frames of ``mask`` that are free at each threshold (plant and p > t)."""
-        p = np.sort(samples.p_traversable[mask & samples.plant])
+        """(T,) voxel-frames of ``mask`` that are free at each threshold (freeable and p > t)."""
+        p = np.sort(samples.p_traversable[mask & samples.freeable])
         return (len(p) - np.searchsorted(p, thresholds, side="right")).astype(np.int64)
 
     tp = freed(positive)
@@ -308,8 +310,9 @@ def evaluate(cfg: MapThresholdConfig, perception, out_dir, progress: bool = True
               "curve": curve}
     write_json_atomic(out / "map_threshold.json", report)
     write_text_atomic(out / "map_threshold.md", f"# {title}\n\n" + markdown(curve, marks) +
-                      f"\nHighest IoU at {best:.2f}. Free = fused class plant and P(traversable) > threshold; "
-                      "rates over voxel-frames in the region ahead of the robot (see trav_nav.control.map_threshold).\n")
+                      f"\nHighest IoU at {best:.2f}. Free = fused class plant, P(traversable) > threshold and, with the "
+                      "safety net on, not in a standing column; rates over voxel-frames in the region ahead of the robot "
+                      "(see trav_nav.control.map_threshold).\n")
     plot_curve(curve, marks, out / "map_threshold.png", title)
     return report
 
@@ -331,6 +334,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=d.seed, help="sensor noise seed (default: %(default)s)")
     parser.add_argument("--threshold", type=float, default=d.voxel_map.threshold,
                         help="the map's configured threshold, marked in the outputs (default: %(default)s)")
+    parser.add_argument("--standing-net", default="on", choices=("on", "off"),
+                        help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
+    parser.add_argument("--standing-max-height", type=float, default=d.voxel_map.standing_max_height,
+                        help="top of the band a standing column fills [m] (default: %(default)s)")
     parser.add_argument("--max-frames", type=int, default=0, help="frames per path, 0 = the whole path (default: %(default)s)")
     parser.add_argument("--out", default="out/map_threshold", help="output folder (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
@@ -343,7 +350,9 @@ def run(args) -> int:
     try:
         paths = tuple(int(p) for p in str(args.paths).split(",") if p.strip())
         cfg = MapThresholdConfig(variant=args.variant, house_seed=args.house_seed, paths=paths, seed=args.seed,
-                                 max_frames=args.max_frames, voxel_map=VoxelMapConfig(threshold=args.threshold))
+                                 max_frames=args.max_frames,
+                                 voxel_map=VoxelMapConfig(threshold=args.threshold, standing_net=args.standing_net == "on",
+                                                          standing_max_height=args.standing_max_height))
     except ValueError as e:
         import sys
 

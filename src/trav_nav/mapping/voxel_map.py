@@ -14,6 +14,18 @@ label. Segmentation bleeds the floor's label into the edges of leaves hanging ju
 those votes would otherwise keep a leaf voxel "ground", i.e. an obstacle. The point still counts
 for the voxel's traversability and centroid. ``ground_max_height = inf`` restores the paper.
 
+The structural safety net, another addition (``standing_net``, on by default; off = the paper):
+a voxel column that rises from the floor, i.e. holds a voxel in every cell of the height band
+``[standing_min_height, standing_max_height)`` above the floor, is *standing* (a post, a pole, a
+stem, a crate, a person's legs), and no voxel of it is ever freed, whatever the network says.
+Plant parts that hang into the path from above leave the band empty under them and are freed
+as before. A column once seen standing stays standing while any of its voxels is in the map: close
+to the robot the camera no longer sees an object's foot, whose voxels then go stale and are
+removed, while the object's upper voxels are still observed. The net rests on geometry alone, so
+an object of a colour or shape that no training image showed, which the network may call
+traversable plant, still stops the robot. Its cost: a leaf that hangs down into the whole band
+of a column stays an obstacle.
+
 Class posteriors are kept as normalised log-probabilities, traversability as log-odds; both are
 clamped to ``[min_probability, 1 - min_probability]`` so that a voxel can still change its mind.
 Priors are uniform (1/C per class, 0.5 traversable). A voxel's point is the centroid of all
@@ -22,9 +34,9 @@ removed, so the map stays local and bounded.
 
 Outputs (at the voxel centroids):
   * obstacle cloud: every voxel except "free" ones, free = most probable class plant and
-    P(traversable) > threshold. Ground voxels are obstacles here, as in the paper ("the others
-    as obstacles"); consumers drop them by height (costmap ``min_obstacle_height``, the safety
-    controller's height band).
+    P(traversable) > threshold and (with the safety net) not in a standing column. Ground voxels
+    are obstacles here, as in the paper ("the others as obstacles"); consumers drop them by
+    height (costmap ``min_obstacle_height``, the safety controller's height band).
   * clearing cloud: free voxels and ground voxels, for costmap ray-tracing (a cloud of only
     obstacles never clears a cell; see DESIGN.md).
   * colours for rviz: plant blue, artificial red, ground yellow, free (traversable plant) green.
@@ -39,6 +51,7 @@ Storage: voxel keys (``trav_nav.geometry.pack_voxel_keys``) kept sorted, with pa
 arrays; a frame is merged with ``searchsorted`` and bincounts, no per-voxel Python.
 """
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
@@ -47,7 +60,7 @@ import numpy as np
 
 from trav_nav.camera import PinholeCamera
 from trav_nav.classes import CLASS_COLOURS, GROUND, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
-from trav_nav.geometry import pack_voxel_keys
+from trav_nav.geometry import pack_voxel_keys, unpack_voxel_keys, voxel_column_keys
 from trav_nav.mapping.projection import DepthProjector, Observation
 
 #: Per-frame voxel boxes up to this many cells are binned with a dense bincount; larger ones sort.
@@ -81,6 +94,13 @@ class VoxelMapConfig:
             can only keep a voxel from being ground (never free); it is freed only if plant wins
             (a voxel with no vote at all stays uniform, which ties to plant) and its
             traversability is above ``threshold``.
+        standing_net: the structural safety net (module doc): voxels of columns standing on the
+            floor are never freed. False = the paper's map, which frees every traversable plant voxel.
+        standing_min_height, standing_max_height: the band [m above the map frame's z = 0] in
+            which every voxel cell of a column must be occupied for the column to stand. The
+            lower edge lies above the floor's own voxels; the upper one at the top of the lowest
+            objects that the robot must not push (buckets, crates); leaves that hang down into
+            the whole band are the net's cost.
     """
 
     voxel_size: float = 0.1
@@ -95,6 +115,9 @@ class VoxelMapConfig:
     likelihood_floor: float = 1e-4
     depth_resize: str = "nearest"
     ground_max_height: float = 0.2
+    standing_net: bool = True
+    standing_min_height: float = 0.1
+    standing_max_height: float = 0.3
 
     def __post_init__(self) -> None:
         if not self.voxel_size > 0:
@@ -113,11 +136,22 @@ class VoxelMapConfig:
             raise ValueError(f"likelihood_floor must be in [0, 1), got {self.likelihood_floor}")
         if not self.ground_max_height > 0:  # also rejects NaN; inf disables the check
             raise ValueError(f"ground_max_height must be positive (inf: off), got {self.ground_max_height}")
+        if not 0.0 <= self.standing_min_height < self.standing_max_height < math.inf:
+            raise ValueError(
+                f"need 0 <= standing_min_height < standing_max_height (finite), got {self.standing_min_height}, {self.standing_max_height}"
+            )
+
+    def standing_cells(self) -> Tuple[int, int]:
+        """The voxel z indices ``[lo, hi)`` of the standing band (at least one cell)."""
+        lo = int(math.floor(self.standing_min_height / self.voxel_size + 1e-9))
+        hi = max(lo + 1, int(math.ceil(self.standing_max_height / self.voxel_size - 1e-9)))
+        return lo, hi
 
 
 @dataclass
 class IntegrationResult:
-    """What one :meth:`VoxelMap.integrate` call did (counts and stage times [s])."""
+    """What one :meth:`VoxelMap.integrate` call did (counts and stage times [s]; ``time_prune_s``
+    covers the removal of stale voxels and the standing-column update)."""
 
     frame: int
     num_points: int
@@ -141,6 +175,7 @@ class VoxelSnapshot:
         labels: (M,) uint8 most probable class.
         p_traversable: (M,) float32 posterior P(traversable).
         free: (M,) bool traversable plant (never set in geometry-only mode).
+        standing: (M,) bool in a column that stands on the floor (safety net; all False when off).
         obstacle: (M,) bool voxels of the obstacle cloud.
         clearing: (M,) bool voxels of the clearing cloud.
         num_points: (M,) int64 points accumulated per voxel.
@@ -152,6 +187,7 @@ class VoxelSnapshot:
     labels: np.ndarray
     p_traversable: np.ndarray
     free: np.ndarray
+    standing: np.ndarray
     obstacle: np.ndarray
     clearing: np.ndarray
     num_points: np.ndarray
@@ -198,6 +234,35 @@ def _log_normalise(log_p: np.ndarray) -> np.ndarray:
     return log_p - (m + np.log(np.exp(log_p - m).sum(axis=1, keepdims=True)))
 
 
+def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, sticky: Optional[np.ndarray] = None) -> np.ndarray:
+    """Which voxels lie in a standing column: one with a voxel in every z cell of ``[z_lo, z_hi)``,
+    or (with ``sticky``) one that holds a voxel already marked standing.
+
+    Args:
+        keys: (M,) int64 sorted unique voxel keys (:func:`trav_nav.geometry.pack_voxel_keys`:
+            the voxels of one (x, y) column are adjacent, ordered by z).
+        z_lo, z_hi: the band of voxel z indices.
+        sticky: (M,) bool voxels known to stand, or None.
+    Returns:
+        (M,) bool.
+    """
+    keys = np.asarray(keys, dtype=np.int64)
+    if keys.size == 0:
+        return np.zeros(0, dtype=bool)
+    column = voxel_column_keys(keys)
+    first = np.empty(keys.shape[0], dtype=bool)
+    first[0] = True
+    np.not_equal(column[1:], column[:-1], out=first[1:])
+    column_id = np.cumsum(first) - 1
+    num_columns = int(column_id[-1]) + 1
+    z = unpack_voxel_keys(keys)[:, 2]
+    in_band = (z >= z_lo) & (z < z_hi)
+    stands = np.bincount(column_id[in_band], minlength=num_columns) == z_hi - z_lo
+    if sticky is not None:
+        stands |= np.bincount(column_id, weights=sticky, minlength=num_columns) > 0
+    return stands[column_id]
+
+
 class VoxelMap:
     """A local semantic voxel map with Bayes-fused classes and traversability.
 
@@ -234,6 +299,7 @@ class VoxelMap:
         self._sum_xyz = np.zeros((0, 3), dtype=np.float64)
         self._count = np.zeros(0, dtype=np.int64)
         self._last_seen = np.zeros(0, dtype=np.int64)
+        self._standing = np.zeros(0, dtype=bool)
         self._frame = 0
         self._snapshot: Optional[VoxelSnapshot] = None
 
@@ -248,7 +314,8 @@ class VoxelMap:
     @property
     def nbytes(self) -> int:
         """Bytes held by the voxel arrays."""
-        return sum(a.nbytes for a in (self._keys, self._log_class, self._logodds, self._sum_xyz, self._count, self._last_seen))
+        arrays = (self._keys, self._log_class, self._logodds, self._sum_xyz, self._count, self._last_seen, self._standing)
+        return sum(a.nbytes for a in arrays)
 
     # ---------------------------------------------------------------- binning
     def _bin_frame(self, obs: Observation):
@@ -334,6 +401,7 @@ class VoxelMap:
             self._sum_xyz = grow(self._sum_xyz, 0.0)
             self._count = grow(self._count, 0)
             self._last_seen = grow(self._last_seen, self._frame)
+            self._standing = grow(self._standing, False)
         return index, num_new
 
     def observe(
@@ -395,6 +463,9 @@ class VoxelMap:
             self._sum_xyz = self._sum_xyz[keep]
             self._count = self._count[keep]
             self._last_seen = self._last_seen[keep]
+            self._standing = self._standing[keep]
+        if cfg.standing_net and not cfg.geometry_only:
+            self._standing = standing_columns(self._keys, *cfg.standing_cells(), sticky=self._standing)
         t3 = time.perf_counter()
         frame = self._frame
         self._frame += 1
@@ -409,12 +480,13 @@ class VoxelMap:
             labels = self._log_class.argmax(axis=1).astype(np.uint8) if len(self) else np.zeros(0, np.uint8)
             p_trav = 1.0 / (1.0 + np.exp(-self._logodds))
             centroids = (self._sum_xyz / np.maximum(self._count, 1)[:, None]).astype(np.float32)
+            standing = self._standing.copy()
             if cfg.geometry_only:
                 free = np.zeros(len(self), dtype=bool)
                 obstacle = np.ones(len(self), dtype=bool)
                 clearing = np.ones(len(self), dtype=bool)
             else:
-                free = (labels == PLANT) & (p_trav > cfg.threshold)
+                free = (labels == PLANT) & (p_trav > cfg.threshold) & ~standing
                 obstacle = ~free
                 clearing = free | (labels == GROUND) if cfg.num_classes > GROUND else free
             self._snapshot = VoxelSnapshot(
@@ -424,6 +496,7 @@ class VoxelMap:
                 labels=labels,
                 p_traversable=p_trav.astype(np.float32),
                 free=free,
+                standing=standing,
                 obstacle=obstacle,
                 clearing=clearing,
                 num_points=self._count.copy(),
@@ -431,4 +504,4 @@ class VoxelMap:
         return self._snapshot
 
 
-__all__ = ["IntegrationResult", "VoxelMap", "VoxelMapConfig", "VoxelSnapshot"]
+__all__ = ["IntegrationResult", "VoxelMap", "VoxelMapConfig", "VoxelSnapshot", "standing_columns"]
