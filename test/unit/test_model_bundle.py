@@ -3,6 +3,7 @@
 import hashlib
 import json
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -202,6 +203,41 @@ def test_invalid_json_rejected(saved, tmp_path):
         dst.writestr("model.pt", src.read("model.pt"))
     with pytest.raises(BundleError, match="not valid JSON"):
         load_bundle(bad)
+
+
+def test_training_warnings_round_trip(tmp_path):
+    warnings = ["masks: only 0.80 % of the traversal frames' pixels are in the traversability masks (threshold 1.0 %).",
+                "train_tem: c = 0.0187 (threshold 0.05)."]
+    path = tmp_path / "warned.tnb"
+    written = save_bundle(path, _trained_like_net(), _meta(training_warnings=warnings))
+    assert written.training_warnings == warnings
+    meta = read_meta(path)
+    assert meta.training_warnings == warnings and isinstance(meta.training_warnings, list)
+    assert meta.to_json_dict()["training_warnings"] == warnings
+    assert load_bundle(path, optimize=False, warmup=1).meta.training_warnings == warnings
+
+
+def test_bundle_without_training_warnings_still_loads(saved, tmp_path):
+    assert saved[2].training_warnings == [] and read_meta(saved[0]).training_warnings == []
+    old = _rewrite(saved[0], tmp_path / "old.tnb", meta_fn=lambda d: d.pop("training_warnings"))
+    with zipfile.ZipFile(old) as zf:
+        assert "training_warnings" not in json.loads(zf.read("meta.json"))
+    assert load_bundle(old, optimize=False, warmup=1).meta.training_warnings == []
+    d = read_meta(saved[0]).to_json_dict()
+    del d["training_warnings"]
+    assert BundleMeta.from_json_dict(d).training_warnings == []
+
+
+def test_committed_default_bundle_reads_with_no_training_warnings():
+    path = Path(__file__).resolve().parents[2] / "models" / "trav_nav_default.bundle"
+    assert read_meta(path).training_warnings == []
+
+
+@pytest.mark.parametrize("value", ["a warning", [1, 2], None, {"masks": "x"}])
+def test_malformed_training_warnings_rejected(saved, tmp_path, value):
+    bad = _rewrite(saved[0], tmp_path / "bad.tnb", meta_fn=lambda d: d.update(training_warnings=value))
+    with pytest.raises(BundleError, match="training_warnings must be a list of strings"):
+        read_meta(bad)
 
 
 def test_traversability_bins():

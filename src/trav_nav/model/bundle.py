@@ -5,7 +5,8 @@ provenance).
 
 Container: a zip file with two members,
 
-- ``meta.json``: the :class:`BundleMeta` fields plus ``model_sha256``, the SHA-256 of ``model.pt``;
+- ``meta.json``: the :class:`BundleMeta` fields plus ``model_sha256``, the SHA-256 of ``model.pt``
+  (fields in :data:`OPTIONAL_FIELDS` may be absent: bundles written before them still load);
 - ``model.pt``: ``torch.jit.save`` of :class:`~trav_nav.model.network.DeployModel` (not frozen,
   so that :func:`load_network` can rebuild the eager :class:`TravNet` from its state dict).
 
@@ -51,6 +52,8 @@ MODEL_MEMBER = "model.pt"
 TRAV_BINS = 20
 DEFAULT_INPUT_SIZE: Tuple[int, int] = (480, 256)
 DEFAULT_THRESHOLD = 0.75
+#: :class:`BundleMeta` fields that ``meta.json`` may lack; they then take their defaults.
+OPTIONAL_FIELDS = ("training_warnings",)
 _ROW_SUM_TOL = 1e-4
 
 
@@ -106,6 +109,9 @@ class BundleMeta:
         architecture: ``TravNet.config()`` (num_classes, scale, tem_kernel); filled by :func:`save_bundle`.
         provenance: free-form JSON: data, seeds, training settings; :func:`save_bundle` adds
             ``code_version`` when absent.
+        training_warnings: one sentence per weak training step found by
+            :func:`trav_nav.training.health.check_report` (``"<step>: <message>"``); empty when none
+            were found or the bundle predates them.
         format_version: container format version (:data:`FORMAT_VERSION`).
     """
 
@@ -120,6 +126,7 @@ class BundleMeta:
     trav_likelihood: Optional[np.ndarray] = None
     architecture: Dict[str, Any] = field(default_factory=dict)
     provenance: Dict[str, Any] = field(default_factory=dict)
+    training_warnings: List[str] = field(default_factory=list)
     format_version: int = FORMAT_VERSION
 
     def __post_init__(self) -> None:
@@ -136,6 +143,8 @@ class BundleMeta:
             self.threshold = float(self.threshold)
         self.mean = tuple(float(v) for v in self.mean)
         self.std = tuple(float(v) for v in self.std)
+        if isinstance(self.training_warnings, tuple):
+            self.training_warnings = list(self.training_warnings)
 
     @property
     def num_classes(self) -> int:
@@ -160,6 +169,8 @@ class BundleMeta:
             raise BundleError(f"threshold must be in [0, 1], got {self.threshold!r}")
         _check_likelihood("class_likelihood", self.class_likelihood, (n, n), f"for {n} classes")
         _check_likelihood("trav_likelihood", self.trav_likelihood, (2, TRAV_BINS), f"(tau, {TRAV_BINS} bins)")
+        if not (isinstance(self.training_warnings, list) and all(isinstance(w, str) for w in self.training_warnings)):
+            raise BundleError(f"training_warnings must be a list of strings, got {self.training_warnings!r}")
         arch_classes = self.architecture.get("num_classes")
         if arch_classes is not None and arch_classes != n:
             raise BundleError(f"architecture has num_classes={arch_classes} but {n} classes are listed: {self.classes}")
@@ -175,13 +186,14 @@ class BundleMeta:
 
     @classmethod
     def from_json_dict(cls, d: Dict[str, Any]) -> "BundleMeta":
-        """Build from ``meta.json`` content; unknown keys (``model_sha256``) are ignored."""
+        """Build from ``meta.json`` content; unknown keys (``model_sha256``) are ignored, absent
+        :data:`OPTIONAL_FIELDS` take their defaults."""
         names = {f for f in cls.__dataclass_fields__}
-        missing = sorted(names - set(d))
+        missing = sorted(names - set(d) - set(OPTIONAL_FIELDS))
         if missing:
             raise BundleError(f"meta.json lacks the field(s) {missing}")
         try:
-            return cls(**{k: d[k] for k in names})
+            return cls(**{k: d[k] for k in names if k in d})
         except (TypeError, ValueError) as e:
             raise BundleError(f"meta.json has a malformed field: {e}") from e
 

@@ -128,7 +128,8 @@ def fit_segmentation(net: TravNet, train: SegmentationArrays, val: Optional[Segm
 
     The held-out loss (fixed centre crops of ``val``) picks ``best.pt`` and drives early stopping;
     at the end ``net`` holds the best weights (the last ones without ``val``).
-    Returns a summary dict (history, best_epoch, best_loss, epochs_run, seconds).
+    Returns a summary dict (history, best_epoch, best_loss, epochs_run (by this call), last_epoch
+    (the last epoch trained, counting resumed ones), seconds, train_images, val_images).
     """
     ckpt_dir = Path(ckpt_dir)
     net.to(ctx.device)
@@ -195,7 +196,8 @@ def fit_segmentation(net: TravNet, train: SegmentationArrays, val: Optional[Segm
     if best.is_file():
         net.load_state_dict(load_checkpoint(best, map_location=ctx.device)["model"])
     return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "epochs_run": epochs_run,
-            "seconds": time.time() - t0, "train_images": len(train), "val_images": 0 if val is None else len(val)}
+            "last_epoch": start_epoch + epochs_run, "seconds": time.time() - t0, "train_images": len(train),
+            "val_images": 0 if val is None else len(val)}
 
 
 def _centre_crops(data: SegmentationArrays, width: int, height: int) -> SegmentationArrays:

@@ -20,7 +20,8 @@ Layout of ``work_dir``::
     masks/                      <frame>.png, masks.json, report.json
     tem/                        features.npy (cache), model.pt + checkpoints/
     calibration.json            c, P(z_o | l), P(z_tau | tau)
-    report.json                 summaries of all steps; config.<step>.yaml: resolved configs
+    report.json                 summaries of all steps, ``warnings`` about weak steps
+                                (:mod:`trav_nav.training.health`); config.<step>.yaml: resolved configs
 """
 
 import json
@@ -40,6 +41,7 @@ from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, seed_everything, set_threads
 from .config import save_resolved
 from .distributed import DistContext, barrier, init_distributed
+from .health import TrainingWarning, check_report, warning_dicts
 from .images import load_source_arrays, load_target_images
 from .masks import MaskConfig, evaluate_masks, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
@@ -89,12 +91,23 @@ def _json(obj):
     return obj
 
 
-def update_report(cfg: Config, step: str, summary: Dict) -> None:
-    """Merge ``summary`` into ``<work_dir>/report.json`` under ``step``."""
+def update_report(cfg: Config, step: str, summary: Dict) -> List[TrainingWarning]:
+    """Merge ``summary`` into ``<work_dir>/report.json`` under ``step`` and refresh its ``warnings``
+    (:func:`~trav_nav.training.health.check_report` of the merged report); returns the warnings."""
     path = work_dir(cfg) / "report.json"
     report = json.loads(path.read_text()) if path.is_file() else {}
     report[step] = _json(summary)
+    warnings = check_report(report)
+    report["warnings"] = warning_dicts(warnings)
     write_json_atomic(path, report)
+    return warnings
+
+
+def print_warnings(warnings: List[TrainingWarning], step: Optional[str] = None) -> None:
+    """Print ``warnings`` (those of ``step`` only, if given), one line each."""
+    for w in warnings:
+        if step is None or w.step == step:
+            print(f"WARNING {w}", flush=True)
 
 
 def _start(cfg: Config, step: str) -> DistContext:
@@ -175,10 +188,11 @@ def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optio
         train_idx, held_idx = split_blocks(len(names), float(pc["heldout_fraction"]), 10)
         write_json_atomic(out_dir / "split.json", {"target": str(target), "train": [names[i] for i in train_idx],
                                                    "heldout": [names[i] for i in held_idx]})
-        stats.update(target=str(target), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)))
+        stats.update(target=str(target), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)),
+                     source_domains=list(cfg["sources"]["domains"]))
         stats.update(_pseudo_label_accuracy(target, out_dir, names, w, h))
         write_json_atomic(out_dir / "stats.json", _json(stats))
-        update_report(cfg, "pseudo_labels", stats)
+        print_warnings(update_report(cfg, "pseudo_labels", stats), "pseudo_labels")
     barrier(ctx)
     return stats
 
@@ -225,7 +239,7 @@ def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
                         _fit_config(sc["fit"], int(cfg["seed"]) + 1000), work_dir(cfg) / "ssm", ctx, float(cfg["scale"]),
                         int(cfg["tem_kernel"]), init, resume)
     if ctx.is_main:
-        update_report(cfg, "train_ssm", summary)
+        print_warnings(update_report(cfg, "train_ssm", summary), "train_ssm")
     return summary
 
 
@@ -249,7 +263,7 @@ def step_make_masks(cfg: Config) -> Dict:
         print(f"masks: {ev['frames']} frames, coverage of traversable plant pixels {100 * ev['coverage']:.1f} % "
               f"(paper: 40-50 %), precision {100 * ev['precision']:.1f} %")
     write_json_atomic(out / "report.json", _json(summary))
-    update_report(cfg, "masks", summary)
+    print_warnings(update_report(cfg, "masks", summary), "masks")
     return summary
 
 
@@ -294,7 +308,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
-        update_report(cfg, "train_tem", summary)
+        print_warnings(update_report(cfg, "train_tem", summary), "train_tem")
     return summary
 
 
@@ -328,7 +342,8 @@ def step_calibrate(cfg: Config) -> Dict:
                "pseudo_label_agreement_heldout": float(np.trace(cls_acc.counts) / max(cls_acc.counts.sum(), 1))}
     if ctx.is_main:
         write_json_atomic(work_dir(cfg) / "calibration.json", _json(summary))
-        update_report(cfg, "calibration", {k: v for k, v in summary.items() if not k.endswith("counts")})
+        print_warnings(update_report(cfg, "calibration", {k: v for k, v in summary.items() if not k.endswith("counts")}),
+                       "calibration")
     return summary
 
 
@@ -352,7 +367,8 @@ def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
 
 
 def step_bundle(cfg: Config) -> Dict:
-    """Write the model bundle (TorchScript + c + likelihood tables + provenance) and the training report."""
+    """Write the model bundle (TorchScript + c + likelihood tables + provenance + the training
+    warnings of ``report.json``) and the training report."""
     from ..model.bundle import BundleMeta, save_bundle
     from ..model.network import TravNet
 
@@ -371,20 +387,22 @@ def step_bundle(cfg: Config) -> Dict:
     }
     meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=float(cfg["bundle"]["threshold"]),
                       class_likelihood=np.asarray(cal["class_likelihood"]), trav_likelihood=np.asarray(cal["trav_likelihood"]),
-                      provenance=_json(provenance))
+                      provenance=_json(provenance), training_warnings=[str(w) for w in check_report(report)])
     path = Path(cfg["bundle"]["path"])
     save_bundle(path, net, meta)
     size = path.stat().st_size
     summary = {"path": str(path), "bytes": size, "c": float(cal["c"])}
     update_report(cfg, "bundle", summary)
     write_training_report(cfg, Path(cfg["bundle"]["report"]))
-    print(f"bundle: {path} ({size / 1e6:.1f} MB), c = {cal['c']:.4f}")
+    print(f"bundle: {path} ({size / 1e6:.1f} MB), c = {cal['c']:.4f}, {len(meta.training_warnings)} training warning(s)")
     return summary
 
 
 def write_training_report(cfg: Config, path: Path) -> None:
-    """A compact JSON + Markdown summary of the run beside the bundle."""
+    """A compact JSON + Markdown summary of the run beside the bundle, with the warnings of
+    :func:`~trav_nav.training.health.check_report` (JSON ``warnings``, Markdown "Warnings")."""
     report = json.loads((work_dir(cfg) / "report.json").read_text())
+    warnings = check_report(report)
     compact: Dict[str, Any] = {}
     for step, s in report.items():
         if isinstance(s, dict):
@@ -392,8 +410,11 @@ def write_training_report(cfg: Config, path: Path) -> None:
                 d: {k: v for k, v in ds.items() if k != "history"} for d, ds in s.items()}
             if "history" in s:
                 compact[step]["history"] = s["history"]
+    compact["warnings"] = warning_dicts(warnings)
     write_json_atomic(path, compact)
-    lines = ["# trav_nav default model: training report", "", f"Config: `{cfg['work_dir']}/config.*.yaml`.", ""]
+    lines = ["# trav_nav default model: training report", "", f"Config: `{cfg['work_dir']}/config.*.yaml`.", "", "## Warnings", ""]
+    lines += [f"- **{w.step}** ({w.code}): {w.message}" for w in warnings] or ["No warnings."]
+    lines += ["", "## Steps", ""]
     m = report.get("masks", {})
     if "eval_coverage" in m:
         lines.append(f"- Masks: {m['frames']} frames; coverage of traversable plant pixels {100 * m['eval_coverage']:.1f} % "
@@ -452,6 +473,12 @@ def build_model(cfg: Config, resume: bool = False, skip_simulate: bool = False) 
         times[name] = time.time() - t0
         log.info("step %s: %.0f s", name, times[name])
         print(f"== {name}: {times[name]:.0f} s", flush=True)
-    update_report(cfg, "timing_seconds", dict(times, total=sum(times.values())))
+    warnings = update_report(cfg, "timing_seconds", dict(times, total=sum(times.values())))
     write_training_report(cfg, Path(cfg["bundle"]["report"]))
+    if warnings:
+        print(f"build-model: {len(warnings)} warning(s) about weak steps (also in {cfg['bundle']['report']}, its .md and "
+              "the bundle):", flush=True)
+        print_warnings(warnings)
+    else:
+        print("build-model: no warnings about weak steps", flush=True)
     return times

@@ -51,6 +51,62 @@ def vote(predictions: np.ndarray, mode: str = "majority", num_classes: int = OTH
     return np.where(ok, best, IGNORE_INDEX).astype(np.uint8)
 
 
+class VoteStatistics:
+    """Agreement of the source models' votes and the classes of the pseudo-labels, accumulated
+    image by image (no ground truth involved)."""
+
+    def __init__(self, num_models: int, num_classes: int = OTHER + 1) -> None:
+        self.num_models = int(num_models)
+        self.num_classes = int(num_classes)
+        self.pixels = 0
+        self.labelled = 0
+        self.all_agree = 0
+        self.class_counts = np.zeros(self.num_classes, dtype=np.int64)
+        self.label_agree = np.zeros(self.num_models, dtype=np.int64)
+        self.pair_agree = np.zeros((self.num_models, self.num_models), dtype=np.int64)
+        self.model_counts = np.zeros((self.num_models, self.num_classes), dtype=np.int64)
+
+    def add(self, predictions: np.ndarray, labels: np.ndarray) -> None:
+        """predictions: (M, H, W) per-model class maps; labels: (H, W) their :func:`vote`."""
+        p = np.asarray(predictions).reshape(self.num_models, -1)
+        labels = np.asarray(labels).ravel()
+        if labels.size != p.shape[1]:
+            raise ValueError(f"labels have {labels.size} pixels, the predictions {p.shape[1]}")
+        k = self.num_classes
+        valid = labels != IGNORE_INDEX
+        self.pixels += labels.size
+        self.labelled += int(valid.sum())
+        self.class_counts += np.bincount(labels[valid], minlength=k)[:k]
+        self.label_agree += (p[:, valid] == labels[valid][None]).sum(axis=1)
+        self.all_agree += int((p == p[:1]).all(axis=0).sum())
+        for a in range(self.num_models):
+            self.pair_agree[a, a + 1:] += (p[a + 1:] == p[a][None]).sum(axis=1)
+            self.model_counts[a] += np.bincount(p[a][p[a] < k], minlength=k)[:k]
+
+    def summary(self) -> Dict:
+        """Fractions (plain lists and floats):
+
+        * ``labelled_fraction``: share of the pixels that got a label (enough votes);
+        * ``class_fractions_of_labelled``: (K,) share of each label class among the labelled pixels;
+        * ``model_agreement_with_labels``: (M,) share of the labelled pixels where model m voted the label;
+        * ``source_agreement_all``: share of the pixels where all M models voted the same class;
+        * ``source_agreement_pairwise``: (M, M) share of the pixels where models i and j voted the
+          same class (1 on the diagonal);
+        * ``model_class_fractions``: (M, K) share of the pixels that model m put in each class.
+        """
+        total = max(self.pixels, 1)
+        pairwise = (self.pair_agree + self.pair_agree.T) / total
+        np.fill_diagonal(pairwise, 1.0)
+        return {
+            "labelled_fraction": self.labelled / total,
+            "class_fractions_of_labelled": (self.class_counts / max(self.labelled, 1)).tolist(),
+            "model_agreement_with_labels": (self.label_agree / max(self.labelled, 1)).tolist(),
+            "source_agreement_all": self.all_agree / total,
+            "source_agreement_pairwise": pairwise.tolist(),
+            "model_class_fractions": (self.model_counts / total).tolist(),
+        }
+
+
 @torch.no_grad()
 def predict_classes(net: TravNet, images: np.ndarray, device: torch.device, batch_size: int = 4, desc: str = "predict") -> np.ndarray:
     """(N, H, W) uint8 argmax of the fused logits of ``net`` on (N, H, W, 3) uint8 images."""
@@ -77,31 +133,19 @@ def generate_pseudo_labels(models: Sequence[TravNet], images: np.ndarray, names:
                            device: torch.device, mode: str = "majority", batch_size: int = 4) -> Dict:
     """Label ``images`` (N, H, W, 3) uint8 by voting of ``models``; writes ``<out_dir>/<name>.png``.
 
-    Returns statistics: fraction of labelled pixels, class fractions, per-model agreement with
-    the result.
+    Returns statistics (``images``, ``mode`` and :meth:`VoteStatistics.summary`), none of them from
+    ground truth.
     """
     if not models:
         raise ValueError("pseudo-labels need at least one source model")
     out_dir = Path(out_dir)
     preds = np.stack([predict_classes(m.to(device), images, device, batch_size, desc=f"source model {k}") for k, m in enumerate(models)])
-    labelled = 0
-    class_counts = np.zeros(OTHER + 1, dtype=np.int64)
-    agree = np.zeros(len(models), dtype=np.int64)
+    acc = VoteStatistics(len(models))
     for j, name in enumerate(names):
         labels = vote(preds[:, j], mode)
         write_label_png(out_dir / f"{name}.png", labels)
-        valid = labels != IGNORE_INDEX
-        labelled += int(valid.sum())
-        class_counts += np.bincount(labels[valid], minlength=OTHER + 1)[: OTHER + 1]
-        agree += (preds[:, j][:, valid] == labels[valid][None]).sum(axis=1)
-    total = images.shape[0] * images.shape[1] * images.shape[2]
-    stats = {
-        "images": len(names),
-        "mode": mode,
-        "labelled_fraction": labelled / max(total, 1),
-        "class_fractions_of_labelled": (class_counts / max(labelled, 1)).tolist(),
-        "model_agreement_with_labels": (agree / max(labelled, 1)).tolist(),
-    }
+        acc.add(preds[:, j], labels)
+    stats = {"images": len(names), "mode": mode, **acc.summary()}
     log.info("pseudo-labels: %.1f %% of pixels labelled (%s)", 100 * stats["labelled_fraction"], mode)
     return stats
 

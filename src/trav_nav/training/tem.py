@@ -212,8 +212,10 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8
     0/1 or :data:`IGNORE` (see :func:`tem_targets`).
 
-    At the end ``net`` holds the best TEM. Returns a summary with the history, c, the split and
-    the traversability likelihood P(bin | tau) over all frames.
+    At the end ``net`` holds the best TEM. Returns a summary with the history, the best epoch and
+    its held-out loss, ``epochs_run`` (by this call) and ``last_epoch`` (the last epoch trained,
+    counting resumed ones; equal to ``best_epoch`` when the held-out loss was still falling), c and
+    the split.
     """
     ckpt_dir = Path(ckpt_dir)
     net.to(ctx.device)
@@ -242,6 +244,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
         log.info("TEM: resumed at epoch %d", start)
     steps = int(math.ceil(len(train_idx) / (cfg.batch_size * ctx.world_size)))
     t0 = time.time()
+    epochs_run = 0
     bar = tqdm(range(start, cfg.epochs), desc="TEM", disable=not ctx.is_main, mininterval=2.0)
     for epoch in bar:
         rng = np.random.default_rng([cfg.seed, epoch])
@@ -272,6 +275,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
         improved = val_loss < best_loss
         if improved:
             best_loss, best_epoch = val_loss, epoch + 1
+        epochs_run += 1
         bar.set_postfix(train=f"{train_loss:.4f}", held_out=f"{val_loss:.4f}", best=best_epoch)
         if ctx.is_main:
             state = {"tem": net.tem.state_dict(), "optimizer": opt.state_dict(), "epoch": epoch + 1, "best_loss": best_loss,
@@ -287,7 +291,8 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
         net.tem.load_state_dict(load_checkpoint(ckpt_dir / "best.pt", map_location=ctx.device)["tem"])
     c = estimate_c(net, features, masks, held_idx, ctx.device, cfg.batch_size)
     c = float(min(max(c, 1e-3), 1.0))
-    return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "c": c, "seconds": time.time() - t0,
+    return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "epochs_run": epochs_run,
+            "last_epoch": start + epochs_run, "c": c, "seconds": time.time() - t0,
             "train_frames": int(len(train_idx)), "heldout_frames": int(len(held_idx)),
             "mask_pixel_fraction": float((masks == 1).mean()) if masks.size else 0.0,
             "ignored_pixel_fraction": float((masks == IGNORE).mean()) if masks.size else 0.0}
