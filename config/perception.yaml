@@ -20,5 +20,9 @@ geometry_only: false          # the paper's baseline: every voxel is an obstacle
 min_probability: 0.001        # clamp of the class and traversability posteriors [-]; lets voxels change their mind
 likelihood_floor: 0.0001      # floor of the bundle's likelihood tables [-]; no single observation is decisive
 ground_max_height: 0.2        # a ground label of a point higher than this above the map frame's z = 0 (the floor) casts no class vote [m]; .inf: off
+standing_net: true            # safety net: a voxel column filling the band below from the floor up (post, stem, crate, legs)
+                              # is never freed, whatever the network says; false = the paper's map
+standing_min_height: 0.1      # the band a standing column fills, from [m above map_frame's z = 0; above the floor's voxels]
+standing_max_height: 0.3      # ... to [m]; the lowest objects to stop for (buckets, crates) reach it
 depth_resize: nearest         # depth -> network size: nearest (pixel under the centre) or min (nearest surface)
 diagnostics_period: 1.0       # /diagnostics period [s]

@@ -19,8 +19,11 @@ Publishes (every processed frame, also when empty; stamp = image stamp)
   ``~map_frame`` and the costmap source needs ``sensor_frame`` = the camera frame.
   ``segmentation`` (Image rgb8) and ``traversability`` (Image 32FC1 in [0, 1]) at the network
   size, only while someone subscribes.
-  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``~diagnostics_period``: rate, stage
-  times, image-stamp -> publish latency, voxel count, skipped frames by reason, map resets.
+  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every ``~diagnostics_period``: rate of
+  processed and of received (synchronized) pairs, pairs dropped because a newer one replaced them
+  before the worker was free (``dropped_replaced``; over a run, processed + dropped + skipped =
+  received, but for the pair in flight),
+  stage times, image-stamp -> publish latency, voxel count, skipped frames by reason, map resets.
 Parameters: :class:`PerceptionParams` (YAML with units: ``config/perception.yaml``).
 Bad input: no camera_info yet -> frames wait (warned once); tf missing / extrapolation -> frame
 skipped (throttled warning with the reason); stamp jumping back by more than
@@ -86,6 +89,9 @@ class PerceptionParams:
     likelihood_floor: float = 0.0001  # floor of the likelihood tables [-]
     depth_resize: str = "nearest"  # depth -> network size: "nearest" or "min"
     ground_max_height: float = 0.2  # ground labels of points higher above map_frame's z = 0 do not vote [m]; inf: off
+    standing_net: bool = True  # safety net: voxel columns standing on the floor are never freed (false: the paper)
+    standing_min_height: float = 0.1  # band a standing column fills, from [m above map_frame's z = 0]
+    standing_max_height: float = 0.3  # ... to [m]
     diagnostics_period: float = 1.0  # /diagnostics period [s]
 
     @classmethod
@@ -107,6 +113,9 @@ class PerceptionParams:
             likelihood_floor=self.likelihood_floor,
             depth_resize=self.depth_resize,
             ground_max_height=self.ground_max_height,
+            standing_net=self.standing_net,
+            standing_min_height=self.standing_min_height,
+            standing_max_height=self.standing_max_height,
         )
 
 
@@ -133,6 +142,45 @@ def load_model(params: PerceptionParams):
     except Exception as exc:  # BundleError, torch errors, a missing torch install: all fatal here
         hint = " (build it with `make model`, or set ~bundle)" if not path.exists() else ""
         raise BundleLoadFailed(f"cannot load the model bundle {path}: {exc}{hint}") from exc
+
+
+class LatestOnly:
+    """A one-slot mailbox between a subscriber callback and a worker: the newest item wins.
+
+    ``put`` replaces an item that the worker has not taken yet; the replaced one is counted as
+    dropped, so that a rate below the camera's explains itself. Thread-safe.
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item = None
+        self._received = 0
+        self._dropped = 0
+
+    def put(self, item) -> bool:
+        """Offer ``item``; returns True if it replaced an untaken one."""
+        with self._cond:
+            replaced = self._item is not None
+            self._item = item
+            self._received += 1
+            self._dropped += int(replaced)
+            self._cond.notify()
+        return replaced
+
+    def take(self, timeout: float):
+        """The newest item (removing it), waiting up to ``timeout`` [s]; None if there was none."""
+        with self._cond:
+            if self._item is None:
+                self._cond.wait(timeout)
+            item, self._item = self._item, None
+        return item
+
+    def counts(self) -> Tuple[int, int]:
+        """(received, dropped) since the last call, and restart both."""
+        with self._cond:
+            out = (self._received, self._dropped)
+            self._received = self._dropped = 0
+        return out
 
 
 class _Stats:
@@ -183,8 +231,7 @@ class PerceptionNode:
         self._camera_frame = ""
         self._camera_key = None
         self._warned_no_camera = False
-        self._pending: Optional[Tuple[Image, Image]] = None
-        self._cond = threading.Condition()
+        self._pending = LatestOnly()  # (rgb, depth) pairs from the synchronizer to the worker
         self._last_now: Optional[float] = None
 
         self.tf_buffer = tf2_ros.Buffer()
@@ -206,10 +253,13 @@ class PerceptionNode:
         self.worker.start()
         self.diag_timer = rospy.Timer(rospy.Duration(p.diagnostics_period), self._on_diagnostics)
         rospy.loginfo(
-            "%s: bundle %s (%dx%d input, threshold %.2f), map in %s, clouds in %s, %s mode",
+            "%s: bundle %s (%dx%d input, threshold %.2f), map in %s, clouds in %s, %s mode, standing-column safety net %s",
             NODE, bundle.path, self.input_size[0], self.input_size[1], cfg.threshold, p.map_frame,
             "the camera frame" if p.clouds_in_camera_frame else p.map_frame, "geometry-only" if cfg.geometry_only else "semantic",
+            f"on ({cfg.standing_min_height:g}-{cfg.standing_max_height:g} m)" if cfg.standing_net else "OFF",
         )
+        for warning in meta.training_warnings:
+            rospy.logwarn("%s: the bundle's training warned: %s", NODE, warning)
 
     # ------------------------------------------------------------------ inputs
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -225,9 +275,7 @@ class PerceptionNode:
             self._camera, self._camera_frame, self._camera_key = camera, msg.header.frame_id, key
 
     def _on_images(self, rgb_msg: Image, depth_msg: Image) -> None:
-        with self._cond:
-            self._pending = (rgb_msg, depth_msg)  # the newest pair replaces an unprocessed older one
-            self._cond.notify()
+        self._pending.put((rgb_msg, depth_msg))
 
     def _note_once(self, note: Optional[str]) -> None:
         if note and note not in self._notes:
@@ -237,10 +285,7 @@ class PerceptionNode:
     # ------------------------------------------------------------------ worker
     def _run(self) -> None:
         while not rospy.is_shutdown():
-            with self._cond:
-                if self._pending is None:
-                    self._cond.wait(0.5)
-                pair, self._pending = self._pending, None
+            pair = self._pending.take(0.5)
             if pair is None:
                 continue
             try:
@@ -345,18 +390,23 @@ class PerceptionNode:
     # ------------------------------------------------------------- diagnostics
     def _on_diagnostics(self, event=None) -> None:
         frames, skipped, timings, latency, last_skip = self.stats.take()
+        received, dropped = self._pending.counts()
         period = self.params.diagnostics_period
         status = DiagnosticStatus()
         status.name = f"{rospy.get_name()}: perception pipeline"
         status.hardware_id = rospy.get_name()
         if frames:
             status.level = DiagnosticStatus.OK
-            status.message = f"{frames / period:.1f} Hz, {self.stats.voxels} voxels"
+            status.message = f"{frames / period:.1f} Hz of {received / period:.1f} Hz received, {self.stats.voxels} voxels"
+            if dropped:
+                status.message += f", {dropped} frames dropped (a newer pair arrived before the network was free)"
         else:
             status.level = DiagnosticStatus.WARN
             status.message = f"no frame processed in the last {period:g} s" + (f" (last skip: {last_skip})" if last_skip else "")
         values = [
             ("rate_hz", f"{frames / period:.2f}"),
+            ("received_hz", f"{received / period:.2f}"),
+            ("dropped_replaced", str(dropped)),
             ("latency_ms", f"{1e3 * np.mean(latency):.1f}" if latency else "nan"),
             ("latency_max_ms", f"{1e3 * np.max(latency):.1f}" if latency else "nan"),
             ("voxels", str(self.stats.voxels)),
