@@ -446,20 +446,25 @@ _PART_NATIVE_NAMES: Dict[str, Dict[str, str]] = {
         pipe="Fence", post="Column_Pole", wall="Wall", roof_frame="Building", crate="Misc_Text", hose="Misc_Text",
         road="Road", sidewalk="Sidewalk", building="Building", car="Car", pole="Column_Pole", fence="Fence", trunk="Tree",
         foliage="Tree", grass="VegetationMisc", trail="RoadShoulder", sky="Sky", person="Pedestrian", roof_glass="Sky",
+        unseen="Misc_Text",
     ),
     "cityscapes": dict(
         void="unlabeled", soil="terrain", path="sidewalk", stem="vegetation", leaf="vegetation", branch="vegetation",
         fruit="vegetation", pipe="guard rail", post="pole", wall="wall", roof_frame="building", crate="static", hose="static",
         road="road", sidewalk="sidewalk", building="building", car="car", pole="pole", fence="fence", trunk="vegetation",
         foliage="vegetation", grass="terrain", trail="terrain", sky="sky", person="person", roof_glass="sky",
+        unseen="static",
     ),
     "freiburg_forest": dict(
         void="Void", soil="Trail", path="Trail", stem="Vegetation", leaf="Vegetation", branch="Vegetation", fruit="Vegetation",
         pipe="Obstacle", post="Obstacle", wall="Obstacle", roof_frame="Obstacle", crate="Obstacle", hose="Obstacle",
         road="Trail", sidewalk="Trail", building="Obstacle", car="Obstacle", pole="Obstacle", fence="Obstacle",
         trunk="Vegetation", foliage="Vegetation", grass="Grass", trail="Trail", sky="Sky", person="Obstacle", roof_glass="Sky",
+        unseen="Obstacle",
     ),
 }
+# The stand-ins never contain part "unseen" (objects kept out of all training data); its entries
+# only keep the tables total, as an unknown rigid object of each dataset.
 # Note: Cityscapes annotates grass as "terrain" (ground); CamVid and Freiburg Forest call it
 # vegetation. The stand-ins keep each dataset's own convention, so the sources disagree on grass
 # as the real ones do.

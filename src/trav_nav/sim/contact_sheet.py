@@ -6,7 +6,7 @@ pixels white on black, depth in a colour map (black = missing).
 """
 
 import argparse
-from typing import List, Sequence
+from typing import List, Optional, Sequence
 
 import cv2
 import numpy as np
@@ -33,12 +33,18 @@ def depth_colour(depth: np.ndarray, max_depth: float = 8.0) -> np.ndarray:
 
 
 def contact_sheet(
-    scenes: Sequence[str] = SCENE_NAMES, per_scene: int = 2, width: int = 320, height: int = 240, seed: int = 0
+    scenes: Sequence[str] = SCENE_NAMES,
+    per_scene: int = 2,
+    width: int = 320,
+    height: int = 240,
+    seed: int = 0,
+    look_seed: Optional[int] = None,
 ) -> np.ndarray:
-    """(rows * H, 4 * W, 3) uint8 RGB sheet."""
+    """(rows * H, 4 * W, 3) uint8 RGB sheet; ``look_seed`` gives the greenhouses another look."""
     rows: List[np.ndarray] = []
     for name in scenes:
-        scene = build_scene(name, seed=seed)
+        look = look_seed if name.startswith("greenhouse") else None
+        scene = build_scene(name, seed=seed, look_seed=look)
         rng = np.random.default_rng([seed, 77])
         for i, f in enumerate(sample_frames(scene, per_scene, rng, width, height)):
             trav = np.repeat((f.trav * 255).astype(np.uint8)[..., None], 3, axis=2)
@@ -61,11 +67,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--look-seed", type=int, default=None, help="another look of the greenhouses from this seed")
     parser.add_argument("--scenes", nargs="+", default=list(SCENE_NAMES), choices=list(SCENE_NAMES))
 
 
 def run(args: argparse.Namespace) -> int:
-    sheet = contact_sheet(args.scenes, args.per_scene, args.width, args.height, args.seed)
+    sheet = contact_sheet(args.scenes, args.per_scene, args.width, args.height, args.seed, args.look_seed)
     with atomic_path(args.out, suffix=".png") as tmp:
         if not cv2.imwrite(str(tmp), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]):
             raise SystemExit(f"could not write {args.out}")

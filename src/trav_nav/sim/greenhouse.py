@@ -13,12 +13,19 @@ Variant "A" and "B" are the same house (the layout, posts, pipes and planting po
 from ``seed`` alone) on two dates: B is older — taller plants, denser and longer leaves that
 cover more of the path, lower leaves removed, darker and partly yellowing foliage, more ripe
 fruit — and is lit by a lower, warmer sun.
+
+``look_seed`` gives the house another look (materials and light, not layout or growth): a
+floor of white plastic sheet, black ground cloth, gravel, grey or red-brown concrete; other
+soil or a plastic cover on the rows; other pipe, structure and wall paint; plant colours shifted
+in hue within plausible greens and yellow-greens; another sun direction, colour and ambient
+light. The same seed gives the same look on both dates; None keeps the default look.
 """
 
 import math
 from dataclasses import dataclass, field
 from typing import List, Optional, Tuple
 
+import cv2
 import numpy as np
 
 from .mjcf import (
@@ -34,6 +41,7 @@ from .mjcf import (
     tube,
 )
 from .scene import Obstacle, PathSegment, Scene, compile_scene, look_pose
+from .unseen import UnseenObject, add_unseen_object
 
 #: Variant defaults for the fields left as None in GreenhouseConfig.
 _VARIANTS = {
@@ -60,6 +68,10 @@ class GreenhouseConfig:
         lowest_leaf: height of the lowest leaf [m] (older plants are deleafed higher).
         obstacles: extra obstacles, e.g. ``Obstacle("post", x=3.0, y=0.0)`` in path 0.
         clutter: crates and hoses on the headland and at the path ends.
+        unseen_objects: objects that no training data shows (:mod:`trav_nav.sim.unseen`,
+            part ``unseen``, colliding), e.g. from :func:`~trav_nav.sim.unseen.sample_unseen_objects`.
+        look_seed: None: the default materials and light; an int: another look drawn from it
+            (floor, soil, pipe, structure and wall colours, plant hue, light), same layout.
     """
 
     seed: int = 0
@@ -75,6 +87,8 @@ class GreenhouseConfig:
     lowest_leaf: Optional[float] = None
     obstacles: List[Obstacle] = field(default_factory=list)
     clutter: bool = True
+    unseen_objects: List[UnseenObject] = field(default_factory=list)
+    look_seed: Optional[int] = None
 
     def __post_init__(self) -> None:
         if self.variant not in _VARIANTS:
@@ -95,6 +109,9 @@ class GreenhouseConfig:
         if self.leaf_density < 0:
             raise ValueError(f"leaf_density must be >= 0, got {self.leaf_density}")
         self.obstacles = [o if isinstance(o, Obstacle) else Obstacle(**o) for o in self.obstacles]
+        self.unseen_objects = [o if isinstance(o, UnseenObject) else UnseenObject(**o) for o in self.unseen_objects]
+        if self.look_seed is not None:
+            self.look_seed = int(self.look_seed)
 
     @property
     def pitch(self) -> float:
@@ -139,18 +156,139 @@ def _palette(variant: str):
     )
 
 
-def _add_materials(b: MjcfBuilder, rng: np.random.Generator) -> None:
-    b.texture_png("concrete", noise_texture(rng, 128, (0.66, 0.65, 0.62), 0.07, blur=1.0))
-    b.material("concrete", texture="concrete", texrepeat=(1.0, 1.0), texuniform=True, specular=0.05)
-    b.texture_png("soil", noise_texture(rng, 128, (0.34, 0.26, 0.18), 0.22, blur=0.8))
-    b.material("soil", texture="soil", texrepeat=(1.5, 1.5), texuniform=True, specular=0.02)
+def _default_surfaces() -> dict:
+    """Floor (material "concrete", paths and headland), soil, pipe, structure and wall of the default look."""
+    return dict(
+        floor=dict(rgb=(0.66, 0.65, 0.62), contrast=0.07, blur=1.0, texrepeat=(1.0, 1.0), specular=0.05, shininess=0.2),
+        soil=dict(rgb=(0.34, 0.26, 0.18), contrast=0.22, blur=0.8, texrepeat=(1.5, 1.5), specular=0.02, shininess=0.2),
+        steel=(0.68, 0.7, 0.72, 1),
+        pipe=(0.86, 0.86, 0.84, 1),
+        wall=(0.72, 0.71, 0.68, 1),
+    )
+
+
+#: Floors of other looks: (base RGB, jitter of the base, noise contrast, blur [px], texrepeat [1/m], specular, shininess).
+_FLOORS = {
+    "concrete": ((0.62, 0.61, 0.59), 0.08, 0.07, 1.0, 1.0, 0.05, 0.2),
+    "red_concrete": ((0.55, 0.33, 0.26), 0.05, 0.09, 1.0, 1.0, 0.05, 0.2),
+    "gravel": ((0.58, 0.55, 0.5), 0.08, 0.18, 0.0, 2.5, 0.02, 0.1),
+    "plastic_sheet": ((0.9, 0.91, 0.89), 0.03, 0.035, 2.0, 2.0, 0.35, 0.5),
+    "ground_cloth": ((0.13, 0.14, 0.13), 0.03, 0.12, 0.6, 3.0, 0.1, 0.2),
+}
+#: Row covers of other looks: (base RGB, jitter, contrast, blur, texrepeat, specular).
+_SOILS = {
+    "soil": ((0.34, 0.26, 0.18), 0.06, 0.22, 0.8, 1.5, 0.02),
+    "peat": ((0.2, 0.15, 0.11), 0.03, 0.25, 0.8, 1.5, 0.02),
+    "sand": ((0.6, 0.52, 0.4), 0.05, 0.18, 0.6, 2.0, 0.02),
+    "white_cover": ((0.88, 0.88, 0.86), 0.03, 0.04, 2.0, 2.0, 0.3),
+    "black_cover": ((0.1, 0.1, 0.1), 0.02, 0.1, 1.0, 2.0, 0.3),
+}
+#: Paints of the heating pipes, the structure (posts, frame) and the wall plinth.
+_PIPE_PAINTS = ((0.86, 0.86, 0.84), (0.75, 0.77, 0.78), (0.55, 0.57, 0.58), (0.16, 0.16, 0.17), (0.5, 0.22, 0.16))
+_STEEL_PAINTS = ((0.68, 0.7, 0.72), (0.88, 0.88, 0.86), (0.35, 0.36, 0.38), (0.2, 0.32, 0.24), (0.12, 0.12, 0.13))
+_WALL_PAINTS = ((0.72, 0.71, 0.68), (0.88, 0.87, 0.84), (0.78, 0.7, 0.56), (0.56, 0.3, 0.22), (0.5, 0.52, 0.55))
+
+
+def _shift_plant_colours(pal: dict, hue_deg: float, sat: float, val: float) -> None:
+    """Shift the plant colours of ``pal`` in place: hue by ``hue_deg``, saturation and value scaled."""
+    keys = ["yellow", "branch", "stem"]
+    rgb = np.array(list(pal["leaf"]) + [pal[k] for k in keys], np.float32)[None]
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # H in degrees
+    hsv[..., 0] = np.clip(hsv[..., 0] + np.float32(hue_deg), 55.0, 150.0)
+    hsv[..., 1] = np.clip(hsv[..., 1] * np.float32(sat), 0.0, 1.0)
+    hsv[..., 2] = np.clip(hsv[..., 2] * np.float32(val), 0.0, 1.0)
+    out = [tuple(round(float(v), 4) for v in c) for c in cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]]
+    n = len(pal["leaf"])
+    pal["leaf"] = out[:n]
+    for k, c in zip(keys, out[n:]):
+        pal[k] = c
+
+
+def _look(variant: str, look_seed: Optional[int]) -> Tuple[dict, dict]:
+    """(palette, surfaces) of the house: the variant's defaults, or another look drawn from ``look_seed``."""
+    pal = _palette(variant)
+    if look_seed is None:
+        return pal, _default_surfaces()
+    rng = np.random.default_rng([int(look_seed), 19])
+
+    def pick(options):
+        return options[int(rng.integers(len(options)))]
+
+    def jitter(rgb, amount):
+        return tuple(float(v) for v in np.clip(np.asarray(rgb) + rng.uniform(-amount, amount, 3), 0.0, 1.0))
+
+    floor_kind = pick(sorted(_FLOORS))
+    fbase, fjit, fcon, fblur, frep, fspec, fshin = _FLOORS[floor_kind]
+    sbase, sjit, scon, sblur, srep, sspec = _SOILS[pick(sorted(_SOILS))]
+    surfaces = dict(
+        floor=dict(
+            rgb=jitter(fbase, fjit),
+            contrast=fcon,
+            blur=fblur,
+            texrepeat=(frep, frep),
+            specular=fspec,
+            shininess=fshin,
+            gravel=floor_kind == "gravel",
+        ),
+        soil=dict(rgb=jitter(sbase, sjit), contrast=scon, blur=sblur, texrepeat=(srep, srep), specular=sspec, shininess=0.2),
+        steel=(*jitter(pick(_STEEL_PAINTS), 0.03), 1),
+        pipe=(*jitter(pick(_PIPE_PAINTS), 0.03), 1),
+        wall=(*jitter(pick(_WALL_PAINTS), 0.03), 1),
+    )
+    # plants: hue within plausible greens (about 75-125 degrees) and yellow-greens
+    _shift_plant_colours(pal, rng.uniform(-22.0, 14.0), rng.uniform(0.8, 1.2), rng.uniform(0.8, 1.2))
+    # sun: any azimuth, 25-80 degrees high; warm to cool, dim to bright
+    az, el = rng.uniform(-math.pi, math.pi), math.radians(rng.uniform(25.0, 80.0))
+    pal["light_dir"] = (-math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), -math.sin(el))
+    warmth = rng.uniform(-1.0, 1.0)  # -1 cool (overcast, lamps), +1 warm (low sun)
+    tint = np.array([1.0 + 0.12 * warmth, 1.0, 1.0 - 0.25 * warmth])
+    strength = rng.uniform(0.5, 0.85)
+    pal["light_diffuse"] = tuple(float(v) for v in np.clip(strength * tint / tint.max(), 0.0, 1.0))
+    amb = rng.uniform(0.26, 0.42)
+    pal["ambient"] = tuple(float(v) for v in np.clip(amb * (1.0 + 0.08 * warmth * np.array([1.0, 0.0, -1.0])), 0.0, 1.0))
+    pal["headlight"] = (float(rng.uniform(0.15, 0.25)),) * 3
+    pal["haze"] = (*jitter((0.87, 0.87, 0.85), 0.05), 1.0)
+    return pal, surfaces
+
+
+def _gravel_texture(rng: np.random.Generator, size: int, base_rgb, contrast: float) -> np.ndarray:
+    """(size, size, 3) uint8 gravel: irregular stones about 4 px across, each with its own shade and tint."""
+    cells = size // 4
+    shade = rng.normal(0.0, contrast, (cells, cells, 1)) + rng.normal(0.0, 0.04, (cells, cells, 3))
+    # stone outlines: a regular cell grid looked up through a smooth random warp
+    warp = np.stack([cv2.GaussianBlur(rng.standard_normal((size, size)).astype(np.float32), (0, 0), 2.0) for _ in range(2)])
+    warp *= 1.5 / max(float(warp.std()), 1e-6)
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32)
+    iy = (np.floor((yy + warp[0]) / 4.0).astype(np.int64)) % cells
+    ix = (np.floor((xx + warp[1]) / 4.0).astype(np.int64)) % cells
+    grain = 0.04 * rng.standard_normal((size, size, 1))
+    img = np.asarray(base_rgb, np.float64)[None, None, :] * (1.0 + shade[iy, ix] + grain)
+    return np.clip(img * 255.0, 0, 255).astype(np.uint8)
+
+
+def _add_materials(b: MjcfBuilder, rng: np.random.Generator, surfaces: dict) -> None:
+    floor, soil = surfaces["floor"], surfaces["soil"]
+    if floor.get("gravel", False):
+        b.texture_png("concrete", _gravel_texture(rng, 128, floor["rgb"], floor["contrast"]))
+    else:
+        b.texture_png("concrete", noise_texture(rng, 128, floor["rgb"], floor["contrast"], blur=floor["blur"]))
+    b.material(
+        "concrete",
+        texture="concrete",
+        texrepeat=floor["texrepeat"],
+        texuniform=True,
+        specular=floor["specular"],
+        shininess=floor["shininess"],
+    )
+    b.texture_png("soil", noise_texture(rng, 128, soil["rgb"], soil["contrast"], blur=soil["blur"]))
+    b.material("soil", texture="soil", texrepeat=soil["texrepeat"], texuniform=True, specular=soil["specular"], shininess=soil["shininess"])
     b.texture_png("plastic", noise_texture(rng, 64, (0.86, 0.87, 0.85), 0.03, blur=2.0))
     b.material("plastic", texture="plastic", texrepeat=(2, 2), texuniform=True, specular=0.3, shininess=0.4)
     b.texture_builtin("glass", "gradient", (0.93, 0.96, 1.0), (0.78, 0.84, 0.9), 64, 64)
     b.material("glass", texture="glass", texrepeat=(1, 1), emission=0.6, specular=0.5, shininess=0.8)
-    b.material("steel", rgba=(0.68, 0.7, 0.72, 1), specular=0.6, shininess=0.6)
-    b.material("pipe", rgba=(0.86, 0.86, 0.84, 1), specular=0.7, shininess=0.7)
-    b.material("wall", rgba=(0.72, 0.71, 0.68, 1), specular=0.05)
+    b.material("steel", rgba=surfaces["steel"], specular=0.6, shininess=0.6)
+    b.material("pipe", rgba=surfaces["pipe"], specular=0.7, shininess=0.7)
+    b.material("wall", rgba=surfaces["wall"], specular=0.05)
     b.texture_builtin("crate", "checker", (0.1, 0.3, 0.7), (0.08, 0.25, 0.6), 32, 32)
     b.material("crate_blue", texture="crate", texrepeat=(3, 3), specular=0.2)
     b.material("crate_black", rgba=(0.12, 0.12, 0.12, 1), specular=0.3)
@@ -291,7 +429,7 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
     cfg = config if config is not None else GreenhouseConfig()
     layout_rng = np.random.default_rng([cfg.seed, 7])
     growth_rng = np.random.default_rng([cfg.seed, 11, ord(cfg.variant)])
-    pal = _palette(cfg.variant)
+    pal, surfaces = _look(cfg.variant, cfg.look_seed)
     L = cfg.path_length
     y_min = cfg.row_y(0) - 0.5 * cfg.row_width - 0.8
     y_max = cfg.row_y(cfg.num_paths) + 0.5 * cfg.row_width + 0.8
@@ -301,7 +439,7 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
     b = MjcfBuilder(f"greenhouse_{cfg.variant}")
     b.extent = 20.0
     b.visual.update(ambient=pal["ambient"], diffuse=pal["headlight"], haze=pal["haze"])
-    _add_materials(b, np.random.default_rng([cfg.seed, 3]))
+    _add_materials(b, np.random.default_rng([cfg.seed, 3]), surfaces)
     b.light(pal["light_dir"], pal["light_diffuse"], pos=(L / 2, (y_min + y_max) / 2, 8))
     b.light((0.3, 0.5, -1.0), tuple(0.25 * c for c in pal["light_diffuse"]), pos=(L / 2, (y_min + y_max) / 2, 8))
 
@@ -441,6 +579,8 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
         _clutter(b, layout_rng, cfg, x_min, y_min, y_max)
     for o in cfg.obstacles:
         _obstacle(b, o)
+    for k, o in enumerate(cfg.unseen_objects):
+        add_unseen_object(b, o, f"unseen{k}")
 
     paths = [
         PathSegment(np.array([0.0, cfg.path_y(i), 0.0]), np.array([L, cfg.path_y(i), 0.0]), cfg.path_width) for i in range(cfg.num_paths)
@@ -458,7 +598,18 @@ def build_greenhouse(config: Optional[GreenhouseConfig] = None) -> Scene:
         pos = path.point(s) + np.array([0.0, lateral, rng.uniform(0.55, 0.85)])
         return look_pose(pos, yaw, rng.uniform(0.05, 0.3), rng.normal(0.0, 0.02))
 
-    return compile_scene(f"greenhouse_{cfg.variant}", b.xml(), b.assets, "void", paths, cfg.obstacles, bounds, (0.55, 0.85), sampler)
+    return compile_scene(
+        f"greenhouse_{cfg.variant}",
+        b.xml(),
+        b.assets,
+        "void",
+        paths,
+        cfg.obstacles,
+        bounds,
+        (0.55, 0.85),
+        sampler,
+        unseen_objects=cfg.unseen_objects,
+    )
 
 
 def _clutter(b: MjcfBuilder, rng: np.random.Generator, cfg: GreenhouseConfig, x_min: float, y_min: float, y_max: float) -> None:

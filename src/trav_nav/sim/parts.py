@@ -46,6 +46,7 @@ PARTS: Tuple[Part, ...] = (
     Part(23, "sky", OTHER, False),
     Part(24, "person", OTHER, False),
     Part(25, "roof_glass", OTHER, False),  # greenhouse roof and side glazing
+    Part(26, "unseen", ARTIFICIAL, False),  # rigid objects no training image shows (sim/unseen.py; evaluation only)
 )
 NUM_PARTS = len(PARTS)
 PART_IDS = {p.name: p.id for p in PARTS}

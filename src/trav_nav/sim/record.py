@@ -7,6 +7,7 @@ evaluation only) and/or a rosbag with the topics of an RGB-D driver (see
 :mod:`trav_nav.ros.sim_bag`), which ``trav_nav bag-to-recording`` reads like a real robot's bag.
 
     trav_nav record --greenhouse B --out data/greenhouse_B [--bag run.bag] [--width 320 --height 240 --rate 5 --seed 0]
+                    [--look-seed 7]
 """
 
 import argparse
@@ -108,14 +109,19 @@ def record(
     bag = None
     try:
         if out_dir is not None:
+            look = {} if sim_config.look_seed is None else dict(look_seed=sim_config.look_seed)
+            source = f"trav_nav simulator, greenhouse {sim_config.greenhouse}, seed {sim_config.seed}"
+            if sim_config.look_seed is not None:
+                source += f", look {sim_config.look_seed}"
             writer = RecordingWriter(
                 out_dir,
                 sim.renderer.camera,
                 sim.rig.T_base_camera,
-                source=f"trav_nav simulator, greenhouse {sim_config.greenhouse}, seed {sim_config.seed}",
+                source=source,
                 frame_ids=dict(map="odom", base="base_link", camera="camera_rgb_optical_frame"),
                 greenhouse=sim_config.greenhouse,
                 seed=sim_config.seed,
+                **look,
             )
         if bag_path is not None:
             from ..ros.sim_bag import SimBagWriter  # rosbag only when a bag is asked for
@@ -157,6 +163,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=240, help="image height [px] (default 240)")
     parser.add_argument("--rate", type=float, default=5.0, help="camera frame rate [Hz] (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="house and noise seed (default 0)")
+    parser.add_argument("--look-seed", type=int, default=None, help="another look of the house (materials, light) drawn from this seed")
     parser.add_argument("--num-paths", type=int, default=3, help="paths in the house (default 3)")
     parser.add_argument("--speed", type=float, default=0.4, help="driving speed [m/s] (default 0.4)")
     parser.add_argument("--max-time", type=float, default=0.0, help="stop after this much sim time [s] (default: whole traversal)")
@@ -170,6 +177,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         greenhouse=args.greenhouse,
         num_paths=args.num_paths,
+        look_seed=args.look_seed,
         rig=SensorRig(width=args.width, height=args.height),
         noise=not args.no_noise,
     )

@@ -1,13 +1,14 @@
 """The compiled simulator scene: MuJoCo model, geom -> part table, paths and obstacles."""
 
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import mujoco
 import numpy as np
 
 from .mjcf import ROBOT_GROUP, geom_part_table
 from .parts import PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE
+from .unseen import UnseenObject
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,8 @@ class Scene:
         background_part: part id of pixels where no geom is hit (sky outdoors, void indoors).
         paths: straight paths (greenhouse: one per path between rows; sources: road / trail).
         obstacles: the extra obstacles that were placed.
+        unseen_objects: the unseen objects that were placed (part ``unseen``; their world
+            footprints: ``[o.footprint() for o in scene.unseen_objects]``).
         bounds: (xmin, ymin, xmax, ymax) of the floor [m].
         robot_body: body id of the robot (a free body, posed kinematically); robot_geom: geom id of its box (visual group 3,
             never rendered, excluded from laser rays).
@@ -97,6 +100,7 @@ class Scene:
     robot_geom: int
     camera_height: Tuple[float, float] = (0.6, 0.8)
     camera_sampler: Optional[Callable[[np.random.Generator], np.ndarray]] = field(default=None, repr=False)
+    unseen_objects: List[UnseenObject] = field(default_factory=list)
 
     @property
     def geom_class(self) -> np.ndarray:
@@ -130,6 +134,7 @@ def compile_scene(
     bounds: Tuple[float, float, float, float],
     camera_height: Tuple[float, float],
     camera_sampler: Optional[Callable[[np.random.Generator], np.ndarray]] = None,
+    unseen_objects: Sequence[UnseenObject] = (),
 ) -> Scene:
     """Compile MJCF text into a :class:`Scene` (raises ``ValueError`` with MuJoCo's message)."""
     try:
@@ -156,6 +161,7 @@ def compile_scene(
         robot_geom=robot_geom,
         camera_height=camera_height,
         camera_sampler=camera_sampler,
+        unseen_objects=list(unseen_objects),
     )
 
 

@@ -17,6 +17,7 @@ from .greenhouse import GreenhouseConfig, build_greenhouse
 from .render import Laser, LaserConfig, Renderer, SensorRig, SimFrame
 from .robot import CollisionEvent, DiffDriveRobot, RobotConfig
 from .scene import Obstacle, Scene
+from .unseen import UnseenObject
 
 
 @dataclass
@@ -28,6 +29,9 @@ class SimulatorConfig:
         greenhouse: "A" or "B".
         num_paths, path_width, path_coverage: passed to :class:`GreenhouseConfig` (None = default).
         obstacles: extra obstacles (e.g. a post in a path).
+        unseen_objects: objects no training data shows (:mod:`trav_nav.sim.unseen`).
+        look_seed: None: the default look of the house; an int: another look drawn from it
+            (see :class:`GreenhouseConfig`).
         start_path: index of the path the robot starts on; start_offset: along-path start
             position [m] (negative: before the path entry, on the headland).
         rig, robot, laser: sensor rig (image size, mounts, noise), body/drive limits, laser.
@@ -41,6 +45,8 @@ class SimulatorConfig:
     path_width: float = 1.0
     path_coverage: Optional[float] = None
     obstacles: List[Obstacle] = field(default_factory=list)
+    unseen_objects: List[UnseenObject] = field(default_factory=list)
+    look_seed: Optional[int] = None
     start_path: int = 0
     start_offset: float = -0.8
     rig: SensorRig = field(default_factory=SensorRig)
@@ -57,6 +63,8 @@ class SimulatorConfig:
             path_width=self.path_width,
             path_coverage=self.path_coverage,
             obstacles=list(self.obstacles),
+            unseen_objects=list(self.unseen_objects),
+            look_seed=self.look_seed,
         )
 
 

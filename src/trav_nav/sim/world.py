@@ -7,27 +7,35 @@ This module is the entry point for building worlds::
     street = build_source_scene("camvid", seed=0)
 """
 
-from typing import Union
+from dataclasses import replace
+from typing import Optional, Union
 
 from .greenhouse import GreenhouseConfig, build_greenhouse, greenhouse_scene, path_start_pose
 from .scene import Obstacle, PathSegment, Scene, look_pose
 from .sources import DOMAINS, SourceDomainConfig, build_source_scene
+from .unseen import UNSEEN_KINDS, UnseenObject, front_edge_distances, sample_unseen_objects
 
 #: Names accepted by :func:`build_scene`.
 SCENE_NAMES = ("greenhouse_A", "greenhouse_B") + DOMAINS
 
 
-def build_scene(name: Union[str, GreenhouseConfig, SourceDomainConfig], seed: int = 0) -> Scene:
-    """Build a scene by name ("greenhouse_A", "greenhouse_B", "A", "B" or a source domain) or config."""
+def build_scene(name: Union[str, GreenhouseConfig, SourceDomainConfig], seed: int = 0, look_seed: Optional[int] = None) -> Scene:
+    """Build a scene by name ("greenhouse_A", "greenhouse_B", "A", "B" or a source domain) or config.
+
+    ``look_seed`` (greenhouses only) replaces the greenhouse's look (see :class:`GreenhouseConfig`);
+    None leaves it as named or configured.
+    """
     if isinstance(name, GreenhouseConfig):
-        return build_greenhouse(name)
-    if isinstance(name, SourceDomainConfig):
-        return build_source_scene(name, seed)
-    key = str(name)
+        return build_greenhouse(name if look_seed is None else replace(name, look_seed=look_seed))
+    key = name.domain if isinstance(name, SourceDomainConfig) else str(name)
     if key in ("A", "B"):
         key = "greenhouse_" + key
+    if look_seed is not None and key not in ("greenhouse_A", "greenhouse_B"):
+        raise ValueError(f"look_seed applies to the greenhouses only, not to {key!r}")
+    if isinstance(name, SourceDomainConfig):
+        return build_source_scene(name, seed)
     if key in ("greenhouse_A", "greenhouse_B"):
-        return build_greenhouse(GreenhouseConfig(seed=seed, variant=key[-1]))
+        return build_greenhouse(GreenhouseConfig(seed=seed, variant=key[-1], look_seed=look_seed))
     if key in DOMAINS:
         return build_source_scene(key, seed)
     raise ValueError(f"unknown scene {name!r}; expected one of {SCENE_NAMES}")
@@ -41,10 +49,14 @@ __all__ = [
     "PathSegment",
     "Scene",
     "SourceDomainConfig",
+    "UNSEEN_KINDS",
+    "UnseenObject",
     "build_greenhouse",
     "build_scene",
     "build_source_scene",
+    "front_edge_distances",
     "greenhouse_scene",
     "look_pose",
     "path_start_pose",
+    "sample_unseen_objects",
 ]
