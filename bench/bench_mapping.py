@@ -1,8 +1,9 @@
 """Benchmark of the semantic voxel map and the perception pipeline (prints numbers, asserts nothing).
 
 1. Map update for a 640x480 depth frame: back-projection + transform, binning, Bayes update,
-   pruning, both clouds; with predictions at the depth size (every pixel) and at the network
-   size 480x256 (what the perception node does). Target: <= 15 ms.
+   pruning (with the standing-column safety net's update), both clouds; with predictions at the
+   depth size (every pixel) and at the network size 480x256 (what the perception node does),
+   there with the safety net on and off. Target: <= 15 ms.
 2. The whole pipeline with the model bundle (``models/trav_nav_default.bundle`` if present,
    else a freshly initialised bundle in a temp file): predict, project, integrate, clouds and
    PointCloud2 packing; the image -> cloud latency.
@@ -111,11 +112,11 @@ def stats(values: List[float]) -> str:
     return f"min {v.min():6.2f}  p50 {np.median(v):6.2f}  mean {v.mean():6.2f}  p95 {np.percentile(v, 95):6.2f} ms"
 
 
-def bench_map_update(frames: int, pred_size: Tuple[int, int], ground_max_height: float) -> None:
+def bench_map_update(frames: int, pred_size: Tuple[int, int], ground_max_height: float, standing_net: bool = True) -> None:
     cam = PinholeCamera.from_fov(640, 480, 70.0)
     scene = Corridor(cam)
     renders = [scene.render(scene.pose(0.1 * i)) for i in range(frames)]
-    m = VoxelMap(VoxelMapConfig(ground_max_height=ground_max_height), *demo_likelihoods())
+    m = VoxelMap(VoxelMapConfig(ground_max_height=ground_max_height, standing_net=standing_net), *demo_likelihoods())
     times: Dict[str, List[float]] = {k: [] for k in ("project+transform", "binning", "bayes update", "pruning", "both clouds", "total")}
     npts, nvox = [], []
     for i, (depth, lab, trav) in enumerate(renders):
@@ -141,7 +142,8 @@ def bench_map_update(frames: int, pred_size: Tuple[int, int], ground_max_height:
         npts.append(r.num_points)
         nvox.append(r.num_voxels)
     w, h = pred_size
-    print(f"\n== map update, 640x480 depth, predictions at {w}x{h}, ground_max_height {ground_max_height}: "
+    print(f"\n== map update, 640x480 depth, predictions at {w}x{h}, ground_max_height {ground_max_height}, "
+          f"safety net {'on' if standing_net else 'off'} (pruning includes its update): "
           f"{np.mean(npts):.0f} points/frame, {np.mean(nvox):.0f} voxels in map")
     for k, v in times.items():
         print(f"  {k:18s} {stats(v)}")
@@ -309,7 +311,8 @@ def main() -> int:
     load = os.getloadavg()[0]
     print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load:.1f} (other work inflates p50/mean; min: least disturbed)")
     bench_map_update(args.frames, (640, 480), args.ground_max_height)
-    bench_map_update(args.frames, (480, 256), args.ground_max_height)
+    for net in (True, False):
+        bench_map_update(args.frames, (480, 256), args.ground_max_height, standing_net=net)
     if not args.no_network:
         bench_pipeline(args.frames)
     if args.drive_minutes > 0:

@@ -288,18 +288,28 @@ def _column(x, y, z_from, z_to, step=0.1):
     return [[x, y, z] for z in np.arange(z_from, z_to + 1e-6, step)]
 
 
+def _foot(x, y, n=3):
+    """``n`` points of an object's foot: between the floor's noise and the band (0.04-0.1 m)."""
+    return [[x, y, 0.06]] * n
+
+
+def _floor(xs, ys):
+    return [[x, y, 0.005] for x in xs for y in ys]
+
+
 def _traversable_plant_everywhere(points):
     """The bundle that the issue met: everything is plant with traversability 1."""
     return obs(points, [PLANT] * len(points), [1.0] * len(points))
 
 
 def test_a_floor_standing_column_stays_an_obstacle_while_a_hanging_leaf_is_freed():
-    floor = [[x, y, 0.05] for x in (0.05, 0.15, 0.25, 0.35) for y in (0.05, 0.15)]
-    post = _column(0.05, 0.05, 0.15, 1.45)  # stands on the floor (with the floor voxel below it)
+    floor = _floor((0.05, 0.15, 0.25, 0.35), (0.05, 0.15))
+    post = _column(0.05, 0.05, 0.15, 1.45)  # stands on the floor: its foot is seen ...
+    foot = [[0.05, 0.05, 0.06]]  # ... one point per frame
     leaf = _column(0.25, 0.05, 0.35, 0.75)  # hangs from 0.3 m: the band 0.1-0.3 under it is empty
     m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
     for _ in range(3):
-        m.integrate(_traversable_plant_everywhere(floor + post + leaf))
+        m.integrate(_traversable_plant_everywhere(floor + post + foot + leaf))
     s = m.snapshot()
     post_i = [voxel_of(s, p) for p in post]
     leaf_i = [voxel_of(s, p) for p in leaf]
@@ -312,7 +322,7 @@ def test_a_floor_standing_column_stays_an_obstacle_while_a_hanging_leaf_is_freed
 
 
 def test_the_net_off_frees_the_post_as_the_paper_does():
-    post = _column(0.05, 0.05, 0.05, 1.45)
+    post = _column(0.05, 0.05, 0.15, 1.45) + _foot(0.05, 0.05)
     m = VoxelMap(exact_config(standing_net=False), CLASS_LIK, TRAV_LIK)
     for _ in range(3):
         m.integrate(_traversable_plant_everywhere(post))
@@ -320,36 +330,42 @@ def test_the_net_off_frees_the_post_as_the_paper_does():
     assert s.free.all() and not s.standing.any()
 
 
-def test_a_column_stands_only_if_every_band_cell_is_filled():
-    # 0.1-0.3 m is the cells z = 1 and 2: a leaf reaching down to 0.2 m leaves cell 1 empty.
-    low_leaf = _column(0.05, 0.05, 0.25, 0.65)
-    touching = _column(1.05, 0.05, 0.15, 0.65)  # reaches into cell 1: stands (the net's cost)
-    short_box = _column(2.05, 0.05, 0.05, 0.25)  # a 0.3 m bucket: exactly fills the band
+def test_a_column_stands_only_with_a_foot_and_every_band_cell_filled():
+    # 0.1-0.3 m is the cells z = 1 and 2.
+    low_leaf = _column(0.05, 0.05, 0.25, 0.65)  # reaches down to 0.2 m: cell 1 empty
+    tip_in_band = _column(1.05, 0.05, 0.15, 0.65)  # fills the band, but its tip hangs 0.1 m over the floor: no foot
+    touching = _column(2.05, 0.05, 0.15, 0.65) + _foot(2.05, 0.05)  # hangs down to the floor: stands (the net's cost)
+    short_box = _column(3.05, 0.05, 0.15, 0.25) + _foot(3.05, 0.05)  # a 0.3 m bucket: exactly fills the band
+    few_feet = _column(4.05, 0.05, 0.15, 0.65) + _foot(4.05, 0.05, 2)  # 2 foot points < standing_foot_points 3
+    floor = _floor((0.05, 1.05, 2.05, 3.05, 4.05), (0.05,))  # floor points (z ~ 0) are no foot
     m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
-    m.integrate(_traversable_plant_everywhere(low_leaf + touching + short_box))
+    m.integrate(_traversable_plant_everywhere(low_leaf + tip_in_band + touching + short_box + few_feet + floor))
     s = m.snapshot()
-    assert not s.standing[[voxel_of(s, p) for p in low_leaf]].any()
-    assert s.standing[[voxel_of(s, p) for p in touching]].all()
-    assert s.standing[[voxel_of(s, p) for p in short_box]].all()
+    def stands(points):
+        return s.standing[[voxel_of(s, p) for p in points]]
+    assert not stands(low_leaf).any() and not stands(tip_in_band).any() and not stands(few_feet).any()
+    assert stands(touching).all() and stands(short_box).all()
     # A wider band (up to 0.5 m) needs cells 1-4: the bucket no longer stands, the touching leaf still does.
     m = VoxelMap(exact_config(standing_max_height=0.5), CLASS_LIK, TRAV_LIK)
     m.integrate(_traversable_plant_everywhere(touching + short_box))
     s = m.snapshot()
-    assert s.standing[[voxel_of(s, p) for p in touching]].all()
-    assert not s.standing[[voxel_of(s, p) for p in short_box]].any()
+    assert stands(touching).all() and not stands(short_box).any()
 
 
 def test_standing_columns_are_found_per_column_in_negative_coordinates_too():
+    from trav_nav.geometry import pack_voxel_keys
     from trav_nav.mapping.voxel_map import standing_columns
 
-    idx = np.array([[-3, -2, 1], [-3, -2, 2], [-3, -2, 7], [-3, -1, 1], [0, 0, 2], [0, 0, 1], [5, -9, 0]])
-    from trav_nav.geometry import pack_voxel_keys
-
+    idx = np.array([[-3, -2, 1], [-3, -2, 2], [-3, -2, 7], [-3, -1, 1], [0, 0, 2], [0, 0, 1], [5, -9, 0], [7, 7, 1], [7, 7, 2]])
+    foot = np.array([0, 0, 0, 5, 2, 2, 9, 0, 0])
+    sticky = np.array([False] * 8 + [True])
     keys = pack_voxel_keys(idx)
     order = np.argsort(keys)
-    got = standing_columns(keys[order], 1, 3)
-    expected = np.array([True, True, True, False, True, True, False])[order]
-    assert got.tolist() == expected.tolist()
+    assert standing_columns(keys[order], 1, 3).tolist() == np.array([1, 1, 1, 0, 1, 1, 0, 1, 1], bool)[order].tolist()
+    with_foot = standing_columns(keys[order], 1, 3, foot=foot[order], min_foot=3)
+    assert with_foot.tolist() == np.array([0, 0, 0, 0, 1, 1, 0, 0, 0], bool)[order].tolist()  # the column sums its feet
+    remembered = standing_columns(keys[order], 1, 3, foot=foot[order], min_foot=3, sticky=sticky[order])
+    assert remembered.tolist() == np.array([0, 0, 0, 0, 1, 1, 0, 1, 1], bool)[order].tolist()
     assert standing_columns(np.zeros(0, np.int64), 1, 3).shape == (0,)
 
 
@@ -358,6 +374,10 @@ def test_standing_band_is_validated():
         VoxelMapConfig(standing_min_height=0.3, standing_max_height=0.3)
     with pytest.raises(ValueError, match="standing_min_height"):
         VoxelMapConfig(standing_min_height=-0.1)
+    with pytest.raises(ValueError, match="standing_foot_height"):
+        VoxelMapConfig(standing_foot_height=0.1)
+    with pytest.raises(ValueError, match="standing_foot_points"):
+        VoxelMapConfig(standing_foot_points=0)
     assert VoxelMapConfig().standing_cells() == (1, 3)
     assert VoxelMapConfig(voxel_size=0.05, standing_min_height=0.1, standing_max_height=0.32).standing_cells() == (2, 7)
 
@@ -365,7 +385,7 @@ def test_standing_band_is_validated():
 def test_a_column_seen_standing_stays_standing_when_its_foot_goes_out_of_view():
     # Close to the robot the camera sees only the post's upper part: the foot's voxels go stale
     # and are removed, the upper voxels are still observed and must stay obstacles.
-    post = _column(0.05, 0.05, 0.05, 1.05)
+    post = _column(0.05, 0.05, 0.15, 1.05) + _foot(0.05, 0.05)
     upper = [p for p in post if p[2] > 0.5]
     m = VoxelMap(exact_config(stale_frames=2), CLASS_LIK, TRAV_LIK)
     m.integrate(_traversable_plant_everywhere(post))
@@ -379,3 +399,36 @@ def test_a_column_seen_standing_stays_standing_when_its_foot_goes_out_of_view():
         m.integrate(_traversable_plant_everywhere([[3.05, 0.05, 0.55]]))
     m.integrate(_traversable_plant_everywhere(upper))
     assert not m.snapshot().standing.any() and m.snapshot().free.all()
+
+
+def test_the_roof_of_a_standing_crate_stands_but_a_leaf_over_the_seen_floor_does_not():
+    # A crate 0.3 m tall from x = 1.0 to 1.3: its front face (column x 1.05) stands; behind it the
+    # camera sees only the lid (z 0.25), nothing below. Beside the front face a leaf hangs at
+    # 0.25 m over floor that was seen.
+    face = _column(1.05, 0.05, 0.15, 0.25) + _foot(1.05, 0.05)
+    lid = [[x, 0.05, 0.25] for x in (1.15, 1.25)]
+    leaf = [[1.05, 0.15, 0.25], [1.05, 0.15, 0.35]]
+    floor = _floor((1.05,), (0.15,))
+    m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
+    m.integrate(_traversable_plant_everywhere(face + lid + leaf + floor))
+    s = m.snapshot()
+    assert s.standing[[voxel_of(s, p) for p in face + lid]].all()
+    assert not s.standing[[voxel_of(s, p) for p in leaf]].any() and s.free[[voxel_of(s, p) for p in leaf]].all()
+    # Without the roof rule only the face stands.
+    m = VoxelMap(exact_config(standing_roof_rings=0), CLASS_LIK, TRAV_LIK)
+    m.integrate(_traversable_plant_everywhere(face + lid + leaf + floor))
+    s = m.snapshot()
+    assert not s.standing[[voxel_of(s, p) for p in lid]].any()
+
+
+def test_roofs_spread_one_voxel_per_ring_and_only_below_the_roof_height():
+    from trav_nav.geometry import pack_voxel_keys
+    from trav_nav.mapping.voxel_map import spread_to_roofs
+
+    idx = np.array([[0, 0, 1], [0, 0, 2], [1, 0, 2], [2, 0, 2], [3, 0, 2], [1, 1, 7]])
+    keys = pack_voxel_keys(idx)
+    standing = np.array([True, True, False, False, False, False])
+    assert spread_to_roofs(keys, standing, 0, 6, 2).tolist() == [True, True, True, True, False, False]
+    assert spread_to_roofs(keys, standing, 0, 6, 5).tolist() == [True, True, True, True, True, False]  # z 7 >= top 6
+    assert spread_to_roofs(keys, standing, 0, 6, 0).tolist() == standing.tolist()
+    assert spread_to_roofs(np.zeros(0, np.int64), np.zeros(0, bool), 0, 6, 3).shape == (0,)

@@ -15,16 +15,20 @@ those votes would otherwise keep a leaf voxel "ground", i.e. an obstacle. The po
 for the voxel's traversability and centroid. ``ground_max_height = inf`` restores the paper.
 
 The structural safety net, another addition (``standing_net``, on by default; off = the paper):
-a voxel column that rises from the floor, i.e. holds a voxel in every cell of the height band
-``[standing_min_height, standing_max_height)`` above the floor, is *standing* (a post, a pole, a
-stem, a crate, a person's legs), and no voxel of it is ever freed, whatever the network says.
-Plant parts that hang into the path from above leave the band empty under them and are freed
-as before. A column once seen standing stays standing while any of its voxels is in the map: close
-to the robot the camera no longer sees an object's foot, whose voxels then go stale and are
-removed, while the object's upper voxels are still observed. The net rests on geometry alone, so
-an object of a colour or shape that no training image showed, which the network may call
-traversable plant, still stops the robot. Its cost: a leaf that hangs down into the whole band
-of a column stays an obstacle.
+a voxel column that rises from the floor is *standing* (a post, a pole, a stem, a crate, a
+person's legs), and no voxel of it is ever freed, whatever the network says. Rising from the
+floor means both: a foot, at least ``standing_foot_points`` points seen between
+``standing_foot_height`` (above the floor's depth noise) and ``standing_min_height``, and a voxel
+in every cell of the band ``[standing_min_height, standing_max_height)``. Plant parts that hang
+into the path from above leave a gap over the floor and are freed as before, also a leaf whose
+tip hangs down into the band. The roof of a standing object whose cells below the camera cannot
+see (a crate's lid) stands with it (:func:`spread_to_roofs`). A column once seen standing stays
+standing while any of its voxels is in the map: close to the robot the camera no longer sees an
+object's foot, whose voxels then go stale and are removed, while the object's upper voxels are
+still observed. The net rests on geometry alone, so an object of a colour or shape that no
+training image showed, which the network may call traversable plant, still stops the robot. Its
+cost: a leaf that hangs down to the foot's height (touches the floor, nearly) stays an obstacle
+over its whole column.
 
 Class posteriors are kept as normalised log-probabilities, traversability as log-odds; both are
 clamped to ``[min_probability, 1 - min_probability]`` so that a voxel can still change its mind.
@@ -98,9 +102,16 @@ class VoxelMapConfig:
             floor are never freed. False = the paper's map, which frees every traversable plant voxel.
         standing_min_height, standing_max_height: the band [m above the map frame's z = 0] in
             which every voxel cell of a column must be occupied for the column to stand. The
-            lower edge lies above the floor's own voxels; the upper one at the top of the lowest
-            objects that the robot must not push (buckets, crates); leaves that hang down into
-            the whole band are the net's cost.
+            lower edge lies at the top of the floor's own voxels; the upper one at the top of the
+            lowest objects that the robot must not push (buckets, crates).
+        standing_foot_height: a column's foot: points from this height [m] up to
+            ``standing_min_height``. Above the floor's depth noise at the mapping range, so
+            that the floor itself is no foot.
+        standing_foot_points: foot points (accumulated over frames, summed over the column)
+            that a standing column needs.
+        standing_roof_height, standing_roof_rings: roofs of standing objects (a crate's lid, over
+            cells the camera cannot see) lower than this [m] stand too, up to this many voxels
+            from a standing column (:func:`spread_to_roofs`); 0 rings: off.
     """
 
     voxel_size: float = 0.1
@@ -118,6 +129,10 @@ class VoxelMapConfig:
     standing_net: bool = True
     standing_min_height: float = 0.1
     standing_max_height: float = 0.3
+    standing_foot_height: float = 0.04
+    standing_foot_points: int = 3
+    standing_roof_height: float = 0.6
+    standing_roof_rings: int = 4
 
     def __post_init__(self) -> None:
         if not self.voxel_size > 0:
@@ -140,6 +155,15 @@ class VoxelMapConfig:
             raise ValueError(
                 f"need 0 <= standing_min_height < standing_max_height (finite), got {self.standing_min_height}, {self.standing_max_height}"
             )
+
+        if not 0.0 <= self.standing_foot_height < self.standing_min_height:
+            raise ValueError(f"need 0 <= standing_foot_height < standing_min_height, got {self.standing_foot_height}, "
+                             f"{self.standing_min_height}")
+        if self.standing_foot_points < 1:
+            raise ValueError(f"standing_foot_points must be >= 1, got {self.standing_foot_points}")
+        if self.standing_roof_rings < 0 or not self.standing_roof_height >= 0:
+            raise ValueError(f"need standing_roof_rings >= 0 and standing_roof_height >= 0, got {self.standing_roof_rings}, "
+                             f"{self.standing_roof_height}")
 
     def standing_cells(self) -> Tuple[int, int]:
         """The voxel z indices ``[lo, hi)`` of the standing band (at least one cell)."""
@@ -234,14 +258,18 @@ def _log_normalise(log_p: np.ndarray) -> np.ndarray:
     return log_p - (m + np.log(np.exp(log_p - m).sum(axis=1, keepdims=True)))
 
 
-def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, sticky: Optional[np.ndarray] = None) -> np.ndarray:
-    """Which voxels lie in a standing column: one with a voxel in every z cell of ``[z_lo, z_hi)``,
-    or (with ``sticky``) one that holds a voxel already marked standing.
+def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.ndarray] = None, min_foot: int = 1,
+                     sticky: Optional[np.ndarray] = None) -> np.ndarray:
+    """Which voxels lie in a standing column: one with a voxel in every z cell of ``[z_lo, z_hi)``
+    and (with ``foot``) at least ``min_foot`` foot points, or (with ``sticky``) one that holds a
+    voxel already marked standing.
 
     Args:
         keys: (M,) int64 sorted unique voxel keys (:func:`trav_nav.geometry.pack_voxel_keys`:
             the voxels of one (x, y) column are adjacent, ordered by z).
         z_lo, z_hi: the band of voxel z indices.
+        foot: (M,) foot points per voxel (summed over the column), or None: no foot needed.
+        min_foot: foot points a column needs.
         sticky: (M,) bool voxels known to stand, or None.
     Returns:
         (M,) bool.
@@ -258,9 +286,61 @@ def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, sticky: Optional[np
     z = unpack_voxel_keys(keys)[:, 2]
     in_band = (z >= z_lo) & (z < z_hi)
     stands = np.bincount(column_id[in_band], minlength=num_columns) == z_hi - z_lo
+    if foot is not None:
+        stands &= np.bincount(column_id, weights=foot, minlength=num_columns) >= min_foot
     if sticky is not None:
         stands |= np.bincount(column_id, weights=sticky, minlength=num_columns) > 0
     return stands[column_id]
+
+
+#: The 8 horizontal neighbours of a voxel (dx, dy, 0).
+_RING = np.array([[dx, dy, 0] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], dtype=np.int64)
+
+
+def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top: int, rings: int) -> np.ndarray:
+    """Extend ``standing`` over the roofs of standing objects.
+
+    The camera sees the top of a crate or a bucket, but not the cells below its lid: those
+    columns hold a voxel low down (below ``z_top``) and nothing at or below ``z_floor`` (no floor
+    seen under them). Such a voxel next to a standing voxel at the same height stands too, and
+    with it its column; repeated ``rings`` times. Columns over a floor that was seen (a leaf
+    hanging over the path) never take part.
+
+    Args:
+        keys: (M,) int64 sorted unique voxel keys.
+        standing: (M,) bool.
+        z_floor: voxel z index of the floor's top cell; z_top: roofs lower than this z index.
+        rings: number of one-voxel steps.
+    Returns:
+        (M,) bool, a superset of ``standing``.
+    """
+    keys = np.asarray(keys, dtype=np.int64)
+    out = np.asarray(standing, dtype=bool).copy()
+    if keys.size == 0 or rings < 1 or not out.any():
+        return out
+    column = voxel_column_keys(keys)
+    first = np.empty(keys.shape[0], dtype=bool)
+    first[0] = True
+    np.not_equal(column[1:], column[:-1], out=first[1:])
+    column_id = np.cumsum(first) - 1
+    idx = unpack_voxel_keys(keys)
+    lowest = idx[first, 2][column_id]  # keys sorted: a column's first voxel is its lowest
+    candidate = np.flatnonzero((lowest > z_floor) & (idx[:, 2] < z_top))
+    num_columns = int(column_id[-1]) + 1
+    for _ in range(int(rings)):
+        todo = candidate[~out[candidate]]
+        if todo.size == 0:
+            break
+        neighbours = pack_voxel_keys((idx[todo, None, :] + _RING[None]).reshape(-1, 3))
+        pos = np.minimum(np.searchsorted(keys, neighbours), keys.size - 1)
+        hit = (keys[pos] == neighbours) & out[pos]
+        grown = todo[hit.reshape(todo.size, -1).any(axis=1)]
+        if grown.size == 0:
+            break
+        stands = np.zeros(num_columns, dtype=bool)
+        stands[column_id[grown]] = True
+        out |= stands[column_id]
+    return out
 
 
 class VoxelMap:
@@ -299,6 +379,7 @@ class VoxelMap:
         self._sum_xyz = np.zeros((0, 3), dtype=np.float64)
         self._count = np.zeros(0, dtype=np.int64)
         self._last_seen = np.zeros(0, dtype=np.int64)
+        self._foot = np.zeros(0, dtype=np.int64)
         self._standing = np.zeros(0, dtype=bool)
         self._frame = 0
         self._snapshot: Optional[VoxelSnapshot] = None
@@ -314,7 +395,8 @@ class VoxelMap:
     @property
     def nbytes(self) -> int:
         """Bytes held by the voxel arrays."""
-        arrays = (self._keys, self._log_class, self._logodds, self._sum_xyz, self._count, self._last_seen, self._standing)
+        arrays = (self._keys, self._log_class, self._logodds, self._sum_xyz, self._count, self._last_seen, self._foot,
+                  self._standing)
         return sum(a.nbytes for a in arrays)
 
     # ---------------------------------------------------------------- binning
@@ -323,7 +405,8 @@ class VoxelMap:
 
         Returns sorted unique keys (V,), per-voxel class histograms (V, C) int64 (without the
         ground votes above ``ground_max_height``), point counts (V,) int64, traversability sums
-        (V,) float64 and coordinate sums (V, 3) float64.
+        (V,) float64, coordinate sums (V, 3) float64 and foot points (V,) int64 (heights in
+        ``[standing_foot_height, standing_min_height)``).
         """
         C = self.config.num_classes
         P = obs.points_map
@@ -370,7 +453,10 @@ class VoxelMap:
         xyz_sum = np.empty((V, 3), dtype=np.float64)
         for i in range(3):
             xyz_sum[:, i] = np.bincount(vid, weights=obs.points_map[:, i], minlength=V)
-        return keys, hist, counts, trav_sum, xyz_sum
+        z = P[:, 2]
+        in_foot = (z >= np.float32(self.config.standing_foot_height)) & (z < np.float32(self.config.standing_min_height))
+        foot = np.bincount(vid[in_foot], minlength=V)
+        return keys, hist, counts, trav_sum, xyz_sum, foot
 
     # ------------------------------------------------------------------ merge
     def _insert(self, keys: np.ndarray) -> Tuple[np.ndarray, int]:
@@ -401,6 +487,7 @@ class VoxelMap:
             self._sum_xyz = grow(self._sum_xyz, 0.0)
             self._count = grow(self._count, 0)
             self._last_seen = grow(self._last_seen, self._frame)
+            self._foot = grow(self._foot, 0)
             self._standing = grow(self._standing, False)
         return index, num_new
 
@@ -433,7 +520,7 @@ class VoxelMap:
                 raise ValueError(f"observation labels must be < num_classes={C}, got {int(obs.labels.max())}")
             if not np.all(np.isfinite(obs.points_map)):
                 raise ValueError("observation points must be finite")
-            keys, hist, counts, trav_sum, xyz_sum = self._bin_frame(obs)
+            keys, hist, counts, trav_sum, xyz_sum, foot = self._bin_frame(obs)
             num_frame_voxels = keys.shape[0]
         t1 = time.perf_counter()
         if n:
@@ -451,6 +538,7 @@ class VoxelMap:
             self._logodds[index] = np.clip(self._logodds[index] + self._logodds_update[bins], -self._logodds_max, self._logodds_max)
             self._sum_xyz[index] += xyz_sum
             self._count[index] += counts
+            self._foot[index] += foot
             self._last_seen[index] = self._frame
         t2 = time.perf_counter()
         stale = (self._frame - self._last_seen) >= cfg.stale_frames
@@ -463,9 +551,14 @@ class VoxelMap:
             self._sum_xyz = self._sum_xyz[keep]
             self._count = self._count[keep]
             self._last_seen = self._last_seen[keep]
+            self._foot = self._foot[keep]
             self._standing = self._standing[keep]
         if cfg.standing_net and not cfg.geometry_only:
-            self._standing = standing_columns(self._keys, *cfg.standing_cells(), sticky=self._standing)
+            z_lo, z_hi = cfg.standing_cells()
+            self._standing = standing_columns(self._keys, z_lo, z_hi, foot=self._foot, min_foot=cfg.standing_foot_points,
+                                              sticky=self._standing)
+            z_roof = int(math.ceil(cfg.standing_roof_height / cfg.voxel_size - 1e-9))
+            self._standing = spread_to_roofs(self._keys, self._standing, z_lo - 1, z_roof, cfg.standing_roof_rings)
         t3 = time.perf_counter()
         frame = self._frame
         self._frame += 1
@@ -504,4 +597,4 @@ class VoxelMap:
         return self._snapshot
 
 
-__all__ = ["IntegrationResult", "VoxelMap", "VoxelMapConfig", "VoxelSnapshot", "standing_columns"]
+__all__ = ["IntegrationResult", "VoxelMap", "VoxelMapConfig", "VoxelSnapshot", "spread_to_roofs", "standing_columns"]
