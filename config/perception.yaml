@@ -20,9 +20,13 @@ geometry_only: false          # the paper's baseline: every voxel is an obstacle
 min_probability: 0.001        # clamp of the class and traversability posteriors [-]; lets voxels change their mind
 likelihood_floor: 0.0001      # floor of the bundle's likelihood tables [-]; no single observation is decisive
 ground_max_height: 0.2        # a ground label of a point higher than this above the map frame's z = 0 (the floor) casts no class vote [m]; .inf: off
-standing_net: true            # safety net: a voxel column filling the band below from the floor up (post, stem, crate, legs)
-                              # is never freed, whatever the network says; false = the paper's map
+standing_net: true            # safety net: a voxel column with a foot on the floor that fills the band below (post, stem,
+                              # crate, legs) is never freed, whatever the network says; false = the paper's map
 standing_min_height: 0.1      # the band a standing column fills, from [m above map_frame's z = 0; above the floor's voxels]
 standing_max_height: 0.3      # ... to [m]; the lowest objects to stop for (buckets, crates) reach it
+standing_foot_height: 0.04    # a column's foot: points between this height [m] (above the floor's depth noise) and the band ...
+standing_foot_points: 3       # ... at least this many, over all frames [-]
+standing_roof_height: 0.6     # roofs of standing objects (a crate's lid over cells the camera cannot see) lower than this [m]
+standing_roof_rings: 4        # ... stand too, up to this many voxels from a standing column [-]; 0: off
 depth_resize: nearest         # depth -> network size: nearest (pixel under the centre) or min (nearest surface)
 diagnostics_period: 1.0       # /diagnostics period [s]

@@ -9,6 +9,8 @@
   <arg name="greenhouse" default="A" doc="greenhouse variant A or B"/>
   <arg name="seed" default="0" doc="house layout and sensor-noise seed"/>
   <arg name="obstacles" default="[]" doc="extra obstacles, YAML list"/>
+  <arg name="unseen_objects" default="[]" doc="objects no training saw (trav_nav.sim.unseen), YAML list"/>
+  <arg name="look_seed" default="-1" doc="another look of the house; negative: the default look"/>
   <arg name="start_offset" default="-0.8" doc="start along the path [m]"/>
   <arg name="real_time_factor" default="1.0" doc="sim seconds per wall second"/>
   <arg name="camera_rate" default="5.0" doc="RGB-D rate [Hz]"/>
@@ -20,6 +22,8 @@
     <arg name="seed" value="$(arg seed)"/>
     <arg name="greenhouse" value="$(arg greenhouse)"/>
     <arg name="obstacles" value="$(arg obstacles)"/>
+    <arg name="unseen_objects" value="$(arg unseen_objects)"/>
+    <arg name="look_seed" value="$(arg look_seed)"/>
     <arg name="start_offset" value="$(arg start_offset)"/>
     <arg name="real_time_factor" value="$(arg real_time_factor)"/>
     <arg name="camera_rate" value="$(arg camera_rate)"/>

@@ -13,6 +13,9 @@
   <arg name="start_offset" default="-0.8"/>    <!-- [m] along the path; negative: on the headland -->
   <arg name="path_coverage" default="-1.0"/>   <!-- 0..1; < 0: the variant's default -->
   <arg name="obstacles" default="[]"/>         <!-- YAML list, e.g. "[{kind: post, x: 3.0, y: 0.0}]" -->
+  <arg name="unseen_objects" default="[]"/>    <!-- objects no training saw (trav_nav.sim.unseen), YAML list,
+                                                     e.g. "[{kind: pole, x: 2.5, y: 0.0, radius: 0.04, rgba: [0.3, 0.8, 0.2, 1]}]" -->
+  <arg name="look_seed" default="-1"/>         <!-- another look of the house; < 0: the default look -->
   <arg name="noise" default="true"/>
 
   <param name="/use_sim_time" value="true"/>
@@ -29,6 +32,8 @@
     <param name="start_offset" value="$(arg start_offset)"/>
     <param name="path_coverage" value="$(arg path_coverage)"/>
     <rosparam param="obstacles" subst_value="true">$(arg obstacles)</rosparam>
+    <rosparam param="unseen_objects" subst_value="true">$(arg unseen_objects)</rosparam>
+    <param name="look_seed" value="$(arg look_seed)"/>
     <param name="noise" value="$(arg noise)"/>
   </node>
 </launch>

@@ -35,6 +35,7 @@ from std_msgs.msg import String
 from trav_nav.sim.render import SensorRig
 from trav_nav.sim.scene import Obstacle
 from trav_nav.sim.simulator import Simulator, SimulatorConfig
+from trav_nav.sim.unseen import UnseenObject
 
 from .params import load_params
 from .sim_msgs import (
@@ -60,6 +61,9 @@ class GreenhouseSimParams:
     num_paths: int = 3  # paths in the house
     path_coverage: float = -1.0  # 0..1 leaves over the path; < 0: the variant's default
     obstacles: List[dict] = field(default_factory=list)  # e.g. [{kind: post, x: 3.0, y: 0.0, size: 0.05, height: 1.5}]
+    unseen_objects: List[dict] = field(default_factory=list)  # objects no training saw (trav_nav.sim.unseen.UnseenObject fields),
+    # e.g. [{kind: pole, x: 2.5, y: 0.0, radius: 0.04, height: 1.2, rgba: [0.3, 0.8, 0.2, 1.0], texture: stripes}]
+    look_seed: int = -1  # another look of the house (materials, light) drawn from this seed; < 0: the default look
     start_path: int = 0  # path the robot starts on
     start_offset: float = -0.8  # start position along that path [m] (negative: on the headland)
     width: int = 320  # image size [px]
@@ -89,12 +93,22 @@ class GreenhouseSimParams:
             if not isinstance(o, dict):
                 raise ValueError(f"~obstacles entries must be dicts like {{kind: post, x: 3.0, y: 0.0}}, got {o!r}")
             obstacles.append(Obstacle(**o))
+        unseen = []
+        for o in self.unseen_objects:
+            if not isinstance(o, dict):
+                raise ValueError(f"~unseen_objects entries must be dicts like {{kind: pole, x: 2.5, y: 0.0}}, got {o!r}")
+            try:
+                unseen.append(UnseenObject(**o))
+            except TypeError as exc:
+                raise ValueError(f"~unseen_objects entry {o!r}: {exc}") from exc
         return SimulatorConfig(
             seed=self.seed,
             greenhouse=self.greenhouse,
             num_paths=self.num_paths,
             path_coverage=None if self.path_coverage < 0 else self.path_coverage,
             obstacles=obstacles,
+            unseen_objects=unseen,
+            look_seed=None if self.look_seed < 0 else self.look_seed,
             start_path=self.start_path,
             start_offset=self.start_offset,
             rig=SensorRig(width=self.width, height=self.height),

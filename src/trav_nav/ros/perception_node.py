@@ -92,6 +92,10 @@ class PerceptionParams:
     standing_net: bool = True  # safety net: voxel columns standing on the floor are never freed (false: the paper)
     standing_min_height: float = 0.1  # band a standing column fills, from [m above map_frame's z = 0]
     standing_max_height: float = 0.3  # ... to [m]
+    standing_foot_height: float = 0.04  # a standing column's foot: points from this height [m] up to the band ...
+    standing_foot_points: int = 3  # ... at least this many
+    standing_roof_height: float = 0.6  # roofs of standing objects (a crate's lid) lower than this [m] stand too ...
+    standing_roof_rings: int = 4  # ... up to this many voxels from a standing column (0: off)
     diagnostics_period: float = 1.0  # /diagnostics period [s]
 
     @classmethod
@@ -116,6 +120,10 @@ class PerceptionParams:
             standing_net=self.standing_net,
             standing_min_height=self.standing_min_height,
             standing_max_height=self.standing_max_height,
+            standing_foot_height=self.standing_foot_height,
+            standing_foot_points=self.standing_foot_points,
+            standing_roof_height=self.standing_roof_height,
+            standing_roof_rings=self.standing_roof_rings,
         )
 
 
