@@ -16,6 +16,7 @@ SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "navigation-report": ("trav_nav.control.navigation_report", "all closed-loop experiments: leaves, a post, perception killed"),
     "subgoal-report": ("trav_nav.control.subgoal_trials", "subgoal navigation with the real move_base and the ROS nodes (paper table)"),
     "rviz-screenshot": ("trav_nav.ros.rviz_screenshot", "headless screenshot of rviz (config/trav_nav.rviz) during a subgoal run"),
+    "unseen-objects": ("trav_nav.control.unseen_objects", "do objects no training saw stop the robot? (safety net on / off, per bundle)"),
     "map-threshold": ("trav_nav.control.map_threshold", "voxel-level traversability vs the map's threshold, per part (stems, fruit, ...)"),
     "evaluate": ("trav_nav.training.evaluate", "the paper's 'Performance of TEM' table, curves and baselines on Greenhouse A"),
     "simulate-data": ("trav_nav.training.commands.simulate_data", "record Greenhouse A/B and export the source-domain stand-ins"),

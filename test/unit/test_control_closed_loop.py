@@ -17,6 +17,8 @@ from trav_nav.control.closed_loop import (
 )
 
 SHORT = dict(variant="B", path_length=2.5, start_offset=-0.3, stuck_time=5.0, settle_time=3.0)  # B: 80 % leaf coverage
+#: The paper's map: the standing-column safety net off.
+PAPER_MAP = dict(voxel_map={"standing_net": False})
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,7 @@ def perception():
 
 @pytest.fixture(scope="module")
 def leaves_ours(perception):
-    return run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT), perception)
+    return run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT, **PAPER_MAP), perception)
 
 
 def test_traversability_aware_robot_drives_through_the_leaves(leaves_ours):
@@ -37,6 +39,27 @@ def test_traversability_aware_robot_drives_through_the_leaves(leaves_ours):
     assert r.frames > 10 and r.map_points.shape[0] == r.map_labels.shape[0] > 0
     # Leaves over the path were mapped as traversable plant.
     assert np.count_nonzero(r.map_free) > 0
+
+
+def test_the_safety_net_costs_a_stop_at_a_leaf_lying_on_the_floor(perception):
+    # This path holds a leaf that hangs down to the floor: its column stands, the robot is held
+    # until the intervention (a map reset), then drives through.
+    r = run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT), perception)
+    assert r.traversed and r.collisions == 0 and r.interventions == 1
+
+
+@pytest.mark.parametrize("net", [True, False])
+def test_an_unseen_post_that_the_network_calls_traversable_plant(net):
+    from trav_nav.control.unseen_objects import PlantEverywhere
+
+    post = {"kind": "post", "x": 1.5, "y": 0.0, "radius": 0.04, "height": 1.2, "rgba": (0.3, 0.8, 0.2, 1.0)}  # leaf green
+    cfg = TrialConfig(scenario="unseen", unseen_objects=[post], voxel_map={"standing_net": net}, **SHORT)
+    r = run_trial(cfg, PlantEverywhere())
+    if net:  # the net keeps it: stopped before it, never touched
+        assert r.stopped_before_post and r.collisions == 0 and 0.0 < r.stopping_distance < 0.6
+        assert r.final_state == "obstacle"
+    else:  # the paper's map frees it: the robot drives into it
+        assert r.collisions >= 1 and not r.stopped_before_post
 
 
 def test_geometry_only_baseline_stops_at_the_leaves(perception):
@@ -114,12 +137,13 @@ def test_bad_trial_configs_raise():
 def test_demo_command_line(tmp_path, capsys):
     from trav_nav.cli import main
 
-    args = ["demo", "--model", "ground_truth", "--trials", "1", "--baseline-trials", "0", "--variant", "B",
+    args = ["demo", "--model", "ground_truth", "--trials", "1", "--baseline-trials", "0", "--variant", "B", "--standing-net", "off",
             "--path-length", "2.5", "--house-seed", "1", "--path", "2", "--threshold", "0.75", "--out", str(tmp_path)]
     assert main(args) == 0
     assert "| leaf-covered path | Ours (traversability-aware) | 1 | 1 (0) |" in capsys.readouterr().out
     setup = json.loads((tmp_path / "report.json").read_text())["setup"]
     assert (setup["house_seed"], setup["path_index"], setup["voxel_map"]["threshold"]) == (1, 2, 0.75)
+    assert setup["voxel_map"]["standing_net"] is False
     assert main(args[:-6] + ["--path", "3", "--out", str(tmp_path)]) == 2
     assert "--path must be 0-2" in capsys.readouterr().err
     assert main(args[:-4] + ["--threshold", "1.5", "--out", str(tmp_path)]) == 2

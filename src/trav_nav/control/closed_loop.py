@@ -42,7 +42,7 @@ from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 
 log = logging.getLogger(__name__)
 
-SCENARIOS = ("leaves", "post", "kill")
+SCENARIOS = ("leaves", "post", "kill", "unseen")
 MODES = ("traversability", "geometry")
 
 
@@ -50,7 +50,7 @@ MODES = ("traversability", "geometry")
 class TrialConfig:
     """One closed-loop trial. Times in sim seconds, distances in metres."""
 
-    scenario: str = "leaves"  # leaves | post | kill
+    scenario: str = "leaves"  # leaves | post | kill | unseen (objects no training saw, ``unseen_objects``)
     mode: str = "traversability"  # traversability (semantic map) | geometry (all voxels are obstacles)
     seed: int = 0  # sensor noise and start-pose jitter of this trial
     variant: str = "A"  # greenhouse variant (A: 50 % path coverage, B: 80 %)
@@ -62,6 +62,8 @@ class TrialConfig:
     end_margin: float = 0.3  # [m] traversed when base_link x >= path length - end_margin
     post_distance: float = 2.5  # [m] post centre along the path (scenario post)
     post_radius: float = 0.05  # [m]
+    unseen_objects: List[Dict[str, Any]] = field(default_factory=list)  # trav_nav.sim.unseen.UnseenObject fields (any scenario)
+    look_seed: Optional[int] = None  # another look of the house (trav_nav.sim.greenhouse.GreenhouseConfig)
     kill_time: float = 5.0  # [s] perception stops (scenario kill)
     kill_start_offset: float = -1.4  # [m] scenario kill starts here, on the headland (crates lie behind it)
     control_period: float = 0.05  # [s] 20 Hz, as the ROS node's timer
@@ -210,7 +212,8 @@ def load_perception(model: str):
 # ----------------------------------------------------------------------------------------------
 
 _MODE_NAMES = {"traversability": "Ours (traversability-aware)", "geometry": "Baseline (geometry only)"}
-_SCENARIO_NAMES = {"leaves": "leaf-covered path", "post": "post in the path", "kill": "perception killed"}
+_SCENARIO_NAMES = {"leaves": "leaf-covered path", "post": "post in the path", "kill": "perception killed",
+                   "unseen": "objects no training saw"}
 
 
 def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
@@ -234,7 +237,7 @@ def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
             "stops": sum(len(r.stops) for r in rs),
             "mean_distance": round(float(np.mean([r.distance for r in rs])), 3),
         }
-        if scenario == "post":
+        if scenario in ("post", "unseen"):
             d = [r.stopping_distance for r in rs if r.stopping_distance is not None]
             row["stopped_before_post"] = sum(bool(r.stopped_before_post) for r in rs)
             row["stopping_distance_min"] = round(min(d), 3) if d else None
@@ -267,10 +270,11 @@ def markdown_table(rows: List[Dict[str, Any]], cloud_timeout: Optional[float] = 
         )
     notes = []
     for r in rows:
-        if r["scenario"] == "post":
+        if r["scenario"] in ("post", "unseen"):
+            what = "the post" if r["scenario"] == "post" else "the nearest unseen object"
             notes.append(
-                f"- Post in the path ({_MODE_NAMES[r['mode']]}): stopped before the post in {r['stopped_before_post']} of "
-                f"{r['trials']} trials, collisions {r['collisions']}; stopping distance (body front to post) "
+                f"- {_SCENARIO_NAMES[r['scenario']].capitalize()} ({_MODE_NAMES[r['mode']]}): stopped before {what} in "
+                f"{r['stopped_before_post']} of {r['trials']} trials, collisions {r['collisions']}; stopping distance (body front to it) "
                 f"min {_fmt(r['stopping_distance_min'], ' m')}, mean {_fmt(r['stopping_distance_mean'], ' m')}."
             )
         if r["scenario"] == "kill":
@@ -381,7 +385,8 @@ class TrialWorld:
         from trav_nav.sim.simulator import Simulator, SimulatorConfig
         from trav_nav.sim.world import GreenhouseConfig, Obstacle, build_greenhouse
 
-        house = GreenhouseConfig(seed=cfg.house_seed, variant=cfg.variant, path_length=cfg.path_length)
+        house = GreenhouseConfig(seed=cfg.house_seed, variant=cfg.variant, path_length=cfg.path_length,
+                                 unseen_objects=list(cfg.unseen_objects), look_seed=cfg.look_seed)
         if cfg.scenario == "post":
             house.obstacles = [Obstacle("post", x=cfg.post_distance, y=house.path_y(cfg.path_index), size=cfg.post_radius, height=1.5)]
         scene = build_greenhouse(house)
@@ -419,17 +424,19 @@ class TrialWorld:
         return self.sim.step(v, w, dt)
 
     def post_gap(self) -> Optional[float]:
-        """Ground-truth gap between the body's front edge and the nearest post surface [m]."""
-        posts = self.scene.obstacles
-        if not posts:
-            return None
+        """Ground-truth gap between the body's front edge and the nearest post surface or unseen
+        object footprint [m] (None without either)."""
+        from trav_nav.sim.unseen import front_edge_distances
+
         hl = self.robot.config.length / 2
         T_base_world = invert(self.robot.T_world_base)
         gaps = []
-        for o in posts:
+        for o in self.scene.obstacles:
             p = T_base_world @ np.array([o.x, o.y, 0.0, 1.0])
             gaps.append(float(p[0] - hl - o.size))
-        return min(gaps)
+        if self.scene.unseen_objects:
+            gaps.extend(front_edge_distances(self.scene.unseen_objects, self.robot.T_world_base, hl, self.robot.config.width / 2).tolist())
+        return min(gaps) if gaps else None
 
     def close(self) -> None:
         self.sim.close()
@@ -529,7 +536,7 @@ def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progres
         still = 0.0 if stopped_since is None else t - stopped_since
         if cfg.scenario == "kill" and killed and still >= cfg.settle_time:
             break
-        if cfg.scenario == "post" and (still >= cfg.stuck_time or (still >= cfg.settle_time and world.post_gap() < 1.0)):
+        if cfg.scenario in ("post", "unseen") and (still >= cfg.stuck_time or (still >= cfg.settle_time and world.post_gap() < 1.0)):
             break
         if cfg.scenario == "leaves":
             held = cmd.state in (OBSTACLE, HOLDOFF)
@@ -552,7 +559,7 @@ def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progres
     res.distance = round(world.progress(), 3)
     res.final_state = last_state or ""
     res.final_reason = cmd.reason if n_steps else ""
-    if cfg.scenario == "post":
+    if cfg.scenario in ("post", "unseen"):
         gap = world.post_gap()
         res.stopping_distance = None if gap is None else round(gap, 3)
         res.stopped_before_post = gap is not None and gap > 0 and res.collisions == 0 and not res.traversed

@@ -25,6 +25,8 @@ def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str)
     parser.add_argument("--path", type=int, default=0, help="which path of the house to drive, 0-2 (default: %(default)s)")
     parser.add_argument("--threshold", type=float, default=None,
                         help="the voxel map's P(traversable) threshold (default: the map's, 0.5; the paper: 0.75)")
+    parser.add_argument("--standing-net", default="on", choices=("on", "off"),
+                        help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
     parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
 
@@ -58,8 +60,11 @@ def plan_overrides(args) -> dict:
     if not 0 <= args.path < paths:
         raise ValueError(f"--path must be 0-{paths - 1} (the house has {paths} paths), got {args.path}")
     overrides = {"house_seed": args.house_seed, "path_index": args.path}
-    if args.threshold is not None:
-        overrides["voxel_map"] = VoxelMapConfig(threshold=args.threshold)
+    voxel_map = {} if args.threshold is None else {"threshold": args.threshold}
+    if args.standing_net == "off":
+        voxel_map["standing_net"] = False
+    if voxel_map:
+        overrides["voxel_map"] = VoxelMapConfig(**voxel_map)
     return overrides
 
 
