@@ -4,6 +4,8 @@
 set -uo pipefail
 ws="$(cd "$(dirname "$0")/../.ws" && pwd)"
 cd "$ws"
+# Bundles the tests need and the repository does not ship (forward_unseen_post.test).
+python "$(dirname "$0")/rostest/make_test_bundles.py" "$ws/test_bundles" || exit 1
 rm -rf build/test_results/trav_nav "${ROS_HOME:-$HOME/.ros}/test_results/trav_nav"
 catkin_make run_tests_trav_nav > "$ws/run_tests.log" 2>&1
 rc=$?

@@ -168,6 +168,13 @@ class PerceptionPlumbing(unittest.TestCase):
         self.assertGreater(first.shape[0], 50)
         self.assertLess(np.count_nonzero(first[:, 2] < 2.5), 1, "voxels of the old 2 m wall survived the time jump")
         self.wait_for(lambda: any(int(d.get("map_resets", 0)) >= 1 for d in self.diagnostics), "map_resets >= 1 in the diagnostics")
+        # 5. The rate explains itself: pairs received and pairs replaced before processing are counted.
+        with self.lock:
+            diags = [d for d in self.diagnostics if "received_hz" in d]
+        self.assertTrue(diags and all("dropped_replaced" in d for d in diags), "no received / dropped counts in the diagnostics")
+        self.assertTrue(any(float(d["received_hz"]) > 0 for d in diags))
+        # Processed <= received, but for one pair in flight across a 0.5 s diagnostics period (2 Hz).
+        self.assertTrue(all(float(d["received_hz"]) + 2.0 + 1e-9 >= float(d["rate_hz"]) for d in diags))
         self.assertTrue(self.process.is_alive(), "perception_node died")
 
 
