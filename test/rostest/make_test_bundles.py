@@ -3,8 +3,9 @@
 
 ``plant_everywhere.bundle``: a real bundle (small ESPNetv2, the node loads and runs it like any
 other) whose classifiers and TEM have zero weights and biases that make every pixel plant with
-traversability 1: the network that the safety net must survive, one that calls a post, a
-crate or a person's legs traversable plant.
+traversability 1, and confident likelihood tables, so that the map frees every voxel it can: the
+network that the safety net must survive, one that calls a post, a crate or a person's legs
+traversable plant.
 
 Usage: make_test_bundles.py OUT_DIR   (run by test/run_rostests.sh into .ws/test_bundles; a second
 run rewrites them, so that they always match the code's bundle format)
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 
 from trav_nav.classes import PLANT, SSM_CLASSES
-from trav_nav.model.bundle import BundleMeta, save_bundle
+from trav_nav.model.bundle import TRAV_BINS, BundleMeta, save_bundle
 from trav_nav.model.network import TravNet
 
 
@@ -31,7 +32,14 @@ def plant_everywhere(path: Path) -> None:
             head.bias[PLANT] = 10.0
         net.tem.weight.zero_()
         net.tem.bias.fill_(20.0)  # sigmoid = 1: traversability clamp(1 / c) = 1
-    meta = BundleMeta(c=1.0, provenance={"data": "none: constant output, every pixel traversable plant (rostest fixture)"})
+    # Confident likelihood tables (as a well-calibrated bundle's): with uniform ones an observation
+    # would not move the map's posteriors, and nothing would be freed.
+    C, bins = len(SSM_CLASSES), TRAV_BINS
+    class_likelihood = np.full((C, C), 0.1 / (C - 1)) + np.eye(C) * (0.9 - 0.1 / (C - 1))
+    trav_likelihood = np.full((2, bins), 0.1 / (bins - 1))
+    trav_likelihood[0, 0] = trav_likelihood[1, -1] = 0.9
+    meta = BundleMeta(c=1.0, class_likelihood=class_likelihood, trav_likelihood=trav_likelihood,
+                      provenance={"data": "none: constant output, every pixel traversable plant (rostest fixture)"})
     save_bundle(path, net, meta)
     from trav_nav.model.bundle import load_bundle
 

@@ -288,8 +288,9 @@ def _column(x, y, z_from, z_to, step=0.1):
     return [[x, y, z] for z in np.arange(z_from, z_to + 1e-6, step)]
 
 
-def _foot(x, y, n=3):
-    """``n`` points of an object's foot: between the floor's noise and the band (0.04-0.1 m)."""
+def _foot(x, y, n=20):
+    """``n`` points of an object's foot: between the floor's noise and the band (0.04-0.1 m);
+    20 = ``standing_foot_points``."""
     return [[x, y, 0.06]] * n
 
 
@@ -305,7 +306,7 @@ def _traversable_plant_everywhere(points):
 def test_a_floor_standing_column_stays_an_obstacle_while_a_hanging_leaf_is_freed():
     floor = _floor((0.05, 0.15, 0.25, 0.35), (0.05, 0.15))
     post = _column(0.05, 0.05, 0.15, 1.45)  # stands on the floor: its foot is seen ...
-    foot = [[0.05, 0.05, 0.06]]  # ... one point per frame
+    foot = _foot(0.05, 0.05, 7)  # ... 7 points per frame: 21 >= standing_foot_points after 3 frames
     leaf = _column(0.25, 0.05, 0.35, 0.75)  # hangs from 0.3 m: the band 0.1-0.3 under it is empty
     m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
     for _ in range(3):
@@ -336,7 +337,7 @@ def test_a_column_stands_only_with_a_foot_and_every_band_cell_filled():
     tip_in_band = _column(1.05, 0.05, 0.15, 0.65)  # fills the band, but its tip hangs 0.1 m over the floor: no foot
     touching = _column(2.05, 0.05, 0.15, 0.65) + _foot(2.05, 0.05)  # hangs down to the floor: stands (the net's cost)
     short_box = _column(3.05, 0.05, 0.15, 0.25) + _foot(3.05, 0.05)  # a 0.3 m bucket: exactly fills the band
-    few_feet = _column(4.05, 0.05, 0.15, 0.65) + _foot(4.05, 0.05, 2)  # 2 foot points < standing_foot_points 3
+    few_feet = _column(4.05, 0.05, 0.15, 0.65) + _foot(4.05, 0.05, 19)  # 19 foot points < standing_foot_points 20
     floor = _floor((0.05, 1.05, 2.05, 3.05, 4.05), (0.05,))  # floor points (z ~ 0) are no foot
     m = VoxelMap(exact_config(), CLASS_LIK, TRAV_LIK)
     m.integrate(_traversable_plant_everywhere(low_leaf + tip_in_band + touching + short_box + few_feet + floor))
@@ -425,10 +426,18 @@ def test_roofs_spread_one_voxel_per_ring_and_only_below_the_roof_height():
     from trav_nav.geometry import pack_voxel_keys
     from trav_nav.mapping.voxel_map import spread_to_roofs
 
-    idx = np.array([[0, 0, 1], [0, 0, 2], [1, 0, 2], [2, 0, 2], [3, 0, 2], [1, 1, 7]])
+    # A standing column (0, 0) with its top at z 2; a lid along +x at z 2; beside the column's side
+    # (z 1) a lone voxel; a two-voxel column (a canopy) at the lid's height; a lid too high.
+    idx = np.array([[0, 0, 1], [0, 0, 2], [1, 0, 2], [2, 0, 2], [3, 0, 2], [-1, 0, 1], [0, 1, 2], [0, 1, 3], [0, -1, 7]])
     keys = pack_voxel_keys(idx)
-    standing = np.array([True, True, False, False, False, False])
-    assert spread_to_roofs(keys, standing, 0, 6, 2).tolist() == [True, True, True, True, False, False]
-    assert spread_to_roofs(keys, standing, 0, 6, 5).tolist() == [True, True, True, True, True, False]  # z 7 >= top 6
-    assert spread_to_roofs(keys, standing, 0, 6, 0).tolist() == standing.tolist()
+    order = np.argsort(keys)
+    standing = np.array([True, True] + [False] * 7)
+    def spread(rings, top=6):
+        out = np.empty(len(idx), bool)
+        out[order] = spread_to_roofs(keys[order], standing[order], 0, top, rings)
+        return out.tolist()
+    assert spread(2) == [True, True, True, True, False, False, False, False, False]
+    assert spread(5) == [True, True, True, True, True, False, False, False, False]
+    assert spread(5, top=8)[-1] is False  # beside the column's side, not its top
+    assert spread(0) == standing.tolist()
     assert spread_to_roofs(np.zeros(0, np.int64), np.zeros(0, bool), 0, 6, 3).shape == (0,)

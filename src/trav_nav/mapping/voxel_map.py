@@ -21,8 +21,8 @@ floor means both: a foot, at least ``standing_foot_points`` points seen between
 ``standing_foot_height`` (above the floor's depth noise) and ``standing_min_height``, and a voxel
 in every cell of the band ``[standing_min_height, standing_max_height)``. Plant parts that hang
 into the path from above leave a gap over the floor and are freed as before, also a leaf whose
-tip hangs down into the band. The roof of a standing object whose cells below the camera cannot
-see (a crate's lid) stands with it (:func:`spread_to_roofs`). A column once seen standing stays
+tip hangs down into the band. The lid of a standing object over cells the camera cannot see (a
+crate's) stands with it (:func:`spread_to_roofs`). A column once seen standing stays
 standing while any of its voxels is in the map: close to the robot the camera no longer sees an
 object's foot, whose voxels then go stale and are removed, while the object's upper voxels are
 still observed. The net rests on geometry alone, so an object of a colour or shape that no
@@ -109,9 +109,9 @@ class VoxelMapConfig:
             that the floor itself is no foot.
         standing_foot_points: foot points (accumulated over frames, summed over the column)
             that a standing column needs.
-        standing_roof_height, standing_roof_rings: roofs of standing objects (a crate's lid, over
+        standing_roof_height, standing_roof_rings: lids of standing objects (a crate's, over
             cells the camera cannot see) lower than this [m] stand too, up to this many voxels
-            from a standing column (:func:`spread_to_roofs`); 0 rings: off.
+            from a standing column's top (:func:`spread_to_roofs`); 0 rings: off.
     """
 
     voxel_size: float = 0.1
@@ -130,7 +130,7 @@ class VoxelMapConfig:
     standing_min_height: float = 0.1
     standing_max_height: float = 0.3
     standing_foot_height: float = 0.04
-    standing_foot_points: int = 3
+    standing_foot_points: int = 20
     standing_roof_height: float = 0.6
     standing_roof_rings: int = 4
 
@@ -298,18 +298,19 @@ _RING = np.array([[dx, dy, 0] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or
 
 
 def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top: int, rings: int) -> np.ndarray:
-    """Extend ``standing`` over the roofs of standing objects.
+    """Extend ``standing`` over the lids of standing objects.
 
-    The camera sees the top of a crate or a bucket, but not the cells below its lid: those
-    columns hold a voxel low down (below ``z_top``) and nothing at or below ``z_floor`` (no floor
-    seen under them). Such a voxel next to a standing voxel at the same height stands too, and
-    with it its column; repeated ``rings`` times. Columns over a floor that was seen (a leaf
-    hanging over the path) never take part.
+    The camera sees the lid of a crate or a bucket, but not the cells below it: those columns
+    hold one voxel (the lid, lower than ``z_top``, above ``z_floor``) and nothing else. Such a
+    voxel next to the top voxel of a standing column, at the same height, stands too; repeated
+    ``rings`` times across the lid. A column with more than one voxel (a leaf over the floor it
+    was seen against, a canopy) never takes part, nor does a voxel beside a standing column's
+    side rather than its top.
 
     Args:
         keys: (M,) int64 sorted unique voxel keys.
         standing: (M,) bool.
-        z_floor: voxel z index of the floor's top cell; z_top: roofs lower than this z index.
+        z_floor: voxel z index of the floor's top cell; z_top: lids lower than this z index.
         rings: number of one-voxel steps.
     Returns:
         (M,) bool, a superset of ``standing``.
@@ -322,24 +323,23 @@ def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top:
     first = np.empty(keys.shape[0], dtype=bool)
     first[0] = True
     np.not_equal(column[1:], column[:-1], out=first[1:])
-    column_id = np.cumsum(first) - 1
+    top = np.empty(keys.shape[0], dtype=bool)  # keys sorted: a column's last voxel is its highest
+    top[-1] = True
+    top[:-1] = first[1:]
     idx = unpack_voxel_keys(keys)
-    lowest = idx[first, 2][column_id]  # keys sorted: a column's first voxel is its lowest
-    candidate = np.flatnonzero((lowest > z_floor) & (idx[:, 2] < z_top))
-    num_columns = int(column_id[-1]) + 1
+    alone = first & top
+    candidate = np.flatnonzero(alone & (idx[:, 2] > z_floor) & (idx[:, 2] < z_top))
     for _ in range(int(rings)):
         todo = candidate[~out[candidate]]
         if todo.size == 0:
             break
         neighbours = pack_voxel_keys((idx[todo, None, :] + _RING[None]).reshape(-1, 3))
         pos = np.minimum(np.searchsorted(keys, neighbours), keys.size - 1)
-        hit = (keys[pos] == neighbours) & out[pos]
+        hit = (keys[pos] == neighbours) & out[pos] & top[pos]
         grown = todo[hit.reshape(todo.size, -1).any(axis=1)]
         if grown.size == 0:
             break
-        stands = np.zeros(num_columns, dtype=bool)
-        stands[column_id[grown]] = True
-        out |= stands[column_id]
+        out[grown] = True
     return out
 
 

@@ -93,7 +93,7 @@ class PerceptionParams:
     standing_min_height: float = 0.1  # band a standing column fills, from [m above map_frame's z = 0]
     standing_max_height: float = 0.3  # ... to [m]
     standing_foot_height: float = 0.04  # a standing column's foot: points from this height [m] up to the band ...
-    standing_foot_points: int = 3  # ... at least this many
+    standing_foot_points: int = 20  # ... at least this many, over all frames
     standing_roof_height: float = 0.6  # roofs of standing objects (a crate's lid) lower than this [m] stand too ...
     standing_roof_rings: int = 4  # ... up to this many voxels from a standing column (0: off)
     diagnostics_period: float = 1.0  # /diagnostics period [s]
