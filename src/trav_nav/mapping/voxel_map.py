@@ -258,6 +258,16 @@ def _log_normalise(log_p: np.ndarray) -> np.ndarray:
     return log_p - (m + np.log(np.exp(log_p - m).sum(axis=1, keepdims=True)))
 
 
+def _columns(keys: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """For (M,) sorted non-empty voxel keys: (M,) bool first voxel of its (x, y) column (the
+    lowest), and (M,) int64 column index 0..K-1."""
+    column = voxel_column_keys(keys)
+    first = np.empty(keys.shape[0], dtype=bool)
+    first[0] = True
+    np.not_equal(column[1:], column[:-1], out=first[1:])
+    return first, np.cumsum(first) - 1
+
+
 def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.ndarray] = None, min_foot: int = 1,
                      sticky: Optional[np.ndarray] = None) -> np.ndarray:
     """Which voxels lie in a standing column: one with a voxel in every z cell of ``[z_lo, z_hi)``
@@ -277,11 +287,7 @@ def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.n
     keys = np.asarray(keys, dtype=np.int64)
     if keys.size == 0:
         return np.zeros(0, dtype=bool)
-    column = voxel_column_keys(keys)
-    first = np.empty(keys.shape[0], dtype=bool)
-    first[0] = True
-    np.not_equal(column[1:], column[:-1], out=first[1:])
-    column_id = np.cumsum(first) - 1
+    first, column_id = _columns(keys)
     num_columns = int(column_id[-1]) + 1
     z = unpack_voxel_keys(keys)[:, 2]
     in_band = (z >= z_lo) & (z < z_hi)
@@ -319,10 +325,7 @@ def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top:
     out = np.asarray(standing, dtype=bool).copy()
     if keys.size == 0 or rings < 1 or not out.any():
         return out
-    column = voxel_column_keys(keys)
-    first = np.empty(keys.shape[0], dtype=bool)
-    first[0] = True
-    np.not_equal(column[1:], column[:-1], out=first[1:])
+    first, _ = _columns(keys)
     top = np.empty(keys.shape[0], dtype=bool)  # keys sorted: a column's last voxel is its highest
     top[-1] = True
     top[:-1] = first[1:]

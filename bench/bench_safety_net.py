@@ -1,0 +1,78 @@
+"""The safety net's settings on the tuning house: cost in leaves freed, protection against objects
+no training saw (prints a table, asserts nothing).
+
+For each setting of the standing-column net (:class:`trav_nav.mapping.voxel_map.VoxelMapConfig`):
+
+* cost: with ground-truth perception (every leaf traversable, nothing else), the share of leaf and
+  leaf-stalk voxel-frames ahead of the robot that the map frees at threshold 0.5, on paths 0 and 1
+  of house 1 A and B (``trav_nav.control.map_threshold``);
+* protection: with ``PlantEverywhere`` (a network that calls every pixel traversable plant), the
+  frames in which an object no training saw, inside the safety box, yields ``min_points``
+  obstacle points, over 6 objects per house on house 1 A and B (``trav_nav.control.unseen_objects``).
+
+House 1 is where the settings were chosen; the default bundle was trained on house 0, and the
+results in the README use houses 2-5. About 5 min per setting on 2 idle cores.
+
+    .venv/bin/python bench/bench_safety_net.py [--settings default,off,foot3,band04]
+"""
+
+import argparse
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+
+from trav_nav.control import map_threshold as mt  # noqa: E402
+from trav_nav.control.closed_loop import GroundTruthPerception  # noqa: E402
+from trav_nav.control.unseen_objects import PlantEverywhere, UnseenConfig, drive_to_object, house_objects, score  # noqa: E402
+from trav_nav.mapping.voxel_map import VoxelMapConfig  # noqa: E402
+
+SETTINGS = {
+    "off": dict(standing_net=False),
+    "foot3_nolids": dict(standing_foot_points=3, standing_roof_rings=0),
+    "foot3": dict(standing_foot_points=3),
+    "default": dict(),
+    "band04_foot3_nolids": dict(standing_max_height=0.4, standing_foot_points=3, standing_roof_rings=0),
+}
+
+
+def measure(name: str) -> str:
+    vm = replace(VoxelMapConfig(), **SETTINGS[name])
+    freed = []
+    for variant in ("A", "B"):
+        cfg = mt.MapThresholdConfig(variant=variant, house_seed=1, paths=(0, 1), voxel_map=vm)
+        s = mt.VoxelSamples.concatenate([mt.collect_samples(cfg, GroundTruthPerception(), p) for p in cfg.paths])
+        c = mt.threshold_curve(s, [0.5])
+        freed.append(f"{100 * c['groups']['leaf']['freed'][0]:.1f} / {100 * c['groups']['stalk']['freed'][0]:.1f}")
+    ucfg = UnseenConfig(houses=(("A", 1), ("B", 1)), objects_per_house=6, object_seed=11, voxel_map=vm)
+    frames = []
+    for variant, house in ucfg.houses:
+        objects = house_objects(ucfg, variant, house)
+        for i in range(len(objects)):
+            frames += drive_to_object(ucfg, PlantEverywhere(), variant, house, objects, i)
+    # drive_to_object feeds a map with the net and one without: the configured one is "net_on"
+    # unless the setting switches the net off.
+    a = score(frames, ucfg)["net_on" if vm.standing_net else "net_off"]["all"]
+    crates = score(frames, ucfg)["net_on" if vm.standing_net else "net_off"].get("crate", {"box_detected": 0, "box_frames": 0})
+    return (f"| {name} | {freed[0]} | {freed[1]} | {a['box_detected']} / {a['box_frames']} | "
+            f"{crates['box_detected']} / {crates['box_frames']} |")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated names of %(default)s")
+    args = p.parse_args()
+    print("| setting | A: leaves / stalks freed % | B: leaves / stalks freed % | object frames held | of them crates |")
+    print("| --- | ---: | ---: | ---: | ---: |")
+    for name in args.settings.split(","):
+        print(measure(name.strip()), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
