@@ -16,10 +16,12 @@ Nothing in the training data generation (source-domain stand-ins, Greenhouse A/B
 places them; a unit test holds that.
 """
 
+import colorsys
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
 
+import cv2
 import numpy as np
 
 from .mjcf import MjcfBuilder, noise_texture, quat_yaw
@@ -162,21 +164,11 @@ def _cross2(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
-    """(M, 2) counter-clockwise convex hull of (N, 2) points (Andrew's monotone chain)."""
-    pts = np.unique(np.asarray(points, np.float64), axis=0)  # sorted by x, then y
-    if len(pts) < 3:
-        return pts
-
-    def half(seq: np.ndarray) -> List[np.ndarray]:
-        out: List[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2 and _cross2(out[-1] - out[-2], p - out[-2]) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = half(pts), half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
+    """(M, 2) counter-clockwise convex hull of (N, 2) points (OpenCV's; the input's own float64
+    vertices are returned)."""
+    pts = np.asarray(points, np.float64)
+    idx = cv2.convexHull(pts.astype(np.float32), clockwise=False, returnPoints=False).ravel()
+    return pts[idx]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -314,16 +306,8 @@ def add_unseen_object(b: MjcfBuilder, obj: UnseenObject, name: str) -> None:
 
 
 def hsv_to_rgb(hsv: np.ndarray) -> np.ndarray:
-    """(..., 3) float64 RGB in [0, 1] of (..., 3) HSV in [0, 1] (hue 0 = red, 1/3 = green)."""
-    hsv = np.asarray(hsv, np.float64)
-    h, s, v = hsv[..., 0] % 1.0, hsv[..., 1], hsv[..., 2]
-    i = np.floor(h * 6.0).astype(np.int64) % 6
-    f = h * 6.0 - np.floor(h * 6.0)
-    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
-    table = np.stack(
-        [np.stack(c, axis=-1) for c in ((v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q))], axis=0
-    )  # (6, ..., 3)
-    return np.take_along_axis(table, i[None, ..., None].repeat(3, axis=-1), axis=0)[0]
+    """(N, 3) float64 RGB in [0, 1] of (N, 3) HSV in [0, 1] (hue 0 = red, 1/3 = green)."""
+    return np.array([colorsys.hsv_to_rgb(*c) for c in np.asarray(hsv, np.float64)], np.float64).reshape(-1, 3)
 
 
 def _draw_shape(kind: str, rng: np.random.Generator) -> dict:
