@@ -59,7 +59,9 @@ def load_params(cls: Type[P], node: str, namespace: str = "~") -> P:
 C = TypeVar("C")
 
 
-def core_config(config_cls: Type[C], params: Any) -> C:
-    """The core's config dataclass ``config_cls`` from the node parameters of the same names."""
+def core_config(config_cls: Type[C], params: Any, **overrides: Any) -> C:
+    """The core's config dataclass ``config_cls`` from the node parameters of the same names;
+    ``overrides`` set fields (also ones the node does not declare) in their place."""
     names = {f.name for f in fields(config_cls)}
-    return config_cls(**{f.name: getattr(params, f.name) for f in fields(params) if f.name in names})
+    values = {f.name: getattr(params, f.name) for f in fields(params) if f.name in names}
+    return config_cls(**{**values, **overrides})

@@ -60,7 +60,7 @@ from trav_nav.ros.conversions import (
     rgb_to_image,
     transform_to_matrix,
 )
-from trav_nav.ros.params import load_params
+from trav_nav.ros.params import core_config, load_params
 
 NODE = "perception_node"
 DEFAULT_BUNDLE_NAME = "models/trav_nav_default.bundle"
@@ -104,27 +104,10 @@ class PerceptionParams:
         return load_params(cls, NODE, namespace)
 
     def map_config(self, bundle_threshold: float, num_classes: int, trav_bins: int) -> VoxelMapConfig:
-        return VoxelMapConfig(
-            voxel_size=self.voxel_size,
-            max_range=self.max_range,
-            min_range=self.min_range,
-            stale_frames=self.stale_frames,
-            threshold=bundle_threshold if self.threshold < 0 else self.threshold,
-            geometry_only=self.geometry_only,
-            num_classes=num_classes,
-            trav_bins=trav_bins,
-            min_probability=self.min_probability,
-            likelihood_floor=self.likelihood_floor,
-            depth_resize=self.depth_resize,
-            ground_max_height=self.ground_max_height,
-            standing_net=self.standing_net,
-            standing_min_height=self.standing_min_height,
-            standing_max_height=self.standing_max_height,
-            standing_foot_height=self.standing_foot_height,
-            standing_foot_points=self.standing_foot_points,
-            standing_roof_height=self.standing_roof_height,
-            standing_roof_rings=self.standing_roof_rings,
-        )
+        """The voxel map's config from the fields of the same names; a negative ``threshold``
+        takes the bundle's pixel threshold."""
+        threshold = bundle_threshold if self.threshold < 0 else self.threshold
+        return core_config(VoxelMapConfig, self, threshold=threshold, num_classes=num_classes, trav_bins=trav_bins)
 
 
 class BundleLoadFailed(RuntimeError):
