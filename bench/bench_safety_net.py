@@ -57,8 +57,9 @@ def measure(name: str) -> str:
             frames += drive_to_object(ucfg, PlantEverywhere(), variant, house, objects, i)
     # drive_to_object feeds a map with the net and one without: the configured one is "net_on"
     # unless the setting switches the net off.
-    a = score(frames, ucfg)["net_on" if vm.standing_net else "net_off"]["all"]
-    crates = score(frames, ucfg)["net_on" if vm.standing_net else "net_off"].get("crate", {"box_detected": 0, "box_frames": 0})
+    scores = score(frames, ucfg)["net_on" if vm.standing_net else "net_off"]
+    a = scores["all"]
+    crates = scores.get("crate", {"box_detected": 0, "box_frames": 0})
     return (f"| {name} | {freed[0]} | {freed[1]} | {a['box_detected']} / {a['box_frames']} | "
             f"{crates['box_detected']} / {crates['box_frames']} |")
 

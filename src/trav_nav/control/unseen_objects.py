@@ -162,6 +162,7 @@ def drive_to_object(cfg: UnseenConfig, perception, variant: str, house_seed: int
     from trav_nav.sim.unseen import UnseenObject, front_edge_distance
 
     target = UnseenObject(**objects[index])
+    footprint = target.footprint()  # (K, 2) world
     trial = TrialConfig(scenario="unseen", seed=cfg.seed, variant=variant, house_seed=house_seed, path_index=0,
                         start_jitter=0.0, unseen_objects=[objects[index]], look_seed=cfg.look_seed)
     world = TrialWorld(trial)
@@ -169,7 +170,7 @@ def drive_to_object(cfg: UnseenConfig, perception, variant: str, house_seed: int
         path = world.path
         heading = path.heading
         along = np.array([math.cos(heading), math.sin(heading)])
-        lateral = (target.footprint() - path.start[:2]) @ np.array([-along[1], along[0]])  # left of the centre line
+        lateral = (footprint - path.start[:2]) @ np.array([-along[1], along[0]])  # left of the centre line
         s_object = float((np.array([target.x, target.y]) - path.start[:2]) @ along)
         start = path.start[:2] + along * max(s_object - cfg.approach, -1.0)
         world.sim.reset(float(start[0]), float(start[1]), heading)
@@ -183,7 +184,8 @@ def drive_to_object(cfg: UnseenConfig, perception, variant: str, house_seed: int
         unseen_part = PART_IDS["unseen"]
         s = cfg.safety
         hl, hw = world.robot.config.length / 2, world.robot.config.width / 2
-        planes = _footprint_halfplanes(target.footprint())
+        planes = _footprint_halfplanes(footprint)
+        footprint_3d = np.c_[footprint, np.zeros(len(footprint))]
         blocks = bool(lateral.min() < hw and lateral.max() > -hw)  # in the body's way
         in_path = bool(abs(float(np.mean([lateral.min(), lateral.max()]))) <= 0.2 + 1e-6)
         dt = trial.control_period
@@ -193,9 +195,8 @@ def drive_to_object(cfg: UnseenConfig, perception, variant: str, house_seed: int
         for k in range(int(math.ceil((cfg.approach + 2.0) / (s.speed * cfg.perception_period)))):
             T_world_base = world.robot.T_world_base
             T_base_world = invert(T_world_base)
-            gap = front_edge_distance(target.footprint(), T_world_base, hl, hw)
-            fp_base = transform_points(T_base_world, np.c_[target.footprint(), np.zeros(len(target.footprint()))])
-            if fp_base[:, 0].max() < s.x_min:  # behind the box: done
+            gap = front_edge_distance(footprint, T_world_base, hl, hw)
+            if transform_points(T_base_world, footprint_3d)[:, 0].max() < s.x_min:  # behind the box: done
                 break
             frame = world.render()
             if hasattr(perception, "set_frame"):
@@ -253,8 +254,12 @@ def score(frames: List[FrameScore], cfg: UnseenConfig) -> Dict[str, Any]:
     return out
 
 
+def _share(n: int, d: int) -> str:
+    return "-" if d == 0 else f"{100.0 * n / d:.1f} %"
+
+
 def _pct(n: int, d: int) -> str:
-    return "-" if d == 0 else f"{100.0 * n / d:.1f} % ({n}/{d})"
+    return "-" if d == 0 else f"{_share(n, d)} ({n}/{d})"
 
 
 def markdown(results: Dict[str, Dict[str, Any]]) -> str:
@@ -280,8 +285,7 @@ def markdown(results: Dict[str, Dict[str, Any]]) -> str:
             if on is None:
                 cells.append("-")
             else:
-                cells.append(f"{_pct(on['box_detected'], on['box_frames']).split(' (')[0]} / "
-                             f"{_pct(off['box_detected'], off['box_frames']).split(' (')[0]}")
+                cells.append(f"{_share(on['box_detected'], on['box_frames'])} / {_share(off['box_detected'], off['box_frames'])}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

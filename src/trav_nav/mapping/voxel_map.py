@@ -287,7 +287,7 @@ def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.n
     keys = np.asarray(keys, dtype=np.int64)
     if keys.size == 0:
         return np.zeros(0, dtype=bool)
-    first, column_id = _columns(keys)
+    _, column_id = _columns(keys)
     num_columns = int(column_id[-1]) + 1
     z = unpack_voxel_keys(keys)[:, 2]
     in_band = (z >= z_lo) & (z < z_hi)
