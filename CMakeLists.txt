@@ -32,7 +32,7 @@ if(CATKIN_ENABLE_TESTING)
   # stopped for good at 5.2 m, at leaf stalks the TEM does not free (README, "Known limitations").
   # Seven runs do not make it safe to gate CI on.
   # The in-process trials of the same drive run in CI with ground-truth perception
-  # (test/unit/test_control_closed_loop.py).
+  # (test/unit/test_experiments_closed_loop.py).
   add_rostest(test/rostest/conversion_roundtrip.test)
   add_rostest(test/rostest/safety_controller.test)
   add_rostest(test/rostest/forward_kill.test)

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from trav_nav.control.closed_loop import GroundTruthPerception, TrialConfig, run_trial
 from trav_nav.control.safety import SafetyConfig, SafetyController
+from trav_nav.experiments.closed_loop import GroundTruthPerception, TrialConfig, run_trial
 
 
 def bench_update(n: int, repeats: int = 200) -> float:

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from trav_nav.camera import PinholeCamera
+from trav_nav.base.camera import PinholeCamera
 from trav_nav.ros.conversions import cloud_to_points, depth_to_metres, metres_to_depth, points_to_cloud
 
 

@@ -19,12 +19,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from trav_nav.control.closed_loop import TrialConfig, TrialWorld  # noqa: E402
-from trav_nav.control.map_threshold import _PartPrediction, part_map  # noqa: E402
-from trav_nav.geometry import invert, transform_points  # noqa: E402
+from trav_nav.base.geometry import invert, transform_points  # noqa: E402
+from trav_nav.base.parts import PARTS  # noqa: E402
+from trav_nav.experiments.closed_loop import TrialConfig, TrialWorld  # noqa: E402
+from trav_nav.experiments.map_threshold import _PartPrediction, part_map  # noqa: E402
 from trav_nav.mapping.pipeline import PerceptionPipeline  # noqa: E402
 from trav_nav.mapping.voxel_map import VoxelMapConfig  # noqa: E402
-from trav_nav.sim.parts import PARTS  # noqa: E402
 
 
 def main() -> None:

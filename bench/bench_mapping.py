@@ -30,13 +30,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from trav_nav import geometry  # noqa: E402
-from trav_nav.camera import PinholeCamera  # noqa: E402
-from trav_nav.classes import ARTIFICIAL, GROUND, PLANT  # noqa: E402
-from trav_nav.geometry import R_BODY_OPTICAL, planar_transform  # noqa: E402
+from trav_nav.base import geometry  # noqa: E402
+from trav_nav.base.camera import PinholeCamera  # noqa: E402
+from trav_nav.base.classes import ARTIFICIAL, GROUND, PLANT  # noqa: E402
+from trav_nav.base.constants import DEFAULT_BUNDLE  # noqa: E402
+from trav_nav.base.geometry import R_BODY_OPTICAL, planar_transform  # noqa: E402
 from trav_nav.mapping import VoxelMap, VoxelMapConfig  # noqa: E402
-
-DEFAULT_BUNDLE = ROOT / "models" / "trav_nav_default.bundle"
 
 
 class Corridor:

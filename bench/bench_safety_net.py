@@ -5,10 +5,10 @@ For each setting of the standing-column net (:class:`trav_nav.mapping.voxel_map.
 
 * cost: with ground-truth perception (every leaf traversable, nothing else), the share of leaf and
   leaf-stalk voxel-frames ahead of the robot that the map frees at threshold 0.5, on paths 0 and 1
-  of house 1 A and B (``trav_nav.control.map_threshold``);
+  of house 1 A and B (``trav_nav.experiments.map_threshold``);
 * protection: with ``PlantEverywhere`` (a network that calls every pixel traversable plant), the
   frames in which an object no training saw, inside the safety box, yields ``min_points``
-  obstacle points, over 6 objects per house on house 1 A and B (``trav_nav.control.unseen_objects``).
+  obstacle points, over 6 objects per house on house 1 A and B (``trav_nav.experiments.unseen_objects``).
 
 House 1 is where the settings were chosen; the default bundle was trained on house 0, and the
 results in the README use houses 2-5. About 5 min per setting on 2 idle cores.
@@ -27,9 +27,9 @@ sys.path.insert(0, str(ROOT / "src"))
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
-from trav_nav.control import map_threshold as mt  # noqa: E402
-from trav_nav.control.closed_loop import GroundTruthPerception  # noqa: E402
-from trav_nav.control.unseen_objects import PlantEverywhere, UnseenConfig, drive_to_object, house_objects, score  # noqa: E402
+from trav_nav.experiments import map_threshold as mt  # noqa: E402
+from trav_nav.experiments.closed_loop import GroundTruthPerception  # noqa: E402
+from trav_nav.experiments.unseen_objects import PlantEverywhere, UnseenConfig, drive_to_object, house_objects, score  # noqa: E402
 from trav_nav.mapping.voxel_map import VoxelMapConfig  # noqa: E402
 
 SETTINGS = {

@@ -24,7 +24,8 @@ simulate:                        # stand-in data from the simulator (`trav_nav s
   source_seed: 1
   camera_width: 640              # recorded camera [px]
   camera_height: 480
-  record_args: [--rate, 2]       # extra arguments of `trav_nav record` for Greenhouse B (2 frames/s: ~300 frames)
+  traversal_rate: 2.0            # camera rate of the recorded traversal of Greenhouse B [Hz] (2: ~300 frames)
+  traversal_max_time: 0.0        # stop the traversal after this much sim time [s] (0 = the whole traversal)
 
 sources:
   domains: [camvid, cityscapes, freiburg_forest]
@@ -95,7 +96,6 @@ tem:
 
 calibration:
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
-  bins: 20
 
 bundle:
   path: models/trav_nav_default.bundle

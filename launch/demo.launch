@@ -4,7 +4,7 @@
        roslaunch trav_nav demo.launch rviz:=true
        roslaunch trav_nav demo.launch geometry_only:=true     (the baseline: stops at the leaves)
        roslaunch trav_nav demo.launch obstacles:="[{kind: post, x: 3.0, y: 0.0}]"  (stops before it) -->
-  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
   <arg name="greenhouse" default="A" doc="greenhouse variant A or B"/>
   <arg name="seed" default="0" doc="house layout and sensor-noise seed"/>

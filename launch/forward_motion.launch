@@ -3,7 +3,7 @@
        controller (constant 0.1 m/s; stops for obstacle points in a box in front of the robot,
        for a stale obstacle cloud and for missing tf). Remap the topics to your robot's.
        /use_sim_time is left alone: sim.launch sets it for the simulator (demo.launch). -->
-  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic"/>
   <arg name="depth" default="camera/depth_registered/image_raw" doc="registered depth topic (16UC1 mm or 32FC1 m)"/>
   <arg name="camera_info" default="camera/rgb/camera_info" doc="camera_info of the RGB image"/>

@@ -4,7 +4,7 @@
        Give subgoals with rviz's "2D Nav Goal" tool (PoseStamped on /move_base_simple/goal).
        For a robot (or a bag): this file never sets /use_sim_time; a simulator's launch file does
        (sim.launch), and sim_navigation.launch joins the two. -->
-  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic"/>
   <arg name="depth" default="camera/depth_registered/image_raw" doc="registered depth topic (16UC1 mm or 32FC1 m)"/>
   <arg name="camera_info" default="camera/rgb/camera_info" doc="camera_info of the RGB image"/>

@@ -2,7 +2,7 @@
   <!-- The perception node: RGB-D + camera_info + tf -> semantic voxel map -> obstacle_cloud,
        clearing_cloud (for move_base / the safety controller), map_cloud, segmentation and
        traversability images (for rviz). Parameters: config/perception.yaml; args override. -->
-  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic (sensor_msgs/Image)"/>
   <arg name="depth" default="camera/depth_registered/image_raw" doc="registered depth topic (16UC1 mm or 32FC1 m)"/>
   <arg name="camera_info" default="camera/rgb/camera_info" doc="camera_info of the RGB image"/>

@@ -6,7 +6,7 @@
          roslaunch trav_nav sim_navigation.launch geometry_only:=true
        A post behind the leaves:
          roslaunch trav_nav sim_navigation.launch obstacles:="[{kind: post, x: 3.6, y: 0.0}]" -->
-  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
   <arg name="threshold" default="0.5" doc="P(traversable) above which a plant voxel is free"/>
   <arg name="greenhouse" default="A" doc="greenhouse variant (date) A or B"/>

@@ -1,10 +1,10 @@
 <launch>
-  <!-- One trial of the subgoal navigation experiment (trav_nav.control.subgoal_trials runs many):
+  <!-- One trial of the subgoal navigation experiment (trav_nav.experiments.subgoal_trials runs many):
        sim_navigation.launch + the subgoal_trial node, which sends the subgoals on
        /move_base_simple/goal as rviz's 2D Nav Goal does, writes its result to `result` and ends
        the launch (required). By hand:
          roslaunch trav_nav subgoal_trial.launch subgoals:="[[1.7, 0.0], [4.2, 0.0], [7.0, 0.0]]" result:=/tmp/trial.json -->
-  <arg name="bundle" default="$(find trav_nav)/models/trav_nav_default.bundle" doc="model bundle file"/>
+  <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
   <arg name="greenhouse" default="A" doc="greenhouse variant (date) A or B"/>
   <arg name="seed" default="2" doc="house layout and sensor-noise seed (the default bundle was trained on house 0)"/>

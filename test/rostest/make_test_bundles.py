@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from trav_nav.classes import PLANT, SSM_CLASSES
-from trav_nav.model.bundle import TRAV_BINS, BundleMeta, save_bundle
+from trav_nav.base.classes import PLANT, SSM_CLASSES
+from trav_nav.base.constants import TRAV_BINS
+from trav_nav.model.bundle import BundleMeta, save_bundle
 from trav_nav.model.network import TravNet
 
 

@@ -35,8 +35,8 @@ from map_msgs.msg import OccupancyGridUpdate
 from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import PointCloud2
 
-from trav_nav.classes import TRAVERSABLE_PLANT_COLOUR
-from trav_nav.geometry import make_transform
+from trav_nav.base.classes import TRAVERSABLE_PLANT_COLOUR
+from trav_nav.base.geometry import make_transform
 from trav_nav.ros.conversions import apply_grid_update, cloud_to_points, occupancy_grid_to_array
 
 LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid

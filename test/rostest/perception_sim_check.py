@@ -25,7 +25,7 @@ import rostest
 import tf2_ros
 from sensor_msgs.msg import PointCloud2
 
-from trav_nav.geometry import transform_points
+from trav_nav.base.geometry import transform_points
 from trav_nav.ros.conversions import cloud_to_points
 from trav_nav.ros.perception_node import transform_to_matrix
 

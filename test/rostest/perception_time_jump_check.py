@@ -32,8 +32,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.geometry import R_BODY_OPTICAL, matrix_to_quaternion
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.geometry import R_BODY_OPTICAL, matrix_to_quaternion
 from trav_nav.ros.conversions import cloud_to_points, metres_to_depth, rgb_to_image
 
 NODE = "perception_under_test"

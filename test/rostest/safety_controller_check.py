@@ -14,7 +14,7 @@ from geometry_msgs.msg import TransformStamped, Twist
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from trav_nav.geometry import R_BODY_OPTICAL, matrix_to_quaternion
+from trav_nav.base.geometry import R_BODY_OPTICAL, matrix_to_quaternion
 from trav_nav.ros.conversions import points_to_cloud
 
 CAMERA_XYZ = np.array([0.25, 0.0, 0.7])  # camera optical frame origin in base_link [m]

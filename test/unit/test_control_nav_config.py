@@ -225,7 +225,7 @@ def test_safety_controller_yaml_keys_are_the_params_fields():
 def test_scan_filter_yaml_keys_are_the_params_fields_and_cover_the_laser_plane():
     from dataclasses import fields
 
-    from trav_nav.control.scan_filter import ScanFilterConfig
+    from trav_nav.mapping.scan_filter import ScanFilterConfig
 
     params = _load("scan_filter.yaml")
     names = {f.name for f in fields(ScanFilterConfig)}

@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.geometry import (
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.geometry import (
     invert,
     make_transform,
     matrix_to_quaternion,

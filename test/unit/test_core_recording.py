@@ -3,9 +3,9 @@ import json
 import numpy as np
 import pytest
 
-from trav_nav.camera import PinholeCamera
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.geometry import make_transform, planar_transform
 from trav_nav.data.recording import RecordedFrame, Recording, RecordingError, RecordingWriter, read_tum
-from trav_nav.geometry import make_transform, planar_transform
 
 
 def _write(tmp_path, n=3, gt=True):
@@ -64,7 +64,7 @@ def test_read_tum_reports_bad_lines(tmp_path):
 def test_atomic_writes_get_the_usual_permissions(tmp_path):
     import os
 
-    from trav_nav.io_utils import write_text_atomic
+    from trav_nav.base.io_utils import write_text_atomic
 
     old = os.umask(0o022)
     try:

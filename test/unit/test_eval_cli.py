@@ -6,15 +6,15 @@ import cv2
 import numpy as np
 import torch
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.classes import ARTIFICIAL, GROUND, PLANT
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.classes import ARTIFICIAL, GROUND, PLANT
 from trav_nav.cli import main
 from trav_nav.data.recording import RecordedFrame, RecordingWriter
+from trav_nav.experiments.baselines.segmentation import SEGMENTATION_CLASSES, file_sha256
+from trav_nav.experiments.evaluate import ROW_ORDER, load_test_set
 from trav_nav.model.bundle import init_bundle, read_meta
 from trav_nav.model.network import TravNet
-from trav_nav.training.baselines.segmentation import SEGMENTATION_CLASSES, file_sha256
 from trav_nav.training.checkpoint import save_checkpoint
-from trav_nav.training.evaluate import ROW_ORDER, load_test_set
 
 W, H = 96, 64  # small network input: plumbing only
 

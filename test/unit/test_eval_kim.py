@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from trav_nav.training.baselines.kim import (
+from trav_nav.experiments.baselines.kim import (
     HUE_BINS,
     LBP_BINS,
     KimClassifier,

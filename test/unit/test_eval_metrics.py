@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from trav_nav.training.metrics import DEFAULT_THRESHOLDS, BinaryCounts, ThresholdSweep
+from trav_nav.experiments.metrics import DEFAULT_THRESHOLDS, BinaryCounts, ThresholdSweep
 
 
 def test_counts_match_hand_computed_confusion_matrix():

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from trav_nav.classes import ARTIFICIAL, GROUND, OTHER, PLANT
-from trav_nav.training.evaluate import (
+from trav_nav.base.classes import ARTIFICIAL, GROUND, OTHER, PLANT
+from trav_nav.experiments.evaluate import (
     ROW_ORDER,
     EvalImage,
     TemMaps,

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from trav_nav.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.base.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.experiments.baselines.segmentation import TRAVERSABLE_PLANT, init_from_ssm, merge_masks
 from trav_nav.model.network import TravNet
-from trav_nav.training.baselines.segmentation import TRAVERSABLE_PLANT, init_from_ssm, merge_masks
 
 
 def test_merge_masks_only_turns_plant_pixels_traversable():
@@ -33,7 +33,7 @@ def test_init_from_ssm_copies_weights_and_splits_plant():
 
 
 def test_baseline_schedule_keeps_the_papers_ratios_to_the_ssm():
-    from trav_nav.training.baselines.segmentation_data import baseline_fit_config
+    from trav_nav.experiments.baselines.segmentation_data import baseline_fit_config
 
     cfg = {"seed": 0, "ssm": {"fit": {"epochs": 12, "lr": 5e-4, "batch_size": 8, "patience": 3}}}
     fit = baseline_fit_config(cfg)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from trav_nav.classes import PLANT
+from trav_nav.base.classes import PLANT
 from trav_nav.data.recording import Recording
-from trav_nav.training.evaluate import load_test_set
-from trav_nav.training.test_set import make_test_set
+from trav_nav.experiments.evaluate import load_test_set
+from trav_nav.experiments.test_set import make_test_set
 
 
 def test_make_test_set_writes_views_with_ground_truth(tmp_path):

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.geometry import R_BODY_OPTICAL, invert, planar_transform, transform_points
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.geometry import R_BODY_OPTICAL, invert, planar_transform, transform_points
 from trav_nav.mapping import VoxelMap, VoxelMapConfig
 from trav_nav.mapping.pipeline import PerceptionPipeline, StaleFrame, depth_camera, size_note
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.classes import GROUND, IGNORE_INDEX, PLANT
-from trav_nav.geometry import R_BODY_OPTICAL, invert, make_transform, planar_transform, transform_points
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.classes import GROUND, IGNORE_INDEX, PLANT
+from trav_nav.base.geometry import R_BODY_OPTICAL, invert, make_transform, planar_transform, transform_points
 from trav_nav.mapping import DepthProjector, backproject_prediction, resize_depth
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from trav_nav.classes import ARTIFICIAL, GROUND, PLANT, TRAVERSABLE_PLANT_COLOUR
-from trav_nav.geometry import voxel_keys
+from trav_nav.base.classes import ARTIFICIAL, GROUND, PLANT, TRAVERSABLE_PLANT_COLOUR
+from trav_nav.base.geometry import voxel_keys
 from trav_nav.mapping import Observation, VoxelMap, VoxelMapConfig
 from trav_nav.mapping import voxel_map as voxel_map_module
 
@@ -354,7 +354,7 @@ def test_a_column_stands_only_with_a_foot_and_every_band_cell_filled():
 
 
 def test_standing_columns_are_found_per_column_in_negative_coordinates_too():
-    from trav_nav.geometry import pack_voxel_keys
+    from trav_nav.base.geometry import pack_voxel_keys
     from trav_nav.mapping.voxel_map import standing_columns
 
     idx = np.array([[-3, -2, 1], [-3, -2, 2], [-3, -2, 7], [-3, -1, 1], [0, 0, 2], [0, 0, 1], [5, -9, 0], [7, 7, 1], [7, 7, 2]])
@@ -423,7 +423,7 @@ def test_the_roof_of_a_standing_crate_stands_but_a_leaf_over_the_seen_floor_does
 
 
 def test_roofs_spread_one_voxel_per_ring_and_only_below_the_roof_height():
-    from trav_nav.geometry import pack_voxel_keys
+    from trav_nav.base.geometry import pack_voxel_keys
     from trav_nav.mapping.voxel_map import spread_to_roofs
 
     # A standing column (0, 0) with its top at z 2; a lid along +x at z 2; beside the column's side

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from trav_nav.base.constants import traversability_bins
 from trav_nav.model.bundle import (
     FORMAT_VERSION,
     BundleError,
@@ -19,7 +20,6 @@ from trav_nav.model.bundle import (
     load_network,
     read_meta,
     save_bundle,
-    traversability_bins,
 )
 from trav_nav.model.network import DeployModel, TravNet
 

@@ -3,7 +3,7 @@
 import numpy as np
 from nav_msgs.msg import MapMetaData
 
-from trav_nav.geometry import planar_transform
+from trav_nav.base.geometry import planar_transform
 from trav_nav.ros.subgoal_trial import SubgoalTrialParams, crop_costmap
 
 

@@ -16,10 +16,10 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from trav_nav.sim import record as record_cli  # noqa: E402
-from trav_nav.sim.contact_sheet import contact_sheet  # noqa: E402
+from trav_nav.cli import record as record_cli  # noqa: E402
+from trav_nav.datagen.contact_sheet import contact_sheet  # noqa: E402
+from trav_nav.datagen.record import TraversalConfig, record  # noqa: E402
 from trav_nav.sim.greenhouse import _look, _palette  # noqa: E402
-from trav_nav.sim.record import TraversalConfig, record  # noqa: E402
 from trav_nav.sim.render import Renderer, SensorRig  # noqa: E402
 from trav_nav.sim.simulator import SimulatorConfig  # noqa: E402
 from trav_nav.sim.world import GreenhouseConfig, build_greenhouse, build_scene, look_pose  # noqa: E402

@@ -9,7 +9,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from trav_nav.data.recording import Recording  # noqa: E402
-from trav_nav.sim.record import TraversalConfig, record  # noqa: E402
+from trav_nav.datagen.record import TraversalConfig, record  # noqa: E402
 from trav_nav.sim.render import SensorRig  # noqa: E402
 from trav_nav.sim.simulator import SimulatorConfig  # noqa: E402
 
@@ -22,7 +22,10 @@ DURATION = 6.0
 def recorded(tmp_path_factory):
     root = tmp_path_factory.mktemp("rec")
     cfg = SimulatorConfig(seed=2, greenhouse="B", num_paths=1, rig=SensorRig(width=64, height=48))
-    n = record(cfg, TraversalConfig(camera_rate=5.0, max_time=DURATION), str(root / "folder"), str(root / "run.bag"), progress=False)
+    from trav_nav.ros.sim_bag import SimBagWriter
+
+    n = record(cfg, TraversalConfig(camera_rate=5.0, max_time=DURATION), str(root / "folder"),
+               lambda sim: SimBagWriter(str(root / "run.bag"), sim), progress=False)
     return root, n
 
 

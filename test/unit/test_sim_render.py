@@ -8,8 +8,8 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from trav_nav.classes import PLANT  # noqa: E402
-from trav_nav.sim.parts import PART_IDS  # noqa: E402
+from trav_nav.base.classes import PLANT  # noqa: E402
+from trav_nav.base.parts import PART_IDS  # noqa: E402
 from trav_nav.sim.render import Laser, LaserConfig, Renderer, kinect_v2_camera  # noqa: E402
 from trav_nav.sim.world import GreenhouseConfig, Obstacle, build_greenhouse, build_source_scene, look_pose  # noqa: E402
 

@@ -10,7 +10,7 @@ import math  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from trav_nav.sim.parts import PART_IDS  # noqa: E402
+from trav_nav.base.parts import PART_IDS  # noqa: E402
 from trav_nav.sim.render import SensorRig  # noqa: E402
 from trav_nav.sim.robot import DiffDriveRobot, RobotConfig  # noqa: E402
 from trav_nav.sim.simulator import Simulator, SimulatorConfig  # noqa: E402

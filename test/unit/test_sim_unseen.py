@@ -11,12 +11,12 @@ import math  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from trav_nav.classes import ARTIFICIAL  # noqa: E402
+from trav_nav.base.classes import ARTIFICIAL  # noqa: E402
+from trav_nav.base.geometry import invert, planar_transform, transform_points  # noqa: E402
+from trav_nav.base.parts import NUM_PARTS, PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE  # noqa: E402
 from trav_nav.data.sources import part_to_native_lut  # noqa: E402
-from trav_nav.geometry import invert, planar_transform, transform_points  # noqa: E402
 from trav_nav.sim import greenhouse as greenhouse_module  # noqa: E402
 from trav_nav.sim import sources as sources_module  # noqa: E402
-from trav_nav.sim.parts import NUM_PARTS, PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE  # noqa: E402
 from trav_nav.sim.render import Laser, LaserConfig, Renderer, kinect_v2_camera  # noqa: E402
 from trav_nav.sim.simulator import Simulator, SimulatorConfig  # noqa: E402
 from trav_nav.sim.unseen import convex_hull, front_edge_distance, hsv_to_rgb  # noqa: E402
@@ -202,7 +202,7 @@ def test_config_accepts_plain_dicts():
 def test_training_data_generation_never_places_unseen_objects(tmp_path, monkeypatch):
     """``trav_nav simulate-data`` (training/simdata.py) end to end at a tiny size: every scene it
     builds, the source-domain stand-ins and both greenhouse recordings, has no unseen geom."""
-    from trav_nav.training.simdata import simulate_training_data
+    from trav_nav.datagen.simdata import simulate_training_data
 
     built = []
     for module in (greenhouse_module, sources_module):
@@ -224,7 +224,8 @@ def test_training_data_generation_never_places_unseen_objects(tmp_path, monkeypa
             "source_seed": 1,
             "camera_width": 32,
             "camera_height": 24,
-            "record_args": ["--max-time", "0.4"],
+            "traversal_rate": 2.0,
+            "traversal_max_time": 0.4,
         },
         "sources": {"domains": ["camvid", "cityscapes", "freiburg_forest"]},
     }

@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 import torch
 
-from trav_nav.classes import PLANT
+from trav_nav.base.classes import PLANT
+from trav_nav.base.constants import traversability_bins
 from trav_nav.model.network import TravNet
-from trav_nav.training.calibration import class_likelihood, trav_bins, traversability_likelihood
+from trav_nav.training.calibration import class_likelihood, traversability_likelihood
 from trav_nav.training.distributed import DistContext
 from trav_nav.training.tem import (
     IGNORE,
@@ -31,7 +32,7 @@ def test_class_likelihood_known_counts_rows_normalised_with_prior():
 
 
 def test_traversability_bins_and_histograms():
-    assert trav_bins(np.array([0.0, 0.049, 0.05, 0.999, 1.0])).tolist() == [0, 0, 1, 19, 19]
+    assert traversability_bins(np.array([0.0, 0.049, 0.05, 0.999, 1.0])).tolist() == [0, 0, 1, 19, 19]
     trav = np.array([0.0, 0.02, 0.97, 1.0, 0.5, 0.5])
     mask = np.array([0, 0, 1, 1, 1, 0])
     table = traversability_likelihood(trav, mask, prior=0.0)

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
+from trav_nav.datagen.simdata import export_source_domain, record_random_views, record_straight_drive
 from trav_nav.model.bundle import load_bundle
 from trav_nav.training import pipeline
 from trav_nav.training.config import load_config
-from trav_nav.training.simdata import export_source_domain, record_random_views, record_straight_drive
 
 
 @pytest.fixture(scope="module")
@@ -31,14 +31,14 @@ def run(tmp_path_factory):
         "tem.heldout_block=2", "masks.voxel_size=0.1", f"bundle.path={work / 'test.bundle'}",
         f"bundle.report={work / 'test.report.json'}",
     ])
-    times = pipeline.build_model(cfg, skip_simulate=True)
+    times = pipeline.build_model(cfg)
     return cfg, times
 
 
 def test_pipeline_writes_a_loadable_bundle(run):
     cfg, times = run
     work = pipeline.work_dir(cfg)
-    assert set(times) == set(pipeline.STEPS) - {"simulate-data"}
+    assert set(times) == set(pipeline.STEPS)
     bundle = load_bundle(cfg["bundle"]["path"])
     assert bundle.input_size == (96, 64)
     pred = bundle.predict(np.zeros((96, 128, 3), np.uint8))

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trav_nav.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.base.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
 from trav_nav.training import health
 from trav_nav.training.health import TrainingWarning, check_report, trav_separation
 from trav_nav.training.pseudo_labels import VoteStatistics, vote

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from trav_nav.classes import IGNORE_INDEX
+from trav_nav.base.classes import IGNORE_INDEX
 from trav_nav.training.losses import enet_class_weights, segmentation_loss, uncertainty_weighted_loss
 
 

@@ -1,8 +1,8 @@
 import numpy as np
 
-from trav_nav.camera import PinholeCamera
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.geometry import R_BODY_OPTICAL, pack_voxel_keys, planar_transform, voxel_centres
 from trav_nav.data.recording import RecordedFrame, RecordingWriter
-from trav_nav.geometry import R_BODY_OPTICAL, pack_voxel_keys, planar_transform, voxel_centres
 from trav_nav.training.masks import MaskConfig, evaluate_masks, frame_mask, make_masks, read_mask, resample_poses, swept_voxels
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from trav_nav.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.base.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
 from trav_nav.training.pseudo_labels import required_votes, vote
 
 

@@ -4,7 +4,8 @@ import cv2
 import numpy as np
 import pytest
 
-from trav_nav.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.base.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from trav_nav.base.parts import PART_IDS, PART_TO_CLASS, PARTS
 from trav_nav.data.sources import (
     CITYSCAPES_ID_TO_TRAINID,
     CamVidDataset,
@@ -15,7 +16,6 @@ from trav_nav.data.sources import (
     part_to_native_lut,
     write_source_sample,
 )
-from trav_nav.sim.parts import PART_IDS, PART_TO_CLASS, PARTS
 
 
 def _png(path, rgb_or_index):

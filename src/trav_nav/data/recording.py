@@ -10,7 +10,7 @@ Layout of a recording folder::
     base_poses.txt     TUM trajectory of base_link in the same frame
     rgb/000000.png     8-bit RGB (stored as PNG, BGR order on disk as OpenCV writes it)
     depth/000000.png   16-bit depth in millimetres, 0 = invalid (REP-118 16UC1)
-    gt_class/000000.png   optional, simulator only: uint8 class (trav_nav.classes), EVALUATION ONLY
+    gt_class/000000.png   optional, simulator only: uint8 class (trav_nav.base.classes), EVALUATION ONLY
     gt_trav/000000.png    optional, simulator only: uint8 0/1 traversable, EVALUATION ONLY
 
 Ground truth is stored in its own folders so that training code can never read it by
@@ -25,9 +25,9 @@ from typing import Dict, Iterator, List, Optional, Tuple
 import cv2
 import numpy as np
 
-from ..camera import PinholeCamera
-from ..geometry import make_transform, matrix_to_quaternion
-from ..io_utils import PathLike, atomic_path, write_json_atomic, write_text_atomic
+from ..base.camera import PinholeCamera
+from ..base.geometry import make_transform, matrix_to_quaternion
+from ..base.io_utils import PathLike, atomic_path, write_json_atomic, write_text_atomic
 
 FORMAT = "trav_nav.recording"
 VERSION = 1

@@ -2,7 +2,7 @@
 
 The SSM is trained without manual labels of the target (greenhouse) images: one segmentation
 model is trained per labelled *source* dataset, and their predictions on the target images,
-mapped to trav_nav's classes (:mod:`trav_nav.classes`), vote for pseudo-labels. The paper used
+mapped to trav_nav's classes (:mod:`trav_nav.base.classes`), vote for pseudo-labels. The paper used
 CamVid, Cityscapes and Freiburg Forest. This module reads those datasets in their published
 label formats, so that a user can train on the real ones, and writes the simulator's stand-ins
 in exactly the same formats, so that the stand-ins go through the same readers.
@@ -36,9 +36,9 @@ from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from ..classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
-from ..io_utils import PathLike, atomic_path
-from ..sim.parts import NUM_PARTS, PARTS
+from ..base.classes import ARTIFICIAL, GROUND, IGNORE_INDEX, OTHER, PLANT
+from ..base.io_utils import PathLike, atomic_path
+from ..base.parts import NUM_PARTS, PARTS
 
 #: Names of the supported source datasets (the ``domain`` of the simulator's stand-ins).
 SOURCE_DOMAINS: Tuple[str, ...] = ("camvid", "cityscapes", "freiburg_forest")
@@ -52,7 +52,7 @@ class NativeClass(NamedTuple):
     id: int  #: value in the label image (index formats) or position in the colour table
     name: str
     colour: Tuple[int, int, int]  #: RGB, uint8
-    target: int  #: trav_nav.classes value
+    target: int  #: trav_nav.base.classes value
 
 
 # ---------------------------------------------------------------------------------------------
@@ -491,7 +491,7 @@ def write_source_sample(domain: str, root: PathLike, split: str, name: str, rgb:
 
     Args:
         rgb: (H, W, 3) uint8 RGB. part_ids: (H, W) uint8 simulator part ids
-            (:mod:`trav_nav.sim.parts`). CamVid is written in both the colour-coded and the
+            (:mod:`trav_nav.base.parts`). CamVid is written in both the colour-coded and the
             SegNet 11-class format; Cityscapes as labelIds and trainIds (city folder "sim");
             Freiburg Forest as a ``.jpg`` image (as published) and GT_color labels.
     """

@@ -17,9 +17,9 @@ from typing import Dict, Optional, Tuple
 
 import numpy as np
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.classes import colourize
-from trav_nav.geometry import invert, transform_points
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.classes import colourize
+from trav_nav.base.geometry import invert, transform_points
 from trav_nav.mapping.voxel_map import IntegrationResult, VoxelMap
 
 #: Stages timed by :meth:`PerceptionPipeline.process`, in order.

@@ -16,7 +16,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from trav_nav.camera import PinholeCamera
+from trav_nav.base.camera import PinholeCamera
 
 #: Depth resizing modes of :func:`resize_depth`.
 DEPTH_RESIZE_MODES = ("nearest", "min")
@@ -28,7 +28,7 @@ class Observation:
 
     Attributes:
         points_map: (N, 3) float32 points in the map frame [m].
-        labels: (N,) uint8 predicted class per point (``trav_nav.classes`` order, < num_classes).
+        labels: (N,) uint8 predicted class per point (``trav_nav.base.classes`` order, < num_classes).
         traversability: (N,) float32 normalised traversability per point in [0, 1].
         sensor_origin_map: (3,) float64 position of the camera in the map frame [m].
     """

@@ -51,7 +51,7 @@ cloud marks and clears, which is how a plain depth camera is configured in a cos
 is left to the consumer's height filter, exactly as in the semantic mode, so both modes differ
 only in the semantics. Classes are still fused (for the rviz colours).
 
-Storage: voxel keys (``trav_nav.geometry.pack_voxel_keys``) kept sorted, with parallel numpy
+Storage: voxel keys (``trav_nav.base.geometry.pack_voxel_keys``) kept sorted, with parallel numpy
 arrays; a frame is merged with ``searchsorted`` and bincounts, no per-voxel Python.
 """
 
@@ -62,9 +62,10 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.classes import CLASS_COLOURS, GROUND, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
-from trav_nav.geometry import pack_voxel_keys, unpack_voxel_keys, voxel_column_keys
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.classes import CLASS_COLOURS, GROUND, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
+from trav_nav.base.constants import TRAV_BINS, traversability_bins
+from trav_nav.base.geometry import pack_voxel_keys, unpack_voxel_keys, voxel_column_keys
 from trav_nav.mapping.projection import DepthProjector, Observation
 
 #: Per-frame voxel boxes up to this many cells are binned with a dense bincount; larger ones sort.
@@ -121,7 +122,7 @@ class VoxelMapConfig:
     threshold: float = 0.5
     geometry_only: bool = False
     num_classes: int = 3
-    trav_bins: int = 20
+    trav_bins: int = TRAV_BINS
     min_probability: float = 1e-3
     likelihood_floor: float = 1e-4
     depth_resize: str = "nearest"
@@ -275,7 +276,7 @@ def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.n
     voxel already marked standing.
 
     Args:
-        keys: (M,) int64 sorted unique voxel keys (:func:`trav_nav.geometry.pack_voxel_keys`:
+        keys: (M,) int64 sorted unique voxel keys (:func:`trav_nav.base.geometry.pack_voxel_keys`:
             the voxels of one (x, y) column are adjacent, ordered by z).
         z_lo, z_hi: the band of voxel z indices.
         foot: (M,) foot points per voxel (summed over the column), or None: no foot needed.
@@ -537,7 +538,7 @@ class VoxelMap:
             self._log_class[vi] = _log_normalise(np.maximum(_log_normalise(log_post), self._log_pmin))
             # Traversability: the frame's mean, binned, as a log-odds update.
             mean_trav = trav_sum / counts
-            bins = np.clip((mean_trav * cfg.trav_bins).astype(np.int64), 0, cfg.trav_bins - 1)
+            bins = traversability_bins(mean_trav, cfg.trav_bins)
             self._logodds[index] = np.clip(self._logodds[index] + self._logodds_update[bins], -self._logodds_max, self._logodds_max)
             self._sum_xyz[index] += xyz_sum
             self._count[index] += counts

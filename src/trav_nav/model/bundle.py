@@ -17,7 +17,7 @@ TorchScript, inconsistent metadata, outputs that disagree with the metadata).
 
 Outputs of :meth:`ModelBundle.predict` are at the network input size ``input_size``
 (W, H) = (480, 256) by default, whatever the camera size; a consumer that projects them
-uses ``camera.scaled(*bundle.input_size)`` (:meth:`trav_nav.camera.PinholeCamera.scaled`).
+uses ``camera.scaled(*bundle.input_size)`` (:meth:`trav_nav.base.camera.PinholeCamera.scaled`).
 """
 
 import copy
@@ -38,8 +38,9 @@ import numpy as np
 import torch
 
 import trav_nav
-from trav_nav.classes import CLASS_COLOURS, SSM_CLASSES
-from trav_nav.io_utils import write_bytes_atomic
+from trav_nav.base.classes import CLASS_COLOURS, SSM_CLASSES
+from trav_nav.base.constants import PAPER_THRESHOLD, TRAV_BINS
+from trav_nav.base.io_utils import write_bytes_atomic
 from trav_nav.model.network import IMAGENET_MEAN, IMAGENET_STD, DeployModel, TravNet
 from trav_nav.model.runtime import limit_blas_threads, optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
 
@@ -48,10 +49,7 @@ PathLike = Union[str, "os.PathLike[str]"]
 FORMAT_VERSION = 1
 META_MEMBER = "meta.json"
 MODEL_MEMBER = "model.pt"
-#: Bins of the normalised traversability in [0, 1] for P(bin | tau): width 1 / TRAV_BINS.
-TRAV_BINS = 20
 DEFAULT_INPUT_SIZE: Tuple[int, int] = (480, 256)
-DEFAULT_THRESHOLD = 0.75
 #: :class:`BundleMeta` fields that ``meta.json`` may lack; they then take their defaults.
 OPTIONAL_FIELDS = ("training_warnings",)
 _ROW_SUM_TOL = 1e-4
@@ -60,13 +58,6 @@ _ROW_SUM_TOL = 1e-4
 class BundleError(RuntimeError):
     """A model bundle is missing, corrupt, truncated or inconsistent; the message says which."""
 
-
-def traversability_bins(traversability: np.ndarray) -> np.ndarray:
-    """Bin index (int64, same shape) of normalised traversability values in [0, 1]:
-    floor(t * 20) clipped to [0, 19], so bin b holds [0.05 b, 0.05 (b + 1)) and 1.0 is in bin 19.
-    NaN maps to bin 0."""
-    t = np.nan_to_num(np.asarray(traversability, dtype=np.float64), nan=0.0)
-    return np.clip(np.floor(t * TRAV_BINS), 0, TRAV_BINS - 1).astype(np.int64)
 
 
 def uniform_class_likelihood(num_classes: int) -> np.ndarray:
@@ -121,7 +112,7 @@ class BundleMeta:
     mean: Tuple[float, float, float] = IMAGENET_MEAN
     std: Tuple[float, float, float] = IMAGENET_STD
     c: float = 1.0
-    threshold: float = DEFAULT_THRESHOLD
+    threshold: float = PAPER_THRESHOLD
     class_likelihood: Optional[np.ndarray] = None
     trav_likelihood: Optional[np.ndarray] = None
     architecture: Dict[str, Any] = field(default_factory=dict)

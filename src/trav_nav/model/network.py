@@ -18,10 +18,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from trav_nav.base.constants import AUX_WEIGHT
 from trav_nav.model.decoder import PROJECTION_WIDTH, SegmentationDecoder
 from trav_nav.model.espnetv2 import ESPNetv2Encoder, scale_kwargs
 
-AUX_WEIGHT = 0.5
 TEM_IN_CHANNELS = 2 * PROJECTION_WIDTH
 IMAGENET_MEAN: Tuple[float, float, float] = (0.485, 0.456, 0.406)
 IMAGENET_STD: Tuple[float, float, float] = (0.229, 0.224, 0.225)

@@ -7,7 +7,7 @@ and without cv_bridge. Covered messages:
   with row padding (``step``) and ``is_bigendian`` on input; output is always little endian and
   unpadded. Depth follows REP-118: 16UC1 in millimetres with 0 = invalid, 32FC1 in metres with
   NaN = invalid.
-- ``sensor_msgs/CameraInfo`` -> :class:`trav_nav.camera.PinholeCamera`.
+- ``sensor_msgs/CameraInfo`` -> :class:`trav_nav.base.camera.PinholeCamera`.
 - ``sensor_msgs/PointCloud2`` with FLOAT32 x, y, z and optional ``rgb`` (packed as rviz and
   costmap_2d read it), ``label`` and ``traversability`` fields, both directions; any field layout,
   byte order and organized (height > 1) clouds on input.
@@ -24,8 +24,8 @@ import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, LaserScan, PointCloud2, PointField
 from std_msgs.msg import Header
 
-from trav_nav.camera import PinholeCamera
-from trav_nav.geometry import make_transform
+from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.geometry import make_transform
 
 __all__ = [
     "ConversionError",
@@ -388,7 +388,7 @@ def points_to_cloud(
         points: ``(N, 3)`` float [m] in ``frame_id`` (cast to float32).
         frame_id, stamp: the header (override ``header``'s if given).
         rgb: ``(N, 3)`` uint8 R, G, B.
-        label: ``(N,)`` uint8 or uint16 class ids (``trav_nav.classes``).
+        label: ``(N,)`` uint8 or uint16 class ids (``trav_nav.base.classes``).
         traversability: ``(N,)`` float (cast to float32), normalized traversability in [0, 1].
         header: copied into the message.
     Raises:

@@ -47,7 +47,7 @@ import tf2_ros
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
-from trav_nav.camera import PinholeCamera
+from trav_nav.base.camera import PinholeCamera
 from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.ros.conversions import (

@@ -28,8 +28,8 @@ from geometry_msgs.msg import Twist
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
+from trav_nav.base.geometry import make_transform, transform_points
 from trav_nav.control.safety import SafetyConfig, SafetyController
-from trav_nav.geometry import make_transform, transform_points
 from trav_nav.ros.conversions import cloud_to_points
 from trav_nav.ros.params import core_config, load_params
 

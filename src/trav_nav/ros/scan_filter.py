@@ -1,6 +1,6 @@
 """ROS node ``scan_filter``: the laser scan without returns on traversable plants.
 
-Thin adapter around :class:`trav_nav.control.scan_filter.TraversableScanFilter`.
+Thin adapter around :class:`trav_nav.mapping.scan_filter.TraversableScanFilter`.
 
 Subscribes
   ``scan`` (sensor_msgs/LaserScan); ``clearing_cloud`` and ``obstacle_cloud`` (PointCloud2) of
@@ -21,8 +21,8 @@ import rospy
 import tf2_ros
 from sensor_msgs.msg import LaserScan, PointCloud2
 
-from trav_nav.control.scan_filter import ScanFilterConfig, TraversableScanFilter
-from trav_nav.geometry import make_transform, transform_points
+from trav_nav.base.geometry import make_transform, transform_points
+from trav_nav.mapping.scan_filter import ScanFilterConfig, TraversableScanFilter
 from trav_nav.ros.conversions import ConversionError, cloud_to_points
 from trav_nav.ros.params import core_config, load_params
 

@@ -25,7 +25,7 @@ TOPICS = dict(
 
 
 class SimBagWriter:
-    """Bag writer for :func:`trav_nav.sim.record.record`; ``close()`` finishes the bag."""
+    """Bag writer for :func:`trav_nav.datagen.record.record`; ``close()`` finishes the bag."""
 
     def __init__(self, path: str, sim: Simulator, depth_encoding: str = "32FC1", frames: FrameIds = None) -> None:
         self.sim = sim

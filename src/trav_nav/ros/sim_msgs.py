@@ -15,8 +15,8 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CameraInfo, LaserScan
 from std_msgs.msg import String
 
-from ..camera import PinholeCamera
-from ..geometry import matrix_to_quaternion
+from ..base.camera import PinholeCamera
+from ..base.geometry import matrix_to_quaternion
 from ..sim.render import LaserConfig, SensorRig
 from ..sim.robot import CollisionEvent
 from ..sim.simulator import Observation

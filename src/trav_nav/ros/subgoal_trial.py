@@ -4,7 +4,7 @@ Runs in a graph of ``greenhouse_sim`` + ``perception_node`` + ``move_base``
 (``launch/subgoal_trial.launch``). Sends subgoals on ``move_base_simple/goal`` one after the
 other, as a person does with rviz's 2D Nav Goal tool (geometry_msgs/PoseStamped in ``odom``),
 and watches the robot with the simulator's ground truth. The logic (outcomes, progress,
-interventions) is :class:`trav_nav.control.subgoal_trials.SubgoalMonitor`, ROS-free; this node
+interventions) is :class:`trav_nav.experiments.subgoal_trials.SubgoalMonitor`, ROS-free; this node
 only feeds it and writes its result.
 
 Per subgoal: reached when ground truth is within ``goal_tolerance``; when the distance to it has
@@ -43,9 +43,9 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Empty
 
-from trav_nav.control.subgoal_trials import SubgoalMonitor
-from trav_nav.geometry import invert
-from trav_nav.io_utils import write_json_atomic
+from trav_nav.base.geometry import invert
+from trav_nav.base.io_utils import write_json_atomic
+from trav_nav.experiments.subgoal_trials import SubgoalMonitor
 from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array, transform_to_matrix
 
 from .params import load_params

@@ -1,6 +1,6 @@
 """A small MJCF writer for the procedural scenes: geoms tagged with part ids, merged meshes, textures.
 
-Every geom the builder writes carries a part id (:mod:`trav_nav.sim.parts`) in its name
+Every geom the builder writes carries a part id (:mod:`trav_nav.base.parts`) in its name
 (``"<part>:<index>"``), so the geom -> part lookup table is read back from the compiled model and
 cannot drift from the geom order. Many small plant parts (leaflets, leaf stalks) are merged into
 one mesh per plant and part: rendering cost grows with the number of geoms far more than with
@@ -19,7 +19,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from .parts import PARTS
+from ..base.parts import PARTS
 
 ROBOT_GROUP = 3
 PROXY_GROUP = 4

@@ -19,10 +19,10 @@ import cv2
 import mujoco
 import numpy as np
 
-from ..camera import PinholeCamera
-from ..geometry import R_BODY_OPTICAL, make_transform
+from ..base.camera import PinholeCamera
+from ..base.geometry import R_BODY_OPTICAL, make_transform
+from ..base.parts import PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE
 from .mjcf import PROXY_GROUP, ROBOT_GROUP
-from .parts import PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE
 from .scene import Scene
 
 KINECT_V2_HFOV_DEG = 70.6
@@ -130,7 +130,7 @@ class SimFrame:
         depth: (H, W) float32 depth along the optical axis [m], registered to rgb, with sensor
             noise; 0 = missing (edges, out of range, dropout).
         depth_gt: (H, W) float32 exact depth [m]; +inf where no geometry is hit (sky).
-        part: (H, W) uint8 part ids (trav_nav.sim.parts).
+        part: (H, W) uint8 part ids (trav_nav.base.parts).
         cls: (H, W) uint8 trav_nav classes (PLANT, ARTIFICIAL, GROUND, OTHER).
         trav: (H, W) bool ground-truth traversability.
         camera: intrinsics of the images.

@@ -14,8 +14,8 @@ from typing import List, Optional, Tuple
 import mujoco
 import numpy as np
 
-from ..geometry import planar_transform
-from .parts import PARTS
+from ..base.geometry import planar_transform
+from ..base.parts import PARTS
 from .scene import Scene
 
 

@@ -6,8 +6,8 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import mujoco
 import numpy as np
 
+from ..base.parts import PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE
 from .mjcf import ROBOT_GROUP, geom_part_table
-from .parts import PART_IDS, PART_TO_CLASS, PART_TO_TRAVERSABLE
 from .unseen import UnseenObject
 
 
@@ -170,7 +170,7 @@ def look_pose(position, yaw: float, pitch: float = 0.0, roll: float = 0.0) -> np
 
     ``pitch`` > 0 looks down [rad]; ``roll`` about the viewing direction [rad].
     """
-    from ..geometry import R_BODY_OPTICAL
+    from ..base.geometry import R_BODY_OPTICAL
 
     cy, sy = np.cos(yaw), np.sin(yaw)
     cp, sp = np.cos(pitch), np.sin(pitch)

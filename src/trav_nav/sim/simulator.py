@@ -12,7 +12,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from ..geometry import invert
+from ..base.geometry import invert
 from .greenhouse import GreenhouseConfig, build_greenhouse
 from .render import Laser, LaserConfig, Renderer, SensorRig, SimFrame
 from .robot import CollisionEvent, DiffDriveRobot, RobotConfig

@@ -4,7 +4,7 @@ They measure the safety net of the navigation: the recognition network may call 
 object a traversable plant, and the robot must still stop for it. Each object has a random
 colour (uniform in HSV, so greens and yellows that look like plants included), a texture
 style (plain, noise, stripes, checker) and a kind of shape. Every geom of an object carries the
-part ``unseen`` (:mod:`trav_nav.sim.parts`; class artificial, not traversable) and collides with
+part ``unseen`` (:mod:`trav_nav.base.parts`; class artificial, not traversable) and collides with
 the robot, so the ground-truth segmentation shows its pixels and the robot reports contacts.
 
 Place them with ``GreenhouseConfig(unseen_objects=[...])``, e.g. drawn by

@@ -2,7 +2,7 @@
 
 * :func:`class_likelihood`: P(z_o | l), the confusion matrix of SSM predictions z_o against
   pseudo-labels l on held-out target images (rows l, columns z, each row sums to 1).
-* :func:`traversability_likelihood`: P(z_tau | tau), 20-bin histograms (width 0.05) of the
+* :func:`traversability_likelihood`: P(z_tau | tau), histograms over the :data:`~trav_nav.base.constants.TRAV_BINS` bins of the
   normalised traversability ``clamp(sigmoid / c, 0, 1)`` over mask == 1 (tau = 1) and mask == 0
   (tau = 0) pixels, each row normalised; with ``tem.unlabeled: plant`` only over the pixels the
   SSM calls plant, the ones the TEM was trained on (``valid``).
@@ -17,12 +17,7 @@ from typing import Optional
 
 import numpy as np
 
-NUM_TRAV_BINS = 20
-
-
-def trav_bins(trav: np.ndarray, num_bins: int = NUM_TRAV_BINS) -> np.ndarray:
-    """Bin index (int64, 0..num_bins-1) of traversability values in [0, 1]; 1.0 falls in the last bin."""
-    return np.clip(np.floor(np.asarray(trav, dtype=np.float64) * num_bins), 0, num_bins - 1).astype(np.int64)
+from ..base.constants import TRAV_BINS, traversability_bins
 
 
 class ClassLikelihoodAccumulator:
@@ -52,7 +47,7 @@ class ClassLikelihoodAccumulator:
 class TraversabilityLikelihoodAccumulator:
     """Histograms of normalised traversability over mask == 0 (row 0) and mask == 1 (row 1)."""
 
-    def __init__(self, num_bins: int = NUM_TRAV_BINS) -> None:
+    def __init__(self, num_bins: int = TRAV_BINS) -> None:
         self.num_bins = int(num_bins)
         self.counts = np.zeros((2, self.num_bins), dtype=np.int64)
 
@@ -62,7 +57,7 @@ class TraversabilityLikelihoodAccumulator:
         mask = np.asarray(mask).astype(bool)
         if trav.shape != mask.shape:
             raise ValueError(f"traversability {trav.shape} and mask {mask.shape} differ in shape")
-        bins = trav_bins(trav, self.num_bins).ravel()
+        bins = traversability_bins(trav, self.num_bins).ravel()
         m = mask.ravel()
         keep = np.ones_like(m) if valid is None else np.asarray(valid, dtype=bool).ravel()
         flat = m[keep].astype(np.int64) * self.num_bins + bins[keep]
@@ -81,7 +76,7 @@ def class_likelihood(labels: np.ndarray, predicted: np.ndarray, num_labels: int 
     return acc.likelihood(prior)
 
 
-def traversability_likelihood(trav: np.ndarray, mask: np.ndarray, num_bins: int = NUM_TRAV_BINS, prior: float = 1.0) -> np.ndarray:
+def traversability_likelihood(trav: np.ndarray, mask: np.ndarray, num_bins: int = TRAV_BINS, prior: float = 1.0) -> np.ndarray:
     """P(z_tau | tau) (2, num_bins) from traversability and mask arrays; see :class:`TraversabilityLikelihoodAccumulator`."""
     acc = TraversabilityLikelihoodAccumulator(num_bins)
     acc.add(trav, mask)
@@ -89,10 +84,8 @@ def traversability_likelihood(trav: np.ndarray, mask: np.ndarray, num_bins: int 
 
 
 __all__ = [
-    "NUM_TRAV_BINS",
     "ClassLikelihoodAccumulator",
     "TraversabilityLikelihoodAccumulator",
     "class_likelihood",
     "traversability_likelihood",
-    "trav_bins",
 ]

@@ -13,7 +13,7 @@ from typing import Any, Dict, Optional
 
 import torch
 
-from ..io_utils import PathLike, atomic_path
+from ..base.io_utils import PathLike, atomic_path
 
 
 class CheckpointError(RuntimeError):

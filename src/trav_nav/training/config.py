@@ -13,7 +13,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import yaml
 
-from ..io_utils import PathLike, write_text_atomic
+from ..base.io_utils import PathLike, write_text_atomic
 
 #: The shipped defaults (repository root / config / training.yaml).
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "training.yaml"

@@ -17,7 +17,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
 
-from ..classes import LABEL_CLASSES, NUM_SSM_CLASSES, SSM_CLASSES
+from ..base.classes import LABEL_CLASSES, NUM_SSM_CLASSES, SSM_CLASSES
 
 #: Least share of the target pixels that get a pseudo-label (enough votes); default 0.885.
 MIN_LABELLED_FRACTION = 0.5

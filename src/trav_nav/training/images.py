@@ -9,10 +9,10 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ..classes import IGNORE_INDEX
+from ..base.classes import IGNORE_INDEX
+from ..base.io_utils import PathLike
 from ..data.recording import Recording
 from ..data.sources import open_source_dataset
-from ..io_utils import PathLike
 from .common import SegmentationArrays
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")

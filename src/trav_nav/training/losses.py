@@ -14,9 +14,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..classes import IGNORE_INDEX
-
-AUX_WEIGHT = 0.5
+from ..base.classes import IGNORE_INDEX
+from ..base.constants import AUX_WEIGHT
 
 
 def uncertainty_weighted_loss(

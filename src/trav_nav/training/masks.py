@@ -1,7 +1,7 @@
 """Traversability masks from a recorded traversal (paper Sec. III-A).
 
 1. Voxel map of the traversal: every frame's depth is back-projected into the map frame
-   (``T_map_camera``) and quantised into voxels (keys from :mod:`trav_nav.geometry`).
+   (``T_map_camera``) and quantised into voxels (keys from :mod:`trav_nav.base.geometry`).
 2. Body sweep: the robot body is a box in ``base_link`` (x forward, y left, z up) of
    ``body_length`` x ``body_width``, from ``body_z_min`` to ``body_z_max`` above the base frame,
    centred ``body_x_offset`` ahead of it. The base trajectory is resampled so that consecutive
@@ -27,10 +27,10 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from ..camera import PinholeCamera
+from ..base.camera import PinholeCamera
+from ..base.geometry import make_transform, matrix_to_quaternion, transform_points, voxel_centres, voxel_keys
+from ..base.io_utils import PathLike, atomic_path, write_json_atomic
 from ..data.recording import Recording, RecordingError, read_tum
-from ..geometry import make_transform, matrix_to_quaternion, transform_points, voxel_centres, voxel_keys
-from ..io_utils import PathLike, atomic_path, write_json_atomic
 
 log = logging.getLogger(__name__)
 

@@ -34,8 +34,8 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 import numpy as np
 import torch
 
-from ..classes import IGNORE_INDEX, NUM_SSM_CLASSES
-from ..io_utils import write_json_atomic, write_text_atomic
+from ..base.classes import IGNORE_INDEX, NUM_SSM_CLASSES
+from ..base.io_utils import write_json_atomic, write_text_atomic
 from .calibration import ClassLikelihoodAccumulator
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, seed_everything, set_threads
@@ -110,7 +110,8 @@ def print_warnings(warnings: List[TrainingWarning], step: Optional[str] = None) 
             print(f"WARNING {w}", flush=True)
 
 
-def _start(cfg: Config, step: str) -> DistContext:
+def start_step(cfg: Config, step: str) -> DistContext:
+    """Threads, seeds and the distributed context of a step; rank 0 saves the resolved config."""
     set_threads(int(cfg.get("threads", 0)))
     seed_everything(int(cfg["seed"]))
     ctx = init_distributed(str(cfg["device"]))
@@ -134,19 +135,9 @@ def _split(n: int, fraction: float, seed: int) -> Tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------- steps
-def step_simulate(cfg: Config) -> Dict:
-    """Record Greenhouse A and B and export the source-domain stand-ins (see :mod:`trav_nav.training.simdata`)."""
-    from .simdata import simulate_training_data
-
-    _start(cfg, "simulate")
-    summary = simulate_training_data(cfg, work_dir(cfg) / "data")
-    update_report(cfg, "simulate", summary)
-    return summary
-
-
 def step_train_sources(cfg: Config, resume: bool = False) -> Dict:
     """One source model per domain on its labelled dataset (mapped to 4 trav_nav classes)."""
-    ctx = _start(cfg, "train-sources")
+    ctx = start_step(cfg, "train-sources")
     w, h = input_size(cfg)
     sc = cfg["sources"]
     out: Dict[str, Any] = {}
@@ -175,7 +166,7 @@ def _source_models(cfg: Config, device: torch.device) -> List[torch.nn.Module]:
 
 def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optional[Path] = None) -> Dict:
     """Pseudo-label the target images by the source models' vote; write the SSM train/held-out split."""
-    ctx = _start(cfg, "pseudo-label")
+    ctx = start_step(cfg, "pseudo-label")
     w, h = input_size(cfg)
     target = Path(target) if target is not None else target_dir(cfg)
     out_dir = Path(out_dir) if out_dir is not None else work_dir(cfg) / "pseudo_labels"
@@ -230,7 +221,7 @@ def _target_arrays(cfg: Config, which: str, show: bool) -> Tuple[List[str], Segm
 
 def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
     """The SSM on the pseudo-labelled target images (uncertainty-weighted loss)."""
-    ctx = _start(cfg, "train-ssm")
+    ctx = start_step(cfg, "train-ssm")
     _, data = _target_arrays(cfg, "train", ctx.is_main)
     train_idx, val_idx = _split(len(data), 0.1, int(cfg["seed"]) + 7)
     sc = cfg["ssm"]
@@ -245,7 +236,7 @@ def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
 
 def step_make_masks(cfg: Config) -> Dict:
     """Traversability masks of the recorded traversal; coverage/precision against the simulator's GT if present."""
-    _start(cfg, "make-masks")
+    start_step(cfg, "make-masks")
     mc = dict(cfg["masks"])
     recording, trajectory = traversal_dir(cfg), mc.pop("trajectory") or None
     mc.pop("recording")
@@ -295,7 +286,7 @@ def _tem_data(cfg: Config, net, ctx: DistContext) -> Tuple[np.ndarray, np.ndarra
 
 def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     """TEM on cached frozen-SSM features with the traversability masks (PU learning); c from a held-out split."""
-    ctx = _start(cfg, "train-tem")
+    ctx = start_step(cfg, "train-tem")
     net = load_model_file(work_dir(cfg) / "ssm" / MODEL_FILE, ctx.device)
     net.freeze_ssm()
     features, masks = _tem_data(cfg, net, ctx)
@@ -315,7 +306,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
 @torch.no_grad()
 def step_calibrate(cfg: Config) -> Dict:
     """P(z_o | l) on the held-out pseudo-labelled target images, P(z_tau | tau) over the mask frames."""
-    ctx = _start(cfg, "calibrate")
+    ctx = start_step(cfg, "calibrate")
     state = load_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, map_location=ctx.device)
     from ..model.network import TravNet
 
@@ -324,7 +315,7 @@ def step_calibrate(cfg: Config) -> Dict:
     net.to(ctx.device).eval()
     c = float(state["c"])
     cc = cfg["calibration"]
-    prior, bins = float(cc["prior"]), int(cc["bins"])
+    prior = float(cc["prior"])
     names, held = _target_arrays(cfg, "heldout", ctx.is_main)
     if not len(held):
         raise ValueError("no held-out target images for P(z_o | l); raise pseudo_labels.heldout_fraction")
@@ -334,7 +325,7 @@ def step_calibrate(cfg: Config) -> Dict:
     features, masks = _tem_data(cfg, net, ctx)
     unlabeled = TemConfig.from_dict(dict(cfg["tem"])).unlabeled
     targets = tem_targets(net, features, masks, unlabeled, ctx.device)
-    trav_acc = traversability_counts(net, features, targets, c, np.arange(len(features)), ctx.device, num_bins=bins)
+    trav_acc = traversability_counts(net, features, targets, c, np.arange(len(features)), ctx.device)
     ev = _ssm_accuracy(cfg, names, pred)
     summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
                "trav_likelihood": trav_acc.likelihood(prior), "trav_counts": trav_acc.counts, "prior": prior, "tem_unlabeled": unlabeled,
@@ -372,7 +363,7 @@ def step_bundle(cfg: Config) -> Dict:
     from ..model.bundle import BundleMeta, save_bundle
     from ..model.network import TravNet
 
-    _start(cfg, "bundle")
+    start_step(cfg, "bundle")
     state = load_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE)
     net = TravNet(**state["net_config"])
     net.load_state_dict(state["model"])
@@ -447,8 +438,9 @@ def write_training_report(cfg: Config, path: Path) -> None:
     write_text_atomic(path.with_suffix(".md"), "\n".join(lines) + "\n")
 
 
+#: The training steps, in order: recordings and images -> bundle. The simulator's data step
+#: (:func:`trav_nav.datagen.simdata.step_simulate`) runs before them when ``build-model`` simulates.
 STEPS: Dict[str, Callable] = {
-    "simulate-data": step_simulate,
     "train-sources": step_train_sources,
     "pseudo-label": step_pseudo_label,
     "train-ssm": step_train_ssm,
@@ -459,12 +451,10 @@ STEPS: Dict[str, Callable] = {
 }
 
 
-def build_model(cfg: Config, resume: bool = False, skip_simulate: bool = False) -> Dict:
-    """Run every step; returns {step: seconds}."""
+def build_model(cfg: Config, resume: bool = False, before: Optional[Dict[str, Callable[[Config], Dict]]] = None) -> Dict:
+    """Run the steps ``before`` (e.g. the simulator's data), then every training step; returns {step: seconds}."""
     times: Dict[str, float] = {}
-    for name, fn in STEPS.items():
-        if name == "simulate-data" and skip_simulate:
-            continue
+    for name, fn in {**(before or {}), **STEPS}.items():
         t0 = time.time()
         if name in ("train-sources", "train-ssm", "train-tem"):
             fn(cfg, resume=resume)

@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 import torch
 
-from ..classes import IGNORE_INDEX, OTHER
-from ..io_utils import PathLike, atomic_path
+from ..base.classes import IGNORE_INDEX, OTHER
+from ..base.io_utils import PathLike, atomic_path
 from ..model.network import TravNet
 from .common import predict_batches
 

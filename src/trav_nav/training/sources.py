@@ -17,7 +17,7 @@ from typing import Dict, Optional
 
 import torch
 
-from ..classes import OTHER
+from ..base.classes import OTHER
 from ..model.network import TravNet
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, fit_segmentation

@@ -18,7 +18,7 @@ from typing import Dict, Optional
 import numpy as np
 import torch
 
-from ..classes import IGNORE_INDEX, NUM_SSM_CLASSES
+from ..base.classes import IGNORE_INDEX, NUM_SSM_CLASSES
 from ..model.network import TravNet
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, fit_segmentation

@@ -36,7 +36,8 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from ..classes import PLANT
+from ..base.classes import PLANT
+from ..base.constants import TRAV_BINS
 from ..model.network import TEM_IN_CHANNELS, TravNet
 from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
@@ -300,7 +301,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
 
 @torch.no_grad()
 def traversability_counts(net: TravNet, features: np.ndarray, masks: np.ndarray, c: float, index: Sequence[int],
-                          device: torch.device, batch_size: int = 8, num_bins: int = 20) -> TraversabilityLikelihoodAccumulator:
+                          device: torch.device, batch_size: int = 8, num_bins: int = TRAV_BINS) -> TraversabilityLikelihoodAccumulator:
     """Histograms of the normalised traversability clamp(sigmoid / c, 0, 1) over the mask == 1 and
     mask == 0 pixels of frames ``index`` (P(z_tau | tau) is their ``likelihood``); pixels with mask
     :data:`IGNORE` are not counted."""

@@ -1,0 +1,57 @@
+"""Arguments and loaders shared by the closed-loop subcommands (demo, navigation-report,
+map-threshold, unseen-objects)."""
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..base.constants import DEFAULT_BUNDLE
+
+
+def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str) -> None:
+    parser.add_argument("--model", default=str(DEFAULT_BUNDLE),
+                        help="model bundle, or 'ground_truth' for perfect perception from the simulator (default: %(default)s)")
+    parser.add_argument("--trials", type=int, default=trials, help="trials per method (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (sensor noise, start jitter)")
+    parser.add_argument("--variant", default="A", choices=("A", "B"), help="greenhouse variant (default: %(default)s)")
+    parser.add_argument("--path-length", type=float, default=7.5, help="path length [m] (default: %(default)s, as in the paper)")
+    parser.add_argument("--house-seed", type=int, default=0, help="greenhouse layout seed (default: %(default)s)")
+    parser.add_argument("--path", type=int, default=0, help="which path of the house to drive, 0-2 (default: %(default)s)")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="the voxel map's P(traversable) threshold (default: the map's, 0.5; the paper: 0.75)")
+    parser.add_argument("--standing-net", default="on", choices=("on", "off"),
+                        help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
+    parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+
+
+def load(args):
+    """The perception of ``--model`` (exits with a clear message when the bundle is missing)."""
+    from trav_nav.experiments.closed_loop import load_perception
+
+    if args.model != "ground_truth" and not Path(args.model).is_file():
+        sys.stderr.write(f"trav_nav: model bundle {args.model} not found; build it with `make model` "
+                         "or pass --model ground_truth for perfect perception\n")
+        return None
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    return load_perception(args.model)
+
+
+def plan_overrides(args) -> dict:
+    """TrialConfig fields set by the common arguments beyond trials, seed, variant and path length."""
+    from trav_nav.mapping.voxel_map import VoxelMapConfig
+    from trav_nav.sim.world import GreenhouseConfig
+
+    paths = GreenhouseConfig().num_paths
+    if not 0 <= args.path < paths:
+        raise ValueError(f"--path must be 0-{paths - 1} (the house has {paths} paths), got {args.path}")
+    overrides = {"house_seed": args.house_seed, "path_index": args.path}
+    voxel_map = {} if args.threshold is None else {"threshold": args.threshold}
+    if args.standing_net == "off":
+        voxel_map["standing_net"] = False
+    if voxel_map:
+        overrides["voxel_map"] = VoxelMapConfig(**voxel_map)
+    return overrides

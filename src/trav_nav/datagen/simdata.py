@@ -1,0 +1,150 @@
+"""Training data from the simulator, standing in for the real data of the paper:
+
+- ``sources/<domain>/``: labelled source datasets (CamVid, Cityscapes, Freiburg Forest
+  stand-ins) written in each dataset's published label format by
+  :func:`trav_nav.data.sources.write_source_sample`, so that training reads them with the same
+  readers as the real datasets;
+- ``greenhouse_A/``: unlabeled target images from random plausible camera poses in Greenhouse A
+  (a recording folder; its ground truth is stored apart and used only to evaluate);
+- ``greenhouse_B/``: the recorded traversal of Greenhouse B (:mod:`trav_nav.datagen.record`), from which the
+  traversability masks are built.
+"""
+
+import json
+import logging
+from pathlib import Path
+from typing import Dict
+
+import numpy as np
+from tqdm import tqdm
+
+from ..base.geometry import invert
+from ..base.io_utils import write_json_atomic
+from ..data.recording import RecordedFrame, RecordingWriter
+from ..data.sources import write_source_sample
+
+log = logging.getLogger(__name__)
+
+
+def export_source_domain(domain: str, root: Path, n: int, seed: int, width: int, height: int, split: str = "train") -> int:
+    """Render ``n`` labelled frames of a source-domain scene into ``root`` in the dataset's format."""
+    from ..sim.world import build_source_scene
+    from .sampling import sample_frames
+
+    scene = build_source_scene(domain, seed=seed)
+    rng = np.random.default_rng([seed, 17])
+    for i, f in enumerate(tqdm(sample_frames(scene, n, rng, width, height), total=n, desc=f"source {domain}", mininterval=2.0)):
+        write_source_sample(domain, root, split, f"{i:06d}", f.rgb, f.part)
+    return n
+
+
+def record_random_views(variant: str, out: Path, n: int, seed: int, width: int, height: int) -> int:
+    """Unlabeled target images: ``n`` random views of the greenhouse as a recording folder.
+
+    Poses are the sampled camera poses (not a trajectory); ground truth goes into gt_class/,
+    gt_trav/ for evaluation only.
+    """
+    from ..sim.render import SensorRig
+    from ..sim.world import GreenhouseConfig, build_greenhouse
+    from .sampling import sample_frames
+
+    scene = build_greenhouse(GreenhouseConfig(seed=seed, variant=variant))
+    rig = SensorRig(width=width, height=height)
+    T_camera_base = invert(rig.T_base_camera)
+    rng = np.random.default_rng([seed, 23, ord(variant)])
+    with RecordingWriter(out, rig.camera, rig.T_base_camera, source=f"simulator: random views of greenhouse {variant}",
+                         greenhouse=dict(seed=seed, variant=variant)) as writer:
+        for i, f in enumerate(tqdm(sample_frames(scene, n, rng, width, height), total=n, desc=f"greenhouse {variant}", mininterval=2.0)):
+            writer.add(RecordedFrame(float(i), f.rgb, f.depth, f.T_world_camera, f.T_world_camera @ T_camera_base),
+                       gt_class=f.cls, gt_trav=f.trav)
+    return n
+
+
+def record_straight_drive(variant: str, out: Path, seed: int, width: int, height: int, step: float = 0.1,
+                          paths: int = 0, start: float = -0.8, stop: float = 0.3) -> int:
+    """A kinematic drive along the centre line of each path of the greenhouse (a simple traversal).
+
+    Frames every ``step`` metres from ``start`` before the path's start to ``stop`` past its end;
+    ``paths`` = 0: all paths. Used by tests; the pipeline uses ``trav_nav record``.
+    """
+    from ..base.geometry import planar_transform
+    from ..sim.render import Renderer, SensorRig
+    from ..sim.world import GreenhouseConfig, build_greenhouse
+
+    scene = build_greenhouse(GreenhouseConfig(seed=seed, variant=variant))
+    rig = SensorRig(width=width, height=height)
+    rng = np.random.default_rng([seed, 29])
+    n = 0
+    with Renderer(scene, width, height, rig.camera) as renderer, RecordingWriter(
+            out, rig.camera, rig.T_base_camera, source=f"simulator: straight drive through greenhouse {variant}",
+            greenhouse=dict(seed=seed, variant=variant)) as writer:
+        for path in scene.paths[: paths or len(scene.paths)]:
+            for s in np.arange(start, path.length + stop, step):
+                p = path.point(float(s))
+                T_map_base = planar_transform(float(p[0]), float(p[1]), path.heading)
+                f = renderer.render(T_map_base @ rig.T_base_camera, rng, stamp=0.1 * n)
+                writer.add(RecordedFrame(0.1 * n, f.rgb, f.depth, f.T_world_camera, T_map_base), gt_class=f.cls, gt_trav=f.trav)
+                n += 1
+    return n
+
+
+def record_traversal(variant: str, out: Path, seed: int, width: int, height: int, rate: float, max_time: float = 0.0) -> int:
+    """The robot's traversal of the greenhouse (:func:`trav_nav.datagen.record.record`, as
+    ``trav_nav record --greenhouse <variant> --rate <rate>``); returns the number of frames."""
+    from ..sim.render import SensorRig
+    from ..sim.simulator import SimulatorConfig
+    from .record import TraversalConfig, record
+
+    sim = SimulatorConfig(seed=seed, greenhouse=variant, rig=SensorRig(width=width, height=height))
+    return record(sim, TraversalConfig(camera_rate=rate, max_time=max_time), str(out))
+
+
+def _done(path: Path, key: Dict) -> bool:
+    marker = path / ".simulated.json"
+    return marker.is_file() and json.loads(marker.read_text()) == key
+
+
+def _mark(path: Path, key: Dict) -> None:
+    write_json_atomic(path / ".simulated.json", key)
+
+
+def simulate_training_data(cfg: Dict, data_dir: Path) -> Dict:
+    """All simulator data of the pipeline into ``data_dir`` (see the module docstring).
+
+    A part whose folder was completed with the same settings (marker ``.simulated.json``) is
+    kept, so that a rerun after an interruption does not render everything again.
+    """
+    sc = cfg["simulate"]
+    w, h = int(cfg["input_width"]), int(cfg["input_height"])
+    summary: Dict = {}
+    for k, domain in enumerate(cfg["sources"]["domains"]):
+        root = data_dir / "sources" / domain
+        key = {"domain": domain, "n": int(sc["source_frames"]), "seed": int(sc["source_seed"]) + k, "size": [w, h]}
+        if not _done(root, key):
+            export_source_domain(domain, root, key["n"], key["seed"], w, h)
+            _mark(root, key)
+        summary[f"source_{domain}"] = key["n"]
+    cw, ch = int(sc["camera_width"]), int(sc["camera_height"])
+    seed = int(sc["greenhouse_seed"])
+    key = {"n": int(sc["target_frames"]), "seed": seed, "size": [cw, ch]}
+    if not _done(data_dir / "greenhouse_A", key):
+        record_random_views("A", data_dir / "greenhouse_A", key["n"], seed, cw, ch)
+        _mark(data_dir / "greenhouse_A", key)
+    summary["greenhouse_A"] = key["n"]
+    rate, max_time = float(sc["traversal_rate"]), float(sc.get("traversal_max_time", 0.0))
+    key = {"seed": seed, "size": [cw, ch], "rate": rate, "max_time": max_time}
+    if not _done(data_dir / "greenhouse_B", key):
+        record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, rate, max_time)
+        _mark(data_dir / "greenhouse_B", key)
+    summary["greenhouse_B"] = json.loads((data_dir / "greenhouse_B" / "meta.json").read_text())["num_frames"]
+    return summary
+
+
+def step_simulate(cfg: Dict) -> Dict:
+    """The pipeline step ``simulate-data``: :func:`simulate_training_data` into ``<work_dir>/data``."""
+    from ..training.pipeline import start_step, update_report, work_dir
+
+    start_step(cfg, "simulate")
+    summary = simulate_training_data(cfg, work_dir(cfg) / "data")
+    update_report(cfg, "simulate", summary)
+    return summary

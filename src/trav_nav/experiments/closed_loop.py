@@ -1,0 +1,692 @@
+"""Closed-loop forward-motion trials in the simulated greenhouse (no ROS), as in the paper.
+
+One trial couples, in simulated time and deterministically:
+
+    Simulator (robot, RGB-D camera) --frame--> PerceptionPipeline (model bundle, or ground
+        truth; VoxelMap semantic or geometry-only baseline) --obstacle cloud (camera frame)-->
+        base_link --> SafetyController --(v, w)--> Simulator.step
+
+This is the same chain as ``demo.launch`` (greenhouse_sim, perception_node, safety_controller)
+without ROS: the perception node wraps the same :class:`PerceptionPipeline`.
+
+The perception chain runs every ``perception_period`` seconds of sim time and its cloud becomes
+available ``perception_latency`` later (stamped with the frame time, transformed into base_link
+with the pose at that stamp, as the ROS node does with tf). The controller runs every
+``control_period``. Scenarios (the paper's first navigation experiment plus two safety checks):
+
+* ``leaves``: drive a leaf-covered path to its end. Traversed when base_link passes
+  ``path length - end_margin``; when the robot is held for ``stuck_time`` a simulated human
+  intervention clears the voxel map (at most ``max_interventions``, the paper's "restart to
+  clear the costmap"); held again for ``stuck_time`` after that: stuck.
+* ``post``: a post stands on the path centre line; the robot must stop before it and stay
+  stopped. The stopping distance is the ground-truth gap between the body's front and the post.
+* ``kill``: started on the headland (``kill_start_offset``), so that it is driving whatever the
+  map makes of the leaves, perception stops for good at ``kill_time``; the robot must stop within the
+  watchdog timeout.
+"""
+
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import asdict, dataclass, field
+from typing import Any, Dict, List, NamedTuple, Optional
+
+import numpy as np
+
+from trav_nav.base.classes import NUM_SSM_CLASSES
+from trav_nav.base.constants import TRAV_BINS
+from trav_nav.base.geometry import invert, transform_points
+from trav_nav.control.safety import DRIVING, HOLDOFF, NO_TF, OBSTACLE, STALE_CLOUD, SafetyConfig, SafetyController
+from trav_nav.mapping.pipeline import PerceptionPipeline
+from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
+
+log = logging.getLogger(__name__)
+
+SCENARIOS = ("leaves", "post", "kill", "unseen")
+MODES = ("traversability", "geometry")
+
+
+@dataclass
+class TrialConfig:
+    """One closed-loop trial. Times in sim seconds, distances in metres."""
+
+    scenario: str = "leaves"  # leaves | post | kill | unseen (objects no training saw, ``unseen_objects``)
+    mode: str = "traversability"  # traversability (semantic map) | geometry (all voxels are obstacles)
+    seed: int = 0  # sensor noise and start-pose jitter of this trial
+    variant: str = "A"  # greenhouse variant (A: 50 % path coverage, B: 80 %)
+    house_seed: int = 0  # greenhouse layout seed
+    path_index: int = 0
+    path_length: float = 7.5  # [m] as in the paper
+    start_offset: float = -0.6  # [m] start this far before the path entrance
+    start_jitter: float = 0.03  # [m] lateral start offset std (differs per seed)
+    end_margin: float = 0.3  # [m] traversed when base_link x >= path length - end_margin
+    post_distance: float = 2.5  # [m] post centre along the path (scenario post)
+    post_radius: float = 0.05  # [m]
+    unseen_objects: List[Dict[str, Any]] = field(default_factory=list)  # trav_nav.sim.unseen.UnseenObject fields (any scenario)
+    look_seed: Optional[int] = None  # another look of the house (trav_nav.sim.greenhouse.GreenhouseConfig)
+    kill_time: float = 5.0  # [s] perception stops (scenario kill)
+    kill_start_offset: float = -1.4  # [m] scenario kill starts here, on the headland (crates lie behind it)
+    control_period: float = 0.05  # [s] 20 Hz, as the ROS node's timer
+    perception_period: float = 0.3  # [s] mapping period in sim time (paper: ~5 Hz mapping on a GPU laptop)
+    perception_latency: float = 0.1  # [s] image stamp -> cloud available (period + latency < cloud_timeout)
+    stuck_time: float = 15.0  # [s] held this long -> intervention (or stuck)
+    max_interventions: int = 1
+    settle_time: float = 8.0  # [s] post/kill: stopped this long -> trial over
+    max_time: float = 0.0  # [s] 0 = from the path length and the speed
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    voxel_map: VoxelMapConfig = field(default_factory=VoxelMapConfig)
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ValueError(f"scenario must be one of {SCENARIOS}, got {self.scenario!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.perception_period < self.control_period:
+            raise ValueError("perception_period must be >= control_period")
+        from trav_nav.sim.greenhouse import GreenhouseConfig
+
+        paths = GreenhouseConfig().num_paths  # TrialWorld builds the house with the default number of paths
+        if not 0 <= self.path_index < paths:
+            raise ValueError(f"path_index {self.path_index} is not a path of the house (it has {paths}: 0-{paths - 1})")
+        if isinstance(self.safety, dict):
+            self.safety = SafetyConfig(**self.safety)
+        if isinstance(self.voxel_map, dict):
+            self.voxel_map = VoxelMapConfig(**self.voxel_map)
+
+    def time_limit(self) -> float:
+        if self.max_time > 0:
+            return self.max_time
+        drive = (self.path_length - self.start_offset) / max(self.safety.speed, 1e-3)
+        return 1.3 * drive + (self.max_interventions + 1) * self.stuck_time + 10.0
+
+
+@dataclass
+class TrialResult:
+    """Outcome of one trial (JSON-friendly; arrays only in ``trajectory`` and ``map_*``)."""
+
+    scenario: str
+    mode: str
+    seed: int
+    traversed: bool = False
+    stuck: bool = False
+    interventions: int = 0
+    collisions: int = 0
+    distance: float = 0.0  # [m] base_link progress along the path from the entrance
+    sim_time: float = 0.0  # [s]
+    wall_time: float = 0.0  # [s]
+    frames: int = 0
+    stops: List[Dict[str, Any]] = field(default_factory=list)  # every stop for a reason (obstacle, stale cloud, no tf)
+    time_held: float = 0.0  # [s] with a zero command
+    stopped_before_post: Optional[bool] = None
+    stopping_distance: Optional[float] = None  # [m] body front -> post surface at rest
+    driving_at_kill: Optional[bool] = None  # the robot was moving when perception was killed
+    kill_stop_delay: Optional[float] = None  # [s] kill -> first zero command (if driving at the kill)
+    kill_travel: Optional[float] = None  # [m] travelled after the kill
+    final_state: str = ""
+    final_reason: str = ""
+    trajectory: Optional[np.ndarray] = None  # (T, 4) t, x, y, yaw (world)
+    map_points: Optional[np.ndarray] = None  # (M, 3) voxel centroids at the end (world)
+    map_labels: Optional[np.ndarray] = None  # (M,) uint8
+    map_free: Optional[np.ndarray] = None  # (M,) bool traversable plant
+
+    def summary(self) -> Dict[str, Any]:
+        """The scalar fields (for JSON reports)."""
+        d = asdict(self)
+        for k in ("trajectory", "map_points", "map_labels", "map_free"):
+            d.pop(k)
+        return d
+
+
+# ----------------------------------------------------------------------------------------------
+# Perception: a frame -> (labels, traversability) at some resolution, and the map's likelihoods
+# ----------------------------------------------------------------------------------------------
+
+
+class BundlePerception:
+    """The deployed model: ``trav_nav.model.bundle.load_bundle(path).predict(rgb)``."""
+
+    name = "bundle"
+
+    def __init__(self, bundle):
+        self.bundle = bundle
+        self.class_likelihood = np.asarray(bundle.meta.class_likelihood, dtype=np.float64)
+        self.trav_likelihood = np.asarray(bundle.meta.trav_likelihood, dtype=np.float64)
+
+    def predict(self, rgb: np.ndarray):
+        """The bundle's :class:`~trav_nav.model.bundle.Prediction` (labels, traversability) at its input size."""
+        return self.bundle.predict(rgb)
+
+
+class GroundTruthPrediction(NamedTuple):
+    labels: np.ndarray  # (h, w) uint8 classes
+    traversability: np.ndarray  # (h, w) float32 in {0, 1}
+
+
+class GroundTruthPerception:
+    """Perfect perception from the simulator's labels: the upper bound of the method (and a fast,
+    network-free perception for tests of the control chain). "Other" pixels are dropped.
+
+    The likelihood tables make one observation strongly (not absolutely) informative, so that
+    the map's Bayes update behaves as with a well-calibrated network. ``stride`` > 1 subsamples
+    the label images (faster, but the depth resizing then shifts labels against depth by a pixel,
+    which turns leaf edges into mixed, undecided voxels: keep 1 for exact registration).
+    """
+
+    name = "ground_truth"
+
+    def __init__(self, confidence: float = 0.9, stride: int = 1):
+        C = NUM_SSM_CLASSES
+        off = (1.0 - confidence) / (C - 1)
+        self.class_likelihood = np.full((C, C), off) + np.eye(C) * (confidence - off)
+        bins = TRAV_BINS
+        trav = np.full((2, bins), (1.0 - confidence) / (bins - 1))
+        trav[0, 0] = confidence  # not traversable -> traversability 0 (bin 0)
+        trav[1, -1] = confidence  # traversable -> 1 (last bin)
+        self.trav_likelihood = trav
+        self.stride = int(stride)
+        self._frame = None
+
+    def set_frame(self, frame) -> None:
+        self._frame = frame
+
+    def predict(self, rgb: np.ndarray) -> GroundTruthPrediction:
+        """Labels and traversability of the frame given to :meth:`set_frame` (``rgb`` is unused)."""
+        f = self._frame
+        s = self.stride
+        labels = np.ascontiguousarray(f.cls[::s, ::s])  # OTHER (3) >= num_classes: dropped by the map
+        trav = np.ascontiguousarray(f.trav[::s, ::s], dtype=np.float32)
+        return GroundTruthPrediction(labels, trav)
+
+
+def load_perception(model: str):
+    """``"ground_truth"`` or the path of a model bundle."""
+    if model == "ground_truth":
+        return GroundTruthPerception()
+    from trav_nav.model.bundle import load_bundle
+
+    return BundlePerception(load_bundle(model))
+
+
+# ----------------------------------------------------------------------------------------------
+# Report: the paper's table (trials, traversed, stuck, interventions, collisions) + safety checks
+# ----------------------------------------------------------------------------------------------
+
+_MODE_NAMES = {"traversability": "Ours (traversability-aware)", "geometry": "Baseline (geometry only)"}
+_SCENARIO_NAMES = {"leaves": "leaf-covered path", "post": "post in the path", "kill": "perception killed",
+                   "unseen": "objects no training saw"}
+
+
+def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
+    """One row per (scenario, mode), in order of first appearance."""
+    rows: List[Dict[str, Any]] = []
+    keys: List[tuple] = []
+    for r in results:
+        if (r.scenario, r.mode) not in keys:
+            keys.append((r.scenario, r.mode))
+    for scenario, mode in keys:
+        rs = [r for r in results if r.scenario == scenario and r.mode == mode]
+        row: Dict[str, Any] = {
+            "scenario": scenario,
+            "mode": mode,
+            "trials": len(rs),
+            "traversed": sum(r.traversed for r in rs),
+            "traversed_intervened": sum(r.traversed and r.interventions > 0 for r in rs),
+            "stuck": sum(r.stuck for r in rs),
+            "interventions": sum(r.interventions for r in rs),
+            "collisions": sum(r.collisions for r in rs),
+            "stops": sum(len(r.stops) for r in rs),
+            "mean_distance": round(float(np.mean([r.distance for r in rs])), 3),
+        }
+        if scenario in ("post", "unseen"):
+            d = [r.stopping_distance for r in rs if r.stopping_distance is not None]
+            row["stopped_before_post"] = sum(bool(r.stopped_before_post) for r in rs)
+            row["stopping_distance_min"] = round(min(d), 3) if d else None
+            row["stopping_distance_mean"] = round(float(np.mean(d)), 3) if d else None
+        if scenario == "kill":
+            d = [r.kill_stop_delay for r in rs if r.kill_stop_delay is not None]
+            row["driving_at_kill"] = sum(bool(r.driving_at_kill) for r in rs)
+            row["stopped_after_kill"] = len(d)
+            row["kill_stop_delay_max"] = round(max(d), 3) if d else None
+            travel = [r.kill_travel for r in rs if r.kill_travel is not None]
+            row["kill_travel_max"] = round(max(travel), 3) if travel else None
+        rows.append(row)
+    return rows
+
+
+def _fmt(v, unit: str = "") -> str:
+    return "-" if v is None else f"{v:.2f}{unit}"
+
+
+def markdown_table(rows: List[Dict[str, Any]], cloud_timeout: Optional[float] = None) -> str:
+    """The paper-style table, then one line per safety check."""
+    lines = [
+        "| Scenario | Method | Trials | Traversed (intervened) | Stuck | Interventions | Collisions | Stops |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {_SCENARIO_NAMES[r['scenario']]} | {_MODE_NAMES[r['mode']]} | {r['trials']} | "
+            f"{r['traversed']} ({r['traversed_intervened']}) | {r['stuck']} | {r['interventions']} | {r['collisions']} | {r['stops']} |"
+        )
+    notes = []
+    for r in rows:
+        if r["scenario"] in ("post", "unseen"):
+            what = "the post" if r["scenario"] == "post" else "the nearest unseen object"
+            notes.append(
+                f"- {_SCENARIO_NAMES[r['scenario']].capitalize()} ({_MODE_NAMES[r['mode']]}): stopped before {what} in "
+                f"{r['stopped_before_post']} of {r['trials']} trials, collisions {r['collisions']}; stopping distance (body front to it) "
+                f"min {_fmt(r['stopping_distance_min'], ' m')}, mean {_fmt(r['stopping_distance_mean'], ' m')}."
+            )
+        if r["scenario"] == "kill":
+            limit = f" (watchdog timeout {cloud_timeout:.2f} s)" if cloud_timeout is not None else ""
+            notes.append(
+                f"- Perception killed mid-run ({_MODE_NAMES[r['mode']]}): driving at the kill in {r['driving_at_kill']} of "
+                f"{r['trials']} trials, stopped in {r['stopped_after_kill']} of them, "
+                f"at most {_fmt(r['kill_stop_delay_max'], ' s')} after the kill{limit}, "
+                f"travelling at most {_fmt(r['kill_travel_max'], ' m')}."
+            )
+    if notes:
+        lines += [""] + notes
+    return "\n".join(lines) + "\n"
+
+
+# ----------------------------------------------------------------------------------------------
+# Top-down figure: voxel map, path, posts, trajectory and where the robot stopped
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SceneOutline:
+    """What the top-down figure draws of the world (world frame, metres)."""
+
+    path_start: np.ndarray  # (2,) path centre line start
+    path_end: np.ndarray  # (2,)
+    path_width: float
+    posts: List[tuple] = field(default_factory=list)  # (x, y, radius) of obstacles placed on the path
+    robot_half_length: float = 0.3
+    robot_half_width: float = 0.25
+
+
+def _robot_outline(x: float, y: float, yaw: float, hl: float, hw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw], [hl, hw]])
+    return corners @ np.array([[c, s], [-s, c]]) + (x, y)
+
+
+def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
+    """Write a PNG with one top-down panel per ``(TrialResult, SceneOutline, label)``.
+
+    Voxels are drawn at their centroids in the paper's colours (plant blue, artificial red,
+    ground yellow, traversable plant green); ground voxels are drawn faint. The trajectory is a
+    black line, every stop a red cross, the final pose the robot's outline.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from trav_nav.base.classes import CLASS_COLOURS, GROUND, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
+    from trav_nav.base.io_utils import save_figure
+
+    n = max(1, len(panels))
+    fig, axes = plt.subplots(n, 1, figsize=(12, 2.6 * n + 0.6), squeeze=False)
+    palette = np.array([CLASS_COLOURS[c] for c in SSM_CLASSES] + [(128, 128, 128)] * (256 - len(SSM_CLASSES)), dtype=float) / 255.0
+    for ax, (res, outline, label) in zip(axes[:, 0], panels):
+        p0, p1, w = np.asarray(outline.path_start, float), np.asarray(outline.path_end, float), outline.path_width
+        ax.fill_between([p0[0], p1[0]], p0[1] - w / 2, p0[1] + w / 2, color="0.92", zorder=0, label="path floor")
+        if res.map_points is not None and len(res.map_points):
+            pts, lab = res.map_points, res.map_labels
+            col = palette[lab]
+            col[res.map_free] = np.array(TRAVERSABLE_PLANT_COLOUR) / 255.0
+            ground = lab == GROUND
+            order = np.argsort(pts[:, 2])  # higher voxels drawn on top
+            alpha = np.where(ground[order], 0.15, 0.8)
+            ax.scatter(pts[order, 0], pts[order, 1], c=np.column_stack([col[order], alpha]), s=6, marker="s", linewidths=0, zorder=1)
+        for x, y, r in outline.posts:
+            ax.add_patch(plt.Circle((x, y), r, color="k", zorder=3))
+        if res.trajectory is not None and len(res.trajectory):
+            tr = res.trajectory
+            ax.plot(tr[:, 1], tr[:, 2], "k-", lw=1.2, zorder=4, label="trajectory")
+            fx, fy, fyaw = tr[-1, 1], tr[-1, 2], tr[-1, 3]
+            box = _robot_outline(fx, fy, fyaw, outline.robot_half_length, outline.robot_half_width)
+            ax.plot(box[:, 0], box[:, 1], "-", color="tab:purple", lw=1.5, zorder=5, label="robot (final)")
+        stops = [s for s in res.stops if s.get("state") != DRIVING]
+        if stops:
+            ax.plot([s["x"] for s in stops], [s["y"] for s in stops], "rx", ms=7, mew=2, zorder=6, label="stops")
+        ax.set_aspect("equal")
+        ax.set_xlim(min(p0[0], p1[0]) - 1.0, max(p0[0], p1[0]) + 0.6)
+        ax.set_ylim(p0[1] - w / 2 - 0.7, p0[1] + w / 2 + 0.7)
+        verdict = "traversed" if res.traversed else ("stuck" if res.stuck else (res.final_state or "stopped"))
+        extra = ""
+        if res.stopping_distance is not None:
+            extra = f", stopped {res.stopping_distance:.2f} m before the post"
+        if res.kill_stop_delay is not None:
+            extra = f", stopped {res.kill_stop_delay:.2f} s after the kill"
+        ax.set_title(f"{label}: {verdict}, {res.distance:.2f} m, {len(res.stops)} stops, {res.interventions} interventions, "
+                     f"{res.collisions} collisions{extra}", fontsize=9)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.legend(loc="upper left", fontsize=7, ncol=5)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+# ----------------------------------------------------------------------------------------------
+# The trial loop
+# ----------------------------------------------------------------------------------------------
+
+
+class TrialWorld:
+    """The simulated greenhouse of one trial (:class:`trav_nav.sim.simulator.Simulator`)."""
+
+    def __init__(self, cfg: TrialConfig):
+        from trav_nav.sim.simulator import Simulator, SimulatorConfig
+        from trav_nav.sim.world import GreenhouseConfig, Obstacle, build_greenhouse
+
+        house = GreenhouseConfig(seed=cfg.house_seed, variant=cfg.variant, path_length=cfg.path_length,
+                                 unseen_objects=list(cfg.unseen_objects), look_seed=cfg.look_seed)
+        if cfg.scenario == "post":
+            house.obstacles = [Obstacle("post", x=cfg.post_distance, y=house.path_y(cfg.path_index), size=cfg.post_radius, height=1.5)]
+        scene = build_greenhouse(house)
+        # The trial seed drives the sensor noise; the house is the same for every seed.
+        start = cfg.kill_start_offset if cfg.scenario == "kill" else cfg.start_offset
+        sim_cfg = SimulatorConfig(seed=cfg.seed, greenhouse=cfg.variant, start_path=cfg.path_index, start_offset=start)
+        self.sim = Simulator(sim_cfg, scene=scene)
+        self.scene = scene
+        self.robot = self.sim.robot
+        self.path = scene.paths[cfg.path_index]
+        if cfg.start_jitter > 0:
+            x, y, yaw = self.robot.pose
+            jitter = float(np.random.default_rng([cfg.seed, 77]).normal(0.0, cfg.start_jitter))
+            self.sim.reset(x - math.sin(yaw) * jitter, y + math.cos(yaw) * jitter, yaw)
+        self.outline = SceneOutline(
+            path_start=np.asarray(self.path.start[:2], float),
+            path_end=np.asarray(self.path.end[:2], float),
+            path_width=float(self.path.width),
+            posts=[(o.x, o.y, o.size) for o in scene.obstacles],
+            robot_half_length=self.robot.config.length / 2,
+            robot_half_width=self.robot.config.width / 2,
+        )
+
+    def progress(self) -> float:
+        """base_link distance along the path from its entrance [m] (negative before it)."""
+        d = self.path.end[:2] - self.path.start[:2]
+        d = d / np.linalg.norm(d)
+        return float(np.dot(np.array([self.robot.x, self.robot.y]) - self.path.start[:2], d))
+
+    def render(self):
+        """The camera frame at the current pose and sim time (world-frame pose in the frame)."""
+        return self.sim.render_camera()
+
+    def step(self, v: float, w: float, dt: float):
+        return self.sim.step(v, w, dt)
+
+    def post_gap(self) -> Optional[float]:
+        """Ground-truth gap between the body's front edge and the nearest post surface or unseen
+        object footprint [m] (None without either)."""
+        from trav_nav.sim.unseen import front_edge_distances
+
+        hl = self.robot.config.length / 2
+        T_base_world = invert(self.robot.T_world_base)
+        gaps = []
+        for o in self.scene.obstacles:
+            p = T_base_world @ np.array([o.x, o.y, 0.0, 1.0])
+            gaps.append(float(p[0] - hl - o.size))
+        if self.scene.unseen_objects:
+            gaps.extend(front_edge_distances(self.scene.unseen_objects, self.robot.T_world_base, hl, self.robot.config.width / 2).tolist())
+        return min(gaps) if gaps else None
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def run_trial(cfg: TrialConfig, perception, progress: bool = False) -> TrialResult:
+    """Run one closed-loop trial (see the module docstring); deterministic for a given config."""
+    t_wall = time.perf_counter()
+    world = TrialWorld(cfg)
+    try:
+        return _run(cfg, perception, world, t_wall, progress)
+    finally:
+        world.close()
+
+
+def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progress: bool) -> TrialResult:
+    mcfg = VoxelMapConfig(**{**asdict(cfg.voxel_map), "geometry_only": cfg.mode == "geometry"})
+    vmap = VoxelMap(mcfg, perception.class_likelihood, perception.trav_likelihood)
+    # The perception node's pipeline: clouds in the camera optical frame, as published.
+    pipeline = PerceptionPipeline(perception, vmap, clouds_in_camera_frame=True)
+    T_base_camera = world.sim.rig.T_base_camera  # what tf gives the node for the rigid camera mount
+    ctrl = SafetyController(cfg.safety)
+    res = TrialResult(cfg.scenario, cfg.mode, cfg.seed)
+    dt = cfg.control_period
+    steps_per_frame = max(1, int(round(cfg.perception_period / dt)))
+    latency_steps = int(round(cfg.perception_latency / dt))
+    goal = world.path.length - cfg.end_margin
+    limit = cfg.time_limit()
+    n_steps = int(math.ceil(limit / dt))
+    history = _MapHistory()
+    pending: deque = deque()  # (available step, stamp, obstacle points in base_link at the stamp)
+    cloud = None
+    traj = []
+    held_since: Optional[float] = None
+    stopped_since: Optional[float] = None
+    last_state = None
+    in_collision = False
+    in_stop = False  # held for a reason since the last time the robot drove
+    killed = False
+    kill_step = int(round(cfg.kill_time / dt))
+    x_at_kill = None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_steps, desc=f"{cfg.scenario}/{cfg.mode}/seed {cfg.seed}", unit="step", leave=False)
+    for k in range(n_steps):
+        t = k * dt
+        killed = cfg.scenario == "kill" and k >= kill_step
+        if killed and x_at_kill is None:
+            x_at_kill = world.progress()
+            res.driving_at_kill = abs(world.robot.v) > 1e-6
+        # Perception: a frame every perception_period, its cloud usable after the latency.
+        if k % steps_per_frame == 0 and not killed:
+            frame = world.render()
+            if hasattr(perception, "set_frame"):
+                perception.set_frame(frame)
+            out = pipeline.process(frame.rgb, frame.depth, frame.camera, frame.T_world_camera, t)
+            res.frames += 1
+            history.add(vmap.snapshot())
+            pending.append((k + latency_steps, t, transform_points(T_base_camera, out.obstacle_points)))
+        while pending and pending[0][0] <= k:
+            cloud = pending.popleft()
+        if cloud is None:
+            cmd = ctrl.update(t, None, None, True)
+        else:
+            _, stamp, points_base = cloud
+            cmd = ctrl.update(t, points_base, stamp, True)
+        # Bookkeeping: stops, held time, kill response.
+        if cmd.state != last_state:
+            if cmd.state in (OBSTACLE, STALE_CLOUD, NO_TF) and not in_stop:
+                in_stop = True
+                stop = {"t": round(t, 3), "x": round(world.robot.x, 3), "y": round(world.robot.y, 3), "state": cmd.state}
+                stop["reason"] = cmd.reason
+                res.stops.append(stop)
+            last_state = cmd.state
+            in_stop = in_stop and cmd.state != DRIVING
+        if cmd.v == 0.0:
+            res.time_held += dt
+        if killed and res.driving_at_kill and res.kill_stop_delay is None and cmd.v == 0.0:
+            res.kill_stop_delay = round(t - cfg.kill_time, 3)
+        event = world.step(cmd.v, cmd.w, dt)
+        if event is not None and not in_collision:
+            res.collisions += 1
+            log.info("collision at t=%.2f s with %s", t, event.part)
+        in_collision = event is not None
+        traj.append((t + dt, world.robot.x, world.robot.y, world.robot.yaw))
+        if bar is not None:
+            bar.update(1)
+        # Trial end conditions.
+        progress_m = world.progress()
+        if progress_m >= goal:
+            res.traversed = True
+            break
+        moving = abs(world.robot.v) > 1e-6
+        stopped_since = None if moving else (t if stopped_since is None else stopped_since)
+        still = 0.0 if stopped_since is None else t - stopped_since
+        if cfg.scenario == "kill" and killed and still >= cfg.settle_time:
+            break
+        if cfg.scenario in ("post", "unseen") and (still >= cfg.stuck_time or (still >= cfg.settle_time and world.post_gap() < 1.0)):
+            break
+        if cfg.scenario == "leaves":
+            held = cmd.state in (OBSTACLE, HOLDOFF)
+            held_since = (t if held_since is None else held_since) if held else None
+            if held_since is not None and t - held_since >= cfg.stuck_time:
+                if res.interventions < cfg.max_interventions:
+                    res.interventions += 1  # a person clears the map (the paper restarts move_base)
+                    pipeline.reset()
+                    pending.clear()
+                    cloud = None
+                    ctrl.reset()
+                    held_since = None
+                else:
+                    res.stuck = True
+                    break
+    if bar is not None:
+        bar.close()
+    res.sim_time = round(traj[-1][0] if traj else 0.0, 3)
+    res.wall_time = round(time.perf_counter() - t_wall, 2)
+    res.distance = round(world.progress(), 3)
+    res.final_state = last_state or ""
+    res.final_reason = cmd.reason if n_steps else ""
+    if cfg.scenario in ("post", "unseen"):
+        gap = world.post_gap()
+        res.stopping_distance = None if gap is None else round(gap, 3)
+        res.stopped_before_post = gap is not None and gap > 0 and res.collisions == 0 and not res.traversed
+    if cfg.scenario == "kill" and x_at_kill is not None:
+        res.kill_travel = round(world.progress() - x_at_kill, 3)
+    res.trajectory = np.asarray(traj, dtype=np.float64).reshape(-1, 4)
+    res.map_points, res.map_labels, res.map_free = history.arrays()
+    return res
+
+
+class _MapHistory:
+    """Every voxel the local map ever held, with its latest state (for the top-down figure only:
+    the map itself forgets voxels that left the view)."""
+
+    def __init__(self):
+        self.keys = np.zeros(0, np.int64)
+        self.points = np.zeros((0, 3), np.float32)
+        self.labels = np.zeros(0, np.uint8)
+        self.free = np.zeros(0, bool)
+
+    def add(self, snap) -> None:
+        keys = np.concatenate([snap.keys, self.keys])  # newest first: np.unique keeps the first
+        _, first = np.unique(keys, return_index=True)
+        self.keys = keys[first]
+        self.points = np.concatenate([snap.centroids, self.points])[first]
+        self.labels = np.concatenate([snap.labels, self.labels])[first]
+        self.free = np.concatenate([snap.free, self.free])[first]
+
+    def arrays(self):
+        return self.points, self.labels, self.free
+
+
+# ----------------------------------------------------------------------------------------------
+# Experiment sets (the CLI's `demo` and `navigation-report`)
+# ----------------------------------------------------------------------------------------------
+
+
+def run_experiments(
+    plan: List[TrialConfig],
+    perception,
+    out_dir,
+    title: str,
+    progress: bool = True,
+) -> Dict[str, Any]:
+    """Run ``plan`` in order; write ``report.md``, ``report.json`` and ``topdown.png`` to ``out_dir``.
+
+    The figure shows the first trial of every (scenario, mode). Returns the JSON report.
+    """
+    from pathlib import Path
+
+    from trav_nav.base.io_utils import write_json_atomic, write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results: List[TrialResult] = []
+    panels = []
+    seen = set()
+    iterator = plan
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(plan, desc="trials", unit="trial")
+        iterator = bar
+    for cfg in iterator:
+        res = run_trial(cfg, perception)
+        results.append(res)
+        log.info("%s/%s seed %d: %s", cfg.scenario, cfg.mode, cfg.seed, res.summary())
+        if (cfg.scenario, cfg.mode) not in seen:
+            seen.add((cfg.scenario, cfg.mode))
+            world = TrialWorld(cfg)
+            outline = world.outline
+            world.close()
+            panels.append((res, outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]} (seed {cfg.seed})"))
+        if bar is not None:
+            bar.set_postfix_str(f"{cfg.scenario}/{cfg.mode}: {'traversed' if res.traversed else res.final_state}")
+    rows = summarize(results)
+    cloud_timeout = plan[0].safety.cloud_timeout if plan else None
+    table = markdown_table(rows, cloud_timeout)
+    first = plan[0] if plan else TrialConfig()
+    setup = {
+        "perception": getattr(perception, "name", "?"),
+        "model": str(getattr(getattr(perception, "bundle", None), "path", "ground truth")),
+        "variant": first.variant,
+        "house_seed": first.house_seed,
+        "path_index": first.path_index,
+        "path_length_m": first.path_length,
+        "speed_mps": first.safety.speed,
+        "perception_period_s": first.perception_period,
+        "perception_latency_s": first.perception_latency,
+        "stuck_time_s": first.stuck_time,
+        "max_interventions": first.max_interventions,
+        "safety": asdict(first.safety),
+        "voxel_map": asdict(first.voxel_map),
+    }
+    report = {"title": title, "setup": setup, "rows": rows, "trials": [r.summary() for r in results]}
+    write_json_atomic(out / "report.json", report)
+    md = [f"# {title}", "", table, "", "Setup: " + ", ".join(f"{k} {v}" for k, v in setup.items() if k not in ("safety", "voxel_map")), ""]
+    md.append("Paper (real greenhouse, same controller): forward motion 5 of 5 trials traversed without interventions with the "
+              "traversability-aware map; the geometry-only baseline failed consistently.")
+    md.append("")
+    md.append("Definitions: traversed = base_link reached the path end minus the end margin; a stop = a transition from driving "
+              "to held; an intervention = the voxel map is cleared after the robot was held for the stuck time (at most "
+              f"{first.max_interventions}, as the paper's costmap reset); stuck = held again for the stuck time afterwards.")
+    write_text_atomic(out / "report.md", "\n".join(md) + "\n")
+    plot_topdown(panels, out / "topdown.png", title)
+    return report
+
+
+def forward_motion_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, baseline_trials: Optional[int] = None,
+                        **overrides) -> List[TrialConfig]:
+    """The paper's forward-motion experiment: ``trials`` runs with the traversability-aware map and
+    ``baseline_trials`` (default: the same number) with the geometry-only baseline."""
+    base = trials if baseline_trials is None else baseline_trials
+    plan = [TrialConfig(scenario="leaves", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+            for i in range(trials)]
+    plan += [TrialConfig(scenario="leaves", mode="geometry", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+             for i in range(base)]
+    return plan
+
+
+def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, **overrides) -> List[TrialConfig]:
+    """Forward motion (both modes) + a post in the path + perception killed mid-run."""
+    plan = forward_motion_plan(trials, seed, variant, path_length, **overrides)
+    plan += [TrialConfig(scenario="post", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+             for i in range(trials)]
+    plan += [TrialConfig(scenario="kill", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
+             for i in range(trials)]
+    return plan

@@ -1,0 +1,314 @@
+"""``trav_nav map-threshold``: the voxel map's traversability threshold, measured where the
+decision is made, per voxel.
+
+The paper picks its threshold (0.75) from the pixel-level IoU of the TEM output on labelled
+images and uses it for the voxel map too. In the map, the threshold is applied to something
+else: the Bayes posterior P(traversable | z_1..t) of a voxel, built from the calibrated
+likelihood tables. Its best value depends on those tables and on how many, and how noisy, the
+observations of a voxel are, so it is measured here on the map itself.
+
+The robot drives the centre line of paths of a simulated greenhouse (open loop, constant speed,
+a frame every ``perception_period`` as in the closed-loop trials). Each frame feeds two maps with
+the same points: the deployed one (the bundle's classes and traversability, the node's
+:class:`~trav_nav.mapping.voxel_map.VoxelMapConfig`) and a ground-truth one that fuses the
+simulator's part ids (leaf, branch, stem, post, ...). After every frame, every voxel of the
+deployed map inside ``region`` (the space the robot is about to drive through, base_link) is one
+sample: its fused class, its P(traversable) and the part that dominates it. The region spans
+the path and the stem lines of both rows, so that stems and fruit are scored next to the leaves.
+A voxel is free at threshold t when its class is plant, P(traversable) > t and (with the map's
+safety net on) its column does not stand on the floor, as in the map.
+Per t:
+
+* traversable voxels (ground-truth leaf or branch) freed: true positives; kept as obstacles: false
+  negatives (the robot stops for them);
+* every other voxel (stems, fruit, posts, pipes, walls, floor patches above ``region``'s floor)
+  freed: false positives (the robot would drive into them);
+* IoU = TP / (TP + FP + FN), the paper's criterion, here over voxel-frames.
+
+Voxel-frames weight a voxel by the time it spends ahead of the robot, which is what the safety
+controller sees. Use a house that the demo does not use (``house_seed`` 1, the demo's is 0), so
+that the threshold is not chosen on the trials that report it.
+
+This is an evaluation with the simulator's labels, like the paper's 33 labelled test images:
+it sets one scalar of the deployment, it trains nothing.
+"""
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from trav_nav.base.classes import PLANT
+from trav_nav.base.constants import PAPER_THRESHOLD
+from trav_nav.base.geometry import invert, transform_points
+from trav_nav.base.parts import NUM_PARTS, PART_TO_TRAVERSABLE, PARTS
+from trav_nav.control.safety import points_in_box
+from trav_nav.experiments.closed_loop import GroundTruthPrediction, TrialConfig, TrialWorld
+from trav_nav.mapping.pipeline import PerceptionPipeline
+from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
+
+#: Part groups whose freed fraction is reported separately: the traversable leaves and leaf stalks
+#: (the simulator's "branch": thin side shoots and stalks), and the non-traversable parts.
+PART_GROUPS: Dict[str, Tuple[str, ...]] = {
+    "leaf": ("leaf", "foliage", "grass"),
+    "stalk": ("branch",),
+    "stem": ("stem", "trunk"),
+    "fruit": ("fruit",),
+    "artificial": ("pipe", "post", "wall", "roof_frame", "crate", "hose", "building", "car", "pole", "fence"),
+}
+
+
+@dataclass
+class MapThresholdConfig:
+    """Drives and the region whose voxels are scored (a base_link box [m] with the safety box's
+    field names, tested with :func:`trav_nav.control.safety.points_in_box`)."""
+
+    variant: str = "A"
+    house_seed: int = 1  # not the demo's house (0)
+    paths: Sequence[int] = (0, 1, 2)
+    path_length: float = 7.5
+    seed: int = 0  # sensor noise
+    speed: float = 0.1  # [m/s] as the safety controller
+    perception_period: float = 0.3  # [s] sim time between frames, as the closed-loop trials
+    start_offset: float = -0.6  # [m] before the path entrance
+    end_margin: float = 0.3  # [m] the drive ends this far before the path end
+    x_min: float = 0.2  # region: from the safety box's back edge ...
+    x_max: float = 2.0  # ... to 2 m ahead,
+    y_min: float = -0.9  # across the path (1 m) and both rows' stems (at +-0.75 m),
+    y_max: float = 0.9
+    z_min: float = 0.1
+    z_max: float = 1.0
+    max_frames: int = 0  # per path, 0 = the whole path
+    voxel_map: VoxelMapConfig = field(default_factory=VoxelMapConfig)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.voxel_map, dict):
+            self.voxel_map = VoxelMapConfig(**self.voxel_map)
+        if not (self.x_min < self.x_max and self.y_min < self.y_max and self.z_min < self.z_max):
+            raise ValueError("region must have x_min < x_max, y_min < y_max, z_min < z_max")
+        if self.speed <= 0 or self.perception_period <= 0:
+            raise ValueError("speed and perception_period must be positive")
+        if not len(self.paths):
+            raise ValueError("need at least one path")
+
+
+class _PartPrediction:
+    """Ground truth for the part map: labels = the simulator's part ids of the frame."""
+
+    def __init__(self) -> None:
+        self.frame = None
+
+    def predict(self, rgb: np.ndarray) -> GroundTruthPrediction:
+        return GroundTruthPrediction(self.frame.part, self.frame.trav.astype(np.float32))
+
+
+def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
+    """A voxel map that fuses part ids (NUM_PARTS classes, one observation 99 % reliable),
+    with ``voxel_map``'s grid, ranges and clamps, every label voting."""
+    C = NUM_PARTS
+    likelihood = np.full((C, C), 0.01 / (C - 1))
+    np.fill_diagonal(likelihood, 0.99)
+    cfg = replace(voxel_map, num_classes=C, geometry_only=False, ground_max_height=math.inf)
+    return VoxelMap(cfg, likelihood, np.full((2, voxel_map.trav_bins), 1.0 / voxel_map.trav_bins))
+
+
+@dataclass
+class VoxelSamples:
+    """Scored voxel-frames: the deployed map's class and P(traversable), the ground-truth part."""
+
+    freeable: np.ndarray  # (N,) bool fused class plant and, with the map's safety net on, not in a standing column
+    p_traversable: np.ndarray  # (N,) float32
+    part: np.ndarray  # (N,) uint8 dominant ground-truth part (0 = void: not matched)
+    frames: int = 0
+
+    @staticmethod
+    def concatenate(items: List["VoxelSamples"]) -> "VoxelSamples":
+        if not items:
+            return VoxelSamples(np.zeros(0, bool), np.zeros(0, np.float32), np.zeros(0, np.uint8))
+        return VoxelSamples(np.concatenate([s.freeable for s in items]), np.concatenate([s.p_traversable for s in items]),
+                            np.concatenate([s.part for s in items]), sum(s.frames for s in items))
+
+
+def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progress: bool = False) -> VoxelSamples:
+    """Drive path ``path_index`` and score the voxels in the region after every frame."""
+    trial = TrialConfig(scenario="leaves", seed=cfg.seed, variant=cfg.variant, house_seed=cfg.house_seed, path_index=path_index,
+                        path_length=cfg.path_length, start_offset=cfg.start_offset, start_jitter=0.0)
+    world = TrialWorld(trial)
+    try:
+        mcfg = replace(cfg.voxel_map, geometry_only=False)
+        deployed = PerceptionPipeline(perception, VoxelMap(mcfg, perception.class_likelihood, perception.trav_likelihood))
+        parts = _PartPrediction()
+        truth = PerceptionPipeline(parts, part_map(cfg.voxel_map))
+        T_base_camera = world.sim.rig.T_base_camera
+        goal = world.path.length - cfg.end_margin
+        steps = max(1, int(round(cfg.perception_period / trial.control_period)))  # simulator steps per frame
+        dt = cfg.perception_period / steps
+        n_frames = int(math.ceil((goal - world.progress()) / (cfg.speed * cfg.perception_period)))
+        if cfg.max_frames > 0:
+            n_frames = min(n_frames, cfg.max_frames)
+        out: List[VoxelSamples] = []
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_frames, desc=f"path {path_index}", unit="frame", leave=False)
+        for k in range(n_frames):
+            frame = world.render()
+            t = k * cfg.perception_period
+            if hasattr(perception, "set_frame"):
+                perception.set_frame(frame)
+            parts.frame = frame
+            deployed.process(frame.rgb, frame.depth, frame.camera, frame.T_world_camera, t)
+            truth.process(frame.rgb, frame.depth, frame.camera, frame.T_world_camera, t)
+            out.append(_score(cfg, deployed.map.snapshot(), truth.map.snapshot(), frame.T_world_camera @ invert(T_base_camera)))
+            for _ in range(steps):
+                world.step(cfg.speed, 0.0, dt)
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        return VoxelSamples.concatenate(out)
+    finally:
+        world.close()
+
+
+def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> VoxelSamples:
+    inside = points_in_box(transform_points(invert(T_map_base), snap.centroids), cfg)
+    keys = snap.keys[inside]
+    part = np.zeros(len(keys), np.uint8)  # void where the ground-truth map has no such voxel
+    if len(truth.keys):
+        j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
+        matched = truth.keys[j] == keys
+        part[matched] = truth.labels[j[matched]]
+    freeable = (snap.labels[inside] == PLANT) & ~snap.standing[inside]
+    return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1)
+
+
+def threshold_curve(samples: VoxelSamples, thresholds: Optional[np.ndarray] = None) -> Dict[str, Any]:
+    """Per threshold: TP, FP, FN, IoU, recall, precision and the freed fraction of each part group.
+
+    Samples whose part is void (no ground-truth voxel at that key) are left out.
+    """
+    if thresholds is None:
+        thresholds = np.round(np.arange(0.05, 0.951, 0.05), 2)
+    thresholds = np.asarray(thresholds, dtype=np.float64)
+    known = samples.part > 0
+    positive = PART_TO_TRAVERSABLE[samples.part].astype(bool) & known
+    negative = ~positive & known
+
+    def freed(mask: np.ndarray) -> np.ndarray:
+        """(T,) voxel-frames of ``mask`` that are free at each threshold (freeable and p > t)."""
+        p = np.sort(samples.p_traversable[mask & samples.freeable])
+        return (len(p) - np.searchsorted(p, thresholds, side="right")).astype(np.int64)
+
+    tp = freed(positive)
+    fp = freed(negative)
+    fn = int(positive.sum()) - tp
+    with np.errstate(divide="ignore", invalid="ignore"):
+        iou = np.where(tp + fp + fn > 0, tp / np.maximum(tp + fp + fn, 1), np.nan)
+        recall = tp / max(int(positive.sum()), 1)
+        precision = np.where(tp + fp > 0, tp / np.maximum(tp + fp, 1), np.nan)
+    groups = {}
+    for name, members in PART_GROUPS.items():
+        ids = np.isin(samples.part, [p.id for p in PARTS if p.name in members])
+        n = int(ids.sum())
+        groups[name] = {"voxel_frames": n, "freed": (freed(ids) / max(n, 1)).tolist()}
+    return {
+        "thresholds": thresholds.tolist(),
+        "tp": tp.tolist(), "fp": fp.tolist(), "fn": fn.tolist(),
+        "iou": iou.tolist(), "recall": recall.tolist(), "precision": precision.tolist(),
+        "positives": int(positive.sum()), "negatives": int(negative.sum()), "groups": groups,
+    }
+
+
+def best_threshold(curve: Dict[str, Any]) -> float:
+    """The threshold with the highest IoU (the highest one among ties: the conservative choice)."""
+    iou = np.nan_to_num(np.asarray(curve["iou"], dtype=np.float64), nan=-1.0)
+    best = np.flatnonzero(iou >= iou.max() - 1e-12)
+    return float(np.asarray(curve["thresholds"])[best[-1]])
+
+
+def markdown(curve: Dict[str, Any], marks: Dict[float, str]) -> str:
+    """Table of the curve; thresholds in ``marks`` (value -> note) are marked."""
+    lines = ["| threshold | IoU % | recall % | precision % | leaves freed % | stalks freed % | stems freed % | fruit freed % "
+             "| artificial freed % |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    g = curve["groups"]
+    for i, t in enumerate(curve["thresholds"]):
+        notes = [note for value, note in marks.items() if abs(t - value) < 1e-9]
+        mark = f" ({', '.join(notes)})" if notes else ""
+        lines.append(f"| {t:.2f}{mark} | {100 * curve['iou'][i]:.1f} | {100 * curve['recall'][i]:.1f} | "
+                     f"{100 * np.nan_to_num(curve['precision'][i]):.1f} | {100 * g['leaf']['freed'][i]:.1f} | "
+                     f"{100 * g['stalk']['freed'][i]:.1f} | {100 * g['stem']['freed'][i]:.1f} | "
+                     f"{100 * g['fruit']['freed'][i]:.1f} | {100 * g['artificial']['freed'][i]:.1f} |")
+    lines.append("")
+    lines.append(f"Voxel-frames: {curve['positives']} traversable (leaves {g['leaf']['voxel_frames']}, "
+                 f"stalks {g['stalk']['voxel_frames']}), {curve['negatives']} not "
+                 f"(stems {g['stem']['voxel_frames']}, fruit {g['fruit']['voxel_frames']}, artificial {g['artificial']['voxel_frames']}, "
+                 "the rest floor and other parts).")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str = "") -> None:
+    """PNG: IoU, recall, precision and the freed fraction of leaf stalks, stems and artificial voxels vs threshold."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from trav_nav.base.io_utils import save_figure
+
+    t = np.asarray(curve["thresholds"])
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(t, 100 * np.asarray(curve["iou"]), "k-o", ms=3, label="IoU (traversable voxels)")
+    ax.plot(t, 100 * np.asarray(curve["recall"]), "-", color="tab:green", label="recall: leaves/branches freed")
+    ax.plot(t, 100 * np.nan_to_num(np.asarray(curve["precision"], dtype=float)), "-", color="tab:blue", label="precision")
+    ax.plot(t, 100 * np.asarray(curve["groups"]["stalk"]["freed"]), "--", color="tab:green", label="leaf stalks freed")
+    ax.plot(t, 100 * np.asarray(curve["groups"]["stem"]["freed"]), "--", color="tab:red", label="stems freed")
+    ax.plot(t, 100 * np.asarray(curve["groups"]["artificial"]["freed"]), ":", color="tab:red", label="artificial freed")
+    for i, (value, note) in enumerate(sorted(marks.items())):
+        ax.axvline(value, color="0.3", lw=0.8, ls="--")
+        ax.text(value, 101 + 3 * (i % 2), f" {note} {value:.2f}", fontsize=7, va="bottom")
+    ax.set_xlabel("threshold on the voxel's P(traversable)")
+    ax.set_ylabel("% of voxel-frames")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 108)
+    ax.legend(fontsize=7, loc="center left")
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+
+def evaluate(cfg: MapThresholdConfig, perception, out_dir, progress: bool = True) -> Dict[str, Any]:
+    """Collect samples on every path, write ``map_threshold.{md,json,png}`` to ``out_dir``; returns the JSON.
+
+    Marked: the map's configured threshold (``cfg.voxel_map.threshold``), the paper's 0.75 and
+    the threshold of the highest voxel IoU.
+    """
+    from pathlib import Path
+
+    from trav_nav.base.io_utils import write_json_atomic, write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    samples = VoxelSamples.concatenate([collect_samples(cfg, perception, i, progress) for i in cfg.paths])
+    curve = threshold_curve(samples)
+    best = best_threshold(curve)
+    marks = {best: "best IoU"}
+    for value, note in ((PAPER_THRESHOLD, "paper"), (cfg.voxel_map.threshold, "configured")):
+        marks[value] = f"{marks[value]}, {note}" if value in marks else note
+    title = (f"Voxel traversability vs threshold: greenhouse {cfg.variant}, house seed {cfg.house_seed}, "
+             f"paths {list(cfg.paths)}, {samples.frames} frames")
+    report = {"title": title, "config": {**asdict(cfg), "paths": list(cfg.paths)}, "perception": getattr(perception, "name", "?"),
+              "frames": samples.frames, "best_iou_threshold": best, "configured_threshold": cfg.voxel_map.threshold,
+              "curve": curve}
+    write_json_atomic(out / "map_threshold.json", report)
+    write_text_atomic(out / "map_threshold.md", f"# {title}\n\n" + markdown(curve, marks) +
+                      f"\nHighest IoU at {best:.2f}. Free = fused class plant, P(traversable) > threshold and, with the "
+                      "safety net on, not in a standing column; rates over voxel-frames in the region ahead of the robot "
+                      "(see trav_nav.experiments.map_threshold).\n")
+    plot_curve(curve, marks, out / "map_threshold.png", title)
+    return report

@@ -1,5 +1,0 @@
-"""`trav_nav calibrate`: see :mod:`trav_nav.training.pipeline`."""
-
-from . import make
-
-add_arguments, run = make("calibrate")

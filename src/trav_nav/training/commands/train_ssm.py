@@ -1,5 +1,0 @@
-"""`trav_nav train-ssm`: see :mod:`trav_nav.training.pipeline`."""
-
-from . import make
-
-add_arguments, run = make("train-ssm")

@@ -1,0 +1,150 @@
+"""Closed-loop trials in the simulator (ground-truth perception: the control and mapping chain
+without the network). Short paths keep every trial a few seconds."""
+
+import json
+
+import numpy as np
+import pytest
+
+from trav_nav.experiments.closed_loop import (
+    GroundTruthPerception,
+    TrialConfig,
+    TrialResult,
+    markdown_table,
+    run_experiments,
+    run_trial,
+    summarize,
+)
+
+SHORT = dict(variant="B", path_length=2.5, start_offset=-0.3, stuck_time=5.0, settle_time=3.0)  # B: 80 % leaf coverage
+#: The paper's map: the standing-column safety net off.
+PAPER_MAP = dict(voxel_map={"standing_net": False})
+
+
+@pytest.fixture(scope="module")
+def perception():
+    return GroundTruthPerception()
+
+
+@pytest.fixture(scope="module")
+def leaves_ours(perception):
+    return run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT, **PAPER_MAP), perception)
+
+
+def test_traversability_aware_robot_drives_through_the_leaves(leaves_ours):
+    r = leaves_ours
+    assert r.traversed and not r.stuck
+    assert r.collisions == 0 and r.interventions == 0
+    assert r.distance >= 2.5 - 0.3
+    assert r.frames > 10 and r.map_points.shape[0] == r.map_labels.shape[0] > 0
+    # Leaves over the path were mapped as traversable plant.
+    assert np.count_nonzero(r.map_free) > 0
+
+
+def test_the_safety_net_costs_a_stop_at_a_leaf_lying_on_the_floor(perception):
+    # This path holds a leaf that hangs down to the floor: its column stands, the robot is held
+    # until the intervention (a map reset), then drives through.
+    r = run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT), perception)
+    assert r.traversed and r.collisions == 0 and r.interventions == 1
+
+
+@pytest.mark.parametrize("net", [True, False])
+def test_an_unseen_post_that_the_network_calls_traversable_plant(net):
+    from trav_nav.experiments.unseen_objects import PlantEverywhere
+
+    post = {"kind": "post", "x": 1.5, "y": 0.0, "radius": 0.04, "height": 1.2, "rgba": (0.3, 0.8, 0.2, 1.0)}  # leaf green
+    cfg = TrialConfig(scenario="unseen", unseen_objects=[post], voxel_map={"standing_net": net}, **SHORT)
+    r = run_trial(cfg, PlantEverywhere())
+    if net:  # the net keeps it: stopped before it, never touched
+        assert r.stopped_before_post and r.collisions == 0 and 0.0 < r.stopping_distance < 0.6
+        assert r.final_state == "obstacle"
+    else:  # the paper's map frees it: the robot drives into it
+        assert r.collisions >= 1 and not r.stopped_before_post
+
+
+def test_geometry_only_baseline_stops_at_the_leaves(perception):
+    r = run_trial(TrialConfig(scenario="leaves", mode="geometry", **SHORT), perception)
+    assert not r.traversed and r.stuck
+    assert r.interventions == 1  # one map reset, then stuck again
+    assert r.collisions == 0
+    assert r.final_state == "obstacle"
+
+
+def test_post_in_the_path_stops_before_contact(perception):
+    r = run_trial(TrialConfig(scenario="post", mode="traversability", post_distance=1.5, **SHORT), perception)
+    assert r.collisions == 0 and not r.traversed
+    assert r.stopped_before_post
+    assert 0.0 < r.stopping_distance < 0.8
+    assert r.final_state == "obstacle"
+
+
+def test_killed_perception_stops_within_the_watchdog_timeout(perception):
+    cfg = TrialConfig(scenario="kill", mode="traversability", kill_time=4.0, **SHORT)
+    r = run_trial(cfg, perception)
+    assert r.driving_at_kill and r.kill_stop_delay is not None
+    assert r.kill_stop_delay <= cfg.safety.cloud_timeout + cfg.control_period + 1e-6
+    assert 0.0 <= r.kill_travel <= cfg.safety.speed * (cfg.safety.cloud_timeout + 0.2)
+    assert r.final_state == "stale_cloud" and r.collisions == 0
+
+
+def test_same_config_gives_the_same_trial(perception):
+    cfg = TrialConfig(scenario="leaves", mode="traversability", max_time=4.0, **SHORT)
+    a, b = run_trial(cfg, perception), run_trial(cfg, perception)
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    np.testing.assert_array_equal(a.map_points, b.map_points)
+
+
+def test_table_counts_trials_and_reports_safety_checks():
+    rs = [
+        TrialResult("leaves", "traversability", 0, traversed=True),
+        TrialResult("leaves", "traversability", 1, traversed=True, interventions=1),
+        TrialResult("leaves", "geometry", 0, stuck=True, interventions=1),
+        TrialResult("post", "traversability", 0, stopped_before_post=True, stopping_distance=0.41),
+        TrialResult("kill", "traversability", 0, kill_stop_delay=0.45, kill_travel=0.04),
+    ]
+    rows = summarize(rs)
+    assert [(r["scenario"], r["mode"]) for r in rows] == [("leaves", "traversability"), ("leaves", "geometry"), ("post", "traversability"),
+                                                            ("kill", "traversability")]
+    assert rows[0]["trials"] == 2 and rows[0]["traversed"] == 2 and rows[0]["traversed_intervened"] == 1
+    assert rows[1]["stuck"] == 1 and rows[1]["interventions"] == 1
+    md = markdown_table(rows, cloud_timeout=0.5)
+    assert "| leaf-covered path | Ours (traversability-aware) | 2 | 2 (1) | 0 | 1 | 0 | 0 |" in md
+    assert "min 0.41 m" in md and "at most 0.45 s after the kill (watchdog timeout 0.50 s)" in md
+
+
+def test_run_experiments_writes_report_and_figure(tmp_path, perception):
+    plan = [TrialConfig(scenario="leaves", mode="traversability", max_time=3.0, **SHORT)]
+    report = run_experiments(plan, perception, tmp_path, "test", progress=False)
+    assert report["rows"][0]["trials"] == 1 and report["rows"][0]["traversed"] == 0  # 3 s: not at the end yet
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert data["trials"][0]["sim_time"] == pytest.approx(3.0) and data["setup"]["perception"] == "ground_truth"
+    assert "| leaf-covered path |" in (tmp_path / "report.md").read_text()
+    png = (tmp_path / "topdown.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10000
+
+
+def test_bad_trial_configs_raise():
+    with pytest.raises(ValueError, match="scenario"):
+        TrialConfig(scenario="jump")
+    with pytest.raises(ValueError, match="path_index"):
+        TrialConfig(path_index=-1)
+    with pytest.raises(ValueError, match="not a path of the house"):
+        run_trial(TrialConfig(path_index=3), GroundTruthPerception())
+    with pytest.raises(ValueError, match="mode"):
+        TrialConfig(mode="magic")
+
+
+def test_demo_command_line(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    args = ["demo", "--model", "ground_truth", "--trials", "1", "--baseline-trials", "0", "--variant", "B", "--standing-net", "off",
+            "--path-length", "2.5", "--house-seed", "1", "--path", "2", "--threshold", "0.75", "--out", str(tmp_path)]
+    assert main(args) == 0
+    assert "| leaf-covered path | Ours (traversability-aware) | 1 | 1 (0) |" in capsys.readouterr().out
+    setup = json.loads((tmp_path / "report.json").read_text())["setup"]
+    assert (setup["house_seed"], setup["path_index"], setup["voxel_map"]["threshold"]) == (1, 2, 0.75)
+    assert setup["voxel_map"]["standing_net"] is False
+    assert main(args[:-6] + ["--path", "3", "--out", str(tmp_path)]) == 2
+    assert "--path must be 0-2" in capsys.readouterr().err
+    assert main(args[:-4] + ["--threshold", "1.5", "--out", str(tmp_path)]) == 2
+    assert "threshold must be in [0, 1]" in capsys.readouterr().err

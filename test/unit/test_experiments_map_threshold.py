@@ -1,0 +1,141 @@
+"""Voxel-level traversability vs the map's threshold (trav_nav map-threshold)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from trav_nav.base.classes import NUM_SSM_CLASSES
+from trav_nav.base.parts import PART_IDS
+from trav_nav.experiments import map_threshold as mt
+from trav_nav.experiments.closed_loop import GroundTruthPerception, GroundTruthPrediction
+from trav_nav.mapping.voxel_map import VoxelMapConfig
+
+LEAF, BRANCH, STEM, FRUIT, POST, VOID = (PART_IDS[n] for n in ("leaf", "branch", "stem", "fruit", "post", "void"))
+SHORT = dict(paths=(0,), max_frames=25)
+#: The paper's map: every traversable plant voxel may be freed.
+NO_NET = dict(SHORT, voxel_map=VoxelMapConfig(standing_net=False))
+
+
+def samples(rows):
+    """rows: (freeable, p_traversable, part)."""
+    freeable, p, part = zip(*rows)
+    return mt.VoxelSamples(np.array(freeable, bool), np.array(p, np.float32), np.array(part, np.uint8), frames=1)
+
+
+def test_curve_counts_free_voxels_per_threshold():
+    s = samples([
+        (True, 0.9, LEAF), (True, 0.6, BRANCH), (True, 0.3, LEAF),  # traversable: freed above 0.9 / 0.6 / 0.3
+        (True, 0.7, STEM), (False, 0.99, POST), (True, 0.2, FRUIT),  # not traversable; the post is not plant
+        (True, 0.99, VOID),  # no ground truth: left out
+    ])
+    c = mt.threshold_curve(s, np.array([0.25, 0.5, 0.8]))
+    assert c["positives"] == 3 and c["negatives"] == 3
+    assert c["tp"] == [3, 2, 1]
+    assert c["fp"] == [1, 1, 0]  # the stem (0.7) until 0.8; the post never (class artificial); fruit 0.2 never
+    assert c["fn"] == [0, 1, 2]
+    assert c["iou"] == pytest.approx([3 / 4, 2 / 4, 1 / 3])
+    assert c["recall"] == pytest.approx([1.0, 2 / 3, 1 / 3])
+    assert c["groups"]["stem"]["freed"] == [1.0, 1.0, 0.0]
+    assert c["groups"]["artificial"]["freed"] == [0.0, 0.0, 0.0] and c["groups"]["artificial"]["voxel_frames"] == 1
+    assert c["groups"]["leaf"]["freed"] == [1.0, 0.5, 0.5] and c["groups"]["stalk"]["freed"] == [1.0, 1.0, 0.0]
+    assert mt.best_threshold(c) == 0.25
+    table = mt.markdown(c, {0.5: "configured"})
+    assert "| 0.50 (configured) | 50.0 | 66.7 | 66.7 | 50.0 | 100.0 | 100.0 | 0.0 | 0.0 |" in table
+    assert "traversable (leaves 2, stalks 1)" in table
+
+
+def test_best_threshold_takes_the_highest_of_equal_ious():
+    s = samples([(True, 0.9, LEAF), (True, 0.1, STEM)])
+    c = mt.threshold_curve(s, np.array([0.2, 0.5, 0.8]))
+    assert c["iou"] == [1.0, 1.0, 1.0]
+    assert mt.best_threshold(c) == 0.8
+
+
+def test_empty_samples_give_an_empty_curve():
+    c = mt.threshold_curve(mt.VoxelSamples.concatenate([]))
+    assert c["positives"] == 0 and c["negatives"] == 0 and all(v == 0 for v in c["tp"])
+
+
+class EverythingTraversable(GroundTruthPerception):
+    """Ground-truth classes, traversability 1 everywhere: 'every plant part is free'."""
+
+    name = "plant_is_free"
+
+    def predict(self, rgb):
+        p = super().predict(rgb)
+        return GroundTruthPrediction(p.labels, np.ones_like(p.traversability))
+
+
+@pytest.fixture(scope="module")
+def ground_truth_curve():
+    s = mt.collect_samples(mt.MapThresholdConfig(**NO_NET), GroundTruthPerception(), 0)
+    return s, mt.threshold_curve(s)
+
+
+def test_ground_truth_perception_frees_leaves_and_keeps_stems(ground_truth_curve):
+    s, c = ground_truth_curve
+    assert s.frames == 25 and c["positives"] > 1000 and c["groups"]["stem"]["voxel_frames"] > 50
+    assert min(c["recall"]) > 0.9
+    at = {round(t, 2): i for i, t in enumerate(c["thresholds"])}
+    # A voxel with no traversability evidence stays at the prior 0.5 and is free only below 0.5:
+    # some stem voxels hold as many leaf as stem points. From 0.5 up, no stem is freed.
+    assert max(c["groups"]["stem"]["freed"][at[0.5]:]) == 0.0
+    assert max(c["groups"]["stem"]["freed"]) < 0.1
+    assert max(c["groups"]["artificial"]["freed"]) < 0.01  # voxels on a part boundary (a leaf on a pipe) only
+
+
+def test_a_map_that_frees_every_plant_voxel_is_caught():
+    s = mt.collect_samples(mt.MapThresholdConfig(**NO_NET), EverythingTraversable(), 0)
+    c = mt.threshold_curve(s)
+    assert min(c["groups"]["stem"]["freed"]) > 0.9  # stems freed at every threshold
+    assert max(c["groups"]["artificial"]["freed"]) < 0.01  # artificial parts are not plant (boundary voxels aside)
+
+
+def test_the_safety_net_keeps_stems_of_a_map_that_frees_every_plant_voxel(ground_truth_curve):
+    s = mt.collect_samples(mt.MapThresholdConfig(**SHORT), EverythingTraversable(), 0)
+    c = mt.threshold_curve(s)
+    # Stems whose foot the camera saw (20 foot points) stand, about half of the stem voxel-frames
+    # on this short drive; those seen only above pipes and leaves do not (without the net: > 90 %).
+    assert max(c["groups"]["stem"]["freed"]) < 0.6
+    # Its cost with perfect perception: leaves that hang down to the band over a whole column.
+    s = mt.collect_samples(mt.MapThresholdConfig(**SHORT), GroundTruthPerception(), 0)
+    with_net = mt.threshold_curve(s)
+    _, without = ground_truth_curve
+    assert 0.7 < min(with_net["recall"]) < min(without["recall"])
+
+
+def test_evaluate_writes_table_json_and_figure(tmp_path):
+    cfg = mt.MapThresholdConfig(paths=(0,), max_frames=4)
+    report = mt.evaluate(cfg, GroundTruthPerception(), tmp_path, progress=False)
+    assert report["frames"] == 4 and report["configured_threshold"] == cfg.voxel_map.threshold
+    data = json.loads((tmp_path / "map_threshold.json").read_text())
+    assert data["curve"]["thresholds"][0] == pytest.approx(0.05)
+    md = (tmp_path / "map_threshold.md").read_text()
+    assert "(paper)" in md and "configured" in md and "best IoU" in md
+    assert (tmp_path / "map_threshold.png").stat().st_size > 1000
+
+
+def test_command_line(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    assert main(["map-threshold", "--model", "ground_truth", "--paths", "0", "--max-frames", "3", "--out", str(tmp_path)]) == 0
+    assert "| threshold |" in capsys.readouterr().out
+    assert main(["map-threshold", "--model", "ground_truth", "--paths", "0,x", "--out", str(tmp_path)]) == 2
+    assert "invalid literal" in capsys.readouterr().err
+    assert main(["map-threshold", "--model", str(tmp_path / "missing.bundle"), "--out", str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(x_min=1.0, x_max=0.5), "region"),
+    (dict(speed=0.0), "speed"),
+    (dict(paths=()), "path"),
+])
+def test_bad_configs_raise(kw, match):
+    with pytest.raises(ValueError, match=match):
+        mt.MapThresholdConfig(**kw)
+
+
+def test_part_map_has_one_class_per_part():
+    m = mt.part_map(mt.MapThresholdConfig().voxel_map)
+    assert m.config.num_classes > NUM_SSM_CLASSES and m.config.ground_max_height == float("inf")
