@@ -14,8 +14,9 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Extra pip options for torch, e.g. TORCH_INDEX=https://download.pytorch.org/whl/cu128 for CUDA.
 TORCH_INDEX ?=
 
-# Debian 12 packages: ROS 1 (Noetic-era), offscreen GL for MuJoCo, Xvfb for rviz screenshots.
-APT_PACKAGES := catkin ros-core ros-cmake-modules python3-catkin python3-catkin-pkg catkin-lint \
+# Debian 12 packages: ROS 1 (Noetic-era) with rosbash (rosrun, roscd) and rosdep (catkin_lint's
+# dependency check), offscreen GL for MuJoCo, rviz and Xvfb for rviz screenshots.
+APT_PACKAGES := catkin ros-core ros-cmake-modules python3-catkin python3-catkin-pkg catkin-lint rosbash python3-rosdep2 \
   python3-rospy python3-rosbag python3-rostest librostest-dev python3-roslaunch rosout \
   python3-rosnode python3-rostopic python3-rosunit python3-tf2-ros python3-tf2-msgs \
   python3-message-filters python3-sensor-msgs python3-geometry-msgs python3-nav-msgs \
@@ -39,13 +40,8 @@ NAV_APT_PACKAGES := libdynamic-reconfigure-config-init-mutex-dev python3-dynamic
   libnav-msgs-dev libsensor-msgs-dev libvisualization-msgs-dev python3-move-base-msgs g++ cmake
 SYSTEM_MOVE_BASE := $(firstword $(wildcard /usr/share/move_base/package.xml /opt/ros/*/share/move_base/package.xml))
 
-# Environment for every command that runs our code: the venv first on PATH, the catkin
-# workspace sourced, headless MuJoCo, and malloc settings that keep freed memory for reuse
-# (first-touch page faults dominate CPU inference on these machines; see DESIGN.md).
-RUN_ENV := export PATH=$(VENV)/bin:$$PATH MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa \
-  MALLOC_MMAP_THRESHOLD_=1000000000 MALLOC_TRIM_THRESHOLD_=1000000000 MALLOC_TOP_PAD_=268435456 \
-  PYTHONDONTWRITEBYTECODE=1 ROS_HOME=$(ROOT)/.ws/ros_home; \
-  source $(WS)/devel/setup.bash;
+# Environment for every command that runs our code (one home: scripts/env.bash).
+RUN_ENV := source $(ROOT)/scripts/env.bash;
 
 .PHONY: FORCE all setup demo test lint unit rostest bench model reproduce map-threshold navigation-report sim-sheet clean
 
@@ -83,7 +79,7 @@ $(STAMPS)/underlay: $(STAMPS)/apt FORCE
 	  "the move_base tests will report a skip (on Noetic: apt install ros-noetic-navigation)"; fi; \
 	if [ ! -f $@ ] || [ "$$(cat $@)" != "$$new" ]; then echo "$$new" > $@; fi
 
-$(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup.py
+$(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup.py scripts/venv_trav_nav
 	@echo "== catkin workspace ($(WS))"
 	@mkdir -p $(WS)/src
 	@ln -sfn $(ROOT) $(WS)/src/trav_nav
@@ -93,13 +89,31 @@ $(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup
 	@underlay=$$(cat $(STAMPS)/underlay); if [ -n "$$underlay" ]; then source "$$underlay"; fi; \
 	  export PATH=$(VENV)/bin:$$PATH; cd $(WS) && catkin_make -DPYTHON_EXECUTABLE=$(VENV)/bin/python3 -DCMAKE_BUILD_TYPE=Release > $(WS)/catkin_make.log 2>&1 \
 	  || { tail -40 $(WS)/catkin_make.log; exit 1; }
+	@# `trav_nav` in the venv (scripts/venv_trav_nav), and src/ on the venv's path so that
+	@# `.venv/bin/python -m trav_nav.cli` works without the workspace sourced
+	@install -m 755 $(ROOT)/scripts/venv_trav_nav $(VENV)/bin/trav_nav
+	@echo $(ROOT)/src > $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/trav_nav.pth
 	@touch $@
 
-lint: setup
+# A rosdep database for catkin_lint without network: Debian's rosdep rules for the ROS packages
+# and test/rosdep/keys.yaml for the other keys of package.xml, under $(ROSDEP_HOME) (not ~/.ros),
+# with an empty rosdistro index so that nothing is downloaded.
+ROSDEP_HOME := $(WS)/rosdep_home
+ROSDEP_ENV := ROS_HOME=$(ROSDEP_HOME) ROSDEP_SOURCE_PATH=$(ROSDEP_HOME)/sources.list.d \
+  ROSDISTRO_INDEX_URL=file://$(ROSDEP_HOME)/index-v4.yaml
+$(STAMPS)/rosdep: $(STAMPS)/apt test/rosdep/keys.yaml
+	@mkdir -p $(ROSDEP_HOME)/sources.list.d
+	@printf 'yaml file:///usr/share/python3-rosdep2/debian.yaml debian\nyaml file://$(ROOT)/test/rosdep/keys.yaml\n' \
+	  > $(ROSDEP_HOME)/sources.list.d/10-trav-nav.list
+	@printf '%%YAML 1.1\n---\ndistributions: {}\ntype: index\nversion: 4\n' > $(ROSDEP_HOME)/index-v4.yaml
+	@$(ROSDEP_ENV) rosdep update -q > $(ROSDEP_HOME)/update.log 2>&1 || { cat $(ROSDEP_HOME)/update.log; exit 1; }
+	@touch $@
+
+lint: setup $(STAMPS)/rosdep
 	@echo "== ruff"
 	@$(VENV)/bin/ruff check .
-	@echo "== catkin_lint --strict"
-	@catkin_lint --strict --offline -W2 $(WS)/src/trav_nav
+	@echo "== catkin_lint --strict (dependency keys checked against rosdep)"
+	@$(ROSDEP_ENV) catkin_lint --strict -W2 $(WS)/src/trav_nav
 	@echo
 
 unit: setup

@@ -1,0 +1,22 @@
+# The environment every trav_nav command runs in: make's targets, and the `trav_nav` command that
+# `make setup` writes into .venv/bin. Source it (`source scripts/env.bash`) after `make setup`.
+#
+# The venv first on PATH; the catkin workspace (.ws) sourced, so that roslaunch, rostest and
+# rospack find the package and move_base; MuJoCo rendering offscreen through OSMesa (no display,
+# no GPU; set MUJOCO_GL=egl beforehand for a GPU); malloc settings that keep freed memory for
+# reuse (first-touch page faults dominate CPU inference on these machines; see DESIGN.md);
+# ROS logs under .ws/ros_home instead of ~/.ros.
+_trav_nav_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+if [ ! -f "$_trav_nav_root/.ws/devel/setup.bash" ]; then
+  echo "trav_nav: no catkin workspace in $_trav_nav_root/.ws; run 'make setup' first" >&2
+  return 1 2>/dev/null || exit 1
+fi
+export PATH="$_trav_nav_root/.venv/bin:$PATH"
+export MUJOCO_GL="${MUJOCO_GL:-osmesa}"
+export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-$MUJOCO_GL}"
+export MALLOC_MMAP_THRESHOLD_=1000000000 MALLOC_TRIM_THRESHOLD_=1000000000 MALLOC_TOP_PAD_=268435456
+export PYTHONDONTWRITEBYTECODE=1
+export ROS_HOME="${ROS_HOME:-$_trav_nav_root/.ws/ros_home}"
+# shellcheck disable=SC1091
+source "$_trav_nav_root/.ws/devel/setup.bash"
+unset _trav_nav_root
