@@ -2,7 +2,7 @@
 
     MUJOCO_GL=osmesa PYOPENGL_PLATFORM=osmesa .venv/bin/python bench/bench_sim.py [--frames 60]
 
-Targets (issue 3): >= 20 fps at 320x240 and >= 10 fps at 640x480 for RGB + depth + labels
+Targets: >= 20 fps at 320x240 and >= 10 fps at 640x480 for RGB + depth + labels
 (with sensor noise) on the 2-core machine. Prints one line per measurement, with the load
 average: on a shared machine wall-clock fps drop with load, CPU time per frame does not much.
 """

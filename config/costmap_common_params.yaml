@@ -34,7 +34,7 @@ obstacle_layer:
     marking: true
     clearing: true
     min_obstacle_height: 0.1  # [m] above the ground voxels' centroids (floor voxels: z < 0.05)
-    max_obstacle_height: 0.6  # [m] the body's top is at 0.54 m: leaves higher up never touch it (was 1.0: unfreed leaves at 0.6-1.0 m blocked the path)
+    max_obstacle_height: 0.6  # [m] the body's top is at 0.54 m: leaves higher up never touch it, so they must not block the path
     obstacle_range: 3.0       # [m] mark up to (the voxel map is local, a few metres)
     raytrace_range: 3.5       # [m] clear up to
     expected_update_rate: 1.0 # [s] period; perception publishes every cycle (target 0.1-0.2 s)
@@ -89,8 +89,8 @@ low_obstacle_layer:
     data_type: PointCloud2
     marking: true
     clearing: false
-    # Voxel centroids (bench/bench_floor_band.py, house 1, greenhouse A and B, path 0): floor and
-    # soil voxels z < 0.05 m; pipe voxels 94 % in the band; leaves in the path 4 % in the band.
+    # The band holds the heating pipes' voxel centroids and lies above the floor's and soil's
+    # (z < 0.05 m); few leaf voxels in the path fall in it (bench/bench_floor_band.py measures it).
     min_obstacle_height: 0.07 # [m]
     max_obstacle_height: 0.2  # [m] the pipes' tops (0.146) + a voxel's centroid spread
     obstacle_range: 2.5       # [m]

@@ -7,7 +7,7 @@ global_costmap:
   rolling_window: false
   track_unknown_space: true   # unseen cells are NO_INFORMATION, which navfn (allow_unknown) costs
                               # 253 a cell against 50 for a seen free one: it plans into the unseen
-                              # path ahead but no longer detours through the unseen plant rows
+                              # path ahead rather than detouring through the unseen plant rows
   width: 24.0                 # [m] covers a 7.5 m path and the rows around it
   height: 24.0                # [m]
   origin_x: -12.0             # [m] start pose at the centre

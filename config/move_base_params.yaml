@@ -4,8 +4,8 @@ base_global_planner: navfn/NavfnROS
 base_local_planner: dwa_local_planner/DWAPlannerROS
 controller_frequency: 5.0     # [Hz]
 planner_frequency: 0.2        # [Hz] replan every 5 s (and whenever DWA fails): leaves freed by the map
-                              # open the straight path again; at 1 Hz the plan flipped every second
-                              # between the path and detours through the rows (issue 13)
+                              # open the straight path again; a faster rate makes the plan flip between
+                              # the path and detours through the rows while the map decides
 controller_patience: 15.0     # [s] DWA may find no path while the map is still deciding on leaves
 planner_patience: 10.0        # [s]
 oscillation_timeout: 30.0     # [s] less than oscillation_distance in this long: run the recoveries
@@ -19,8 +19,8 @@ clearing_rotation_allowed: false  # no rotating in place between plant rows (pip
 # Recoveries: clear obstacle_layer (default layer_names is [obstacles], which we do not have: the
 # defaults cleared nothing). Conservative first (beyond 1.5 m from the robot), then down to the
 # robot's own square. Never low_obstacle_layer: it is the only memory of the pipes beside the
-# robot (0.57 m from the path centre); with it cleared (by the operator's clear_costmaps) the
-# robot turned on the spot into a pipe it no longer knew (house 1, path 2). No rotate recovery.
+# robot (0.57 m from the path centre); with it cleared (e.g. by the operator's clear_costmaps) a
+# robot turning on the spot would no longer know the pipes beside it. No rotate recovery.
 recovery_behaviors:
   - {name: conservative_reset, type: clear_costmap_recovery/ClearCostmapRecovery}
   - {name: aggressive_reset, type: clear_costmap_recovery/ClearCostmapRecovery}

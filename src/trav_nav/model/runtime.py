@@ -8,8 +8,8 @@ frame. :func:`tune_malloc` does at run time what the environment variables
 
 numpy's BLAS (OpenBLAS) keeps its worker threads spinning for a while after each call, and the
 perception pipeline makes many small BLAS calls (point transforms) between two forwards: the
-spinning threads then take the cores from torch's, and the network ran at half speed on 2 cores
-(89-101 ms instead of 52 ms per 480x256 frame, ``bench/bench_mapping.py``). Those calls are far too
+spinning threads then take the cores from torch's and slow the network down on a 2-core machine
+(``bench/bench_mapping.py`` shows the effect). Those calls are far too
 small to gain from threads, so :func:`limit_blas_threads` runs them on one thread, what
 ``OPENBLAS_NUM_THREADS=1`` would do at start-up (through threadpoolctl, which finds whichever
 BLAS numpy loaded).
