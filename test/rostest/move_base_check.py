@@ -36,8 +36,8 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import PointCloud2
 
 from trav_nav.base.classes import TRAVERSABLE_PLANT_COLOUR
-from trav_nav.base.geometry import make_transform
 from trav_nav.ros.conversions import apply_grid_update, cloud_to_points, occupancy_grid_to_array
+from trav_nav.ros.tf_utils import lookup_matrix
 
 LETHAL = 100  # costmap_2d publishes LETHAL_OBSTACLE (254) as 100 in nav_msgs/OccupancyGrid
 BAND = (0.1, 0.6)  # [m] the costmap obstacle cloud's min/max_obstacle_height (config/costmap_common_params.yaml)
@@ -196,12 +196,7 @@ class MoveBaseSubgoal(unittest.TestCase):
     @classmethod
     def T_world_frame(cls, frame, stamp):
         """(4, 4) world <- frame from tf (the simulator publishes world -> odom), or None."""
-        try:
-            t = cls.tf_buffer.lookup_transform("world", frame, stamp, rospy.Duration(0.5))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
-            return None
-        tr, q = t.transform.translation, t.transform.rotation
-        return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+        return lookup_matrix(cls.tf_buffer, "world", frame, stamp, 0.5, "move_base_check")
 
     def _wait(self, predicate, timeout, what):
         deadline = rospy.get_time() + timeout

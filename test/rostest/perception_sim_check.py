@@ -27,7 +27,7 @@ from sensor_msgs.msg import PointCloud2
 
 from trav_nav.base.geometry import transform_points
 from trav_nav.ros.conversions import cloud_to_points
-from trav_nav.ros.perception_node import transform_to_matrix
+from trav_nav.ros.tf_utils import lookup_matrix
 
 
 class PerceptionSimCheck(unittest.TestCase):
@@ -50,14 +50,13 @@ class PerceptionSimCheck(unittest.TestCase):
 
     @classmethod
     def _on_cloud(cls, msg, store):
-        try:
-            tf = cls.tf_buffer.lookup_transform(cls.world, msg.header.frame_id, msg.header.stamp, rospy.Duration(1.0))
-        except tf2_ros.TransformException as exc:
-            rospy.logwarn("perception_sim_check: no tf for a cloud: %s", exc)
+        T = lookup_matrix(cls.tf_buffer, cls.world, msg.header.frame_id, msg.header.stamp, 1.0, "perception_sim_check",
+                          consequence="cloud not used")
+        if T is None:
             return
         points, _ = cloud_to_points(msg)
         with cls.lock:
-            store[msg.header.stamp.to_sec()] = transform_points(transform_to_matrix(tf), points)
+            store[msg.header.stamp.to_sec()] = transform_points(T, points)
 
     def evaluate(self, obstacles, voxels):
         p = self.p

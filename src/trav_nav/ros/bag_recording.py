@@ -18,7 +18,6 @@ from typing import Dict, Optional
 
 import numpy as np
 
-from ..base.geometry import make_transform
 from ..data.recording import RecordedFrame, RecordingWriter
 
 log = logging.getLogger(__name__)
@@ -45,11 +44,6 @@ def _as_transform_stamped(t):
     return out
 
 
-def _transform_matrix(t) -> np.ndarray:
-    tr, q = t.transform.translation, t.transform.rotation
-    return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
-
-
 def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame: str = "odom", base_frame: str = "base_link",
                 max_dt: float = 0.03, every: int = 1) -> Dict:
     """Write the frames of ``bag_path`` into a recording folder ``out_dir``. Returns a summary dict."""
@@ -58,6 +52,7 @@ def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame
     import tf2_py
 
     from .conversions import camera_info_to_camera, depth_to_metres, image_to_rgb
+    from .tf_utils import TF_ERRORS, transform_to_matrix
 
     topics = topics or BagTopics()
     bag = rosbag.Bag(str(bag_path))
@@ -96,9 +91,9 @@ def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame
                 continue
             stamp = rgb_msg.header.stamp
             try:
-                T_map_base = _transform_matrix(buf.lookup_transform_core(map_frame, base_frame, stamp))
-                T_base_camera = _transform_matrix(buf.lookup_transform_core(base_frame, rgb_msg.header.frame_id, stamp))
-            except (tf2_py.LookupException, tf2_py.ExtrapolationException, tf2_py.ConnectivityException) as exc:
+                T_map_base = transform_to_matrix(buf.lookup_transform_core(map_frame, base_frame, stamp))
+                T_base_camera = transform_to_matrix(buf.lookup_transform_core(base_frame, rgb_msg.header.frame_id, stamp))
+            except TF_ERRORS as exc:
                 skipped_tf += 1
                 log.debug("frame at %.3f skipped: %s", stamp.to_sec(), exc)
                 continue

@@ -25,7 +25,6 @@ from sensor_msgs.msg import CameraInfo, Image, LaserScan, PointCloud2, PointFiel
 from std_msgs.msg import Header
 
 from trav_nav.base.camera import PinholeCamera
-from trav_nav.base.geometry import make_transform
 
 __all__ = [
     "ConversionError",
@@ -43,7 +42,6 @@ __all__ = [
     "scan_no_return_endpoints",
     "occupancy_grid_to_array",
     "apply_grid_update",
-    "transform_to_matrix",
 ]
 
 logger = logging.getLogger(__name__)
@@ -635,9 +633,3 @@ def apply_grid_update(grid: np.ndarray, update) -> bool:
         update.data, dtype=np.int8).reshape(update.height, update.width)
     return True
 
-
-def transform_to_matrix(transform_stamped) -> np.ndarray:
-    """(4, 4) float64 matrix of a geometry_msgs/TransformStamped (T_target_source)."""
-    t = transform_stamped.transform.translation
-    q = transform_stamped.transform.rotation
-    return make_transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))

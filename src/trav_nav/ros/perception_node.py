@@ -58,9 +58,9 @@ from trav_nav.ros.conversions import (
     numpy_to_image,
     points_to_cloud,
     rgb_to_image,
-    transform_to_matrix,
 )
 from trav_nav.ros.params import core_config, load_params
+from trav_nav.ros.tf_utils import lookup_matrix
 
 NODE = "perception_node"
 DEFAULT_BUNDLE_NAME = "models/trav_nav_default.bundle"
@@ -325,19 +325,13 @@ class PerceptionNode:
             return None
         stamp = rgb_msg.header.stamp
         t0 = time.perf_counter()
-        try:
-            tf = self.tf_buffer.lookup_transform(self.params.map_frame, frame, stamp, rospy.Duration(self.params.tf_timeout))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException, tf2_ros.TransformException) as exc:
-            reason = type(exc).__name__
-            self.stats.skip("tf", f"{reason}: {exc}")
-            rospy.logwarn_throttle(
-                5.0, "%s: skipping frame: no transform %s -> %s at %.3f s (%s: %s)",
-                NODE, frame, self.params.map_frame, stamp.to_sec(), reason, exc,
-            )
+        T_map_camera = lookup_matrix(self.tf_buffer, self.params.map_frame, frame, stamp, self.params.tf_timeout, NODE,
+                                     on_failure=lambda reason: self.stats.skip("tf", reason), consequence="frame skipped")
+        if T_map_camera is None:
             return None
         t_tf = time.perf_counter() - t0
         try:
-            out = self.pipeline.process(rgb, depth, cam_depth, transform_to_matrix(tf), stamp.to_sec())
+            out = self.pipeline.process(rgb, depth, cam_depth, T_map_camera, stamp.to_sec())
         except StaleFrame as exc:
             self.stats.skip("out_of_order", str(exc))
             rospy.logwarn_throttle(5.0, "%s: skipping frame: %s", NODE, exc)

@@ -28,10 +28,11 @@ from geometry_msgs.msg import Twist
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from trav_nav.base.geometry import make_transform, transform_points
+from trav_nav.base.geometry import transform_points
 from trav_nav.control.safety import SafetyConfig, SafetyController
 from trav_nav.ros.conversions import cloud_to_points
 from trav_nav.ros.params import core_config, load_params
+from trav_nav.ros.tf_utils import lookup_matrix
 
 
 @dataclass
@@ -59,12 +60,6 @@ class SafetyControllerParams:
 
     def safety_config(self) -> SafetyConfig:
         return core_config(SafetyConfig, self)
-
-
-def _transform_matrix(transform_stamped) -> np.ndarray:
-    t = transform_stamped.transform.translation
-    q = transform_stamped.transform.rotation
-    return make_transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
 
 
 class SafetyControllerNode:
@@ -105,13 +100,9 @@ class SafetyControllerNode:
         frame = msg.header.frame_id
         if frame == self.params.base_frame:
             return np.asarray(points, dtype=np.float32)
-        try:
-            tf = self.tf_buffer.lookup_transform(self.params.base_frame, frame, msg.header.stamp, rospy.Duration(self.params.tf_timeout))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as exc:
-            rospy.logwarn_throttle(5.0, "safety_controller: no tf %s -> %s at %.3f: %s",
-                                   frame, self.params.base_frame, msg.header.stamp.to_sec(), exc)
-            return None
-        return transform_points(_transform_matrix(tf), points)
+        T = lookup_matrix(self.tf_buffer, self.params.base_frame, frame, msg.header.stamp, self.params.tf_timeout,
+                          "safety_controller", consequence="held")
+        return None if T is None else transform_points(T, points)
 
     def _on_timer(self, event) -> None:
         with self._lock:

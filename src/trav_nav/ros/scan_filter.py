@@ -21,10 +21,11 @@ import rospy
 import tf2_ros
 from sensor_msgs.msg import LaserScan, PointCloud2
 
-from trav_nav.base.geometry import make_transform, transform_points
+from trav_nav.base.geometry import transform_points
 from trav_nav.mapping.scan_filter import ScanFilterConfig, TraversableScanFilter
 from trav_nav.ros.conversions import ConversionError, cloud_to_points
 from trav_nav.ros.params import core_config, load_params
+from trav_nav.ros.tf_utils import lookup_matrix
 
 
 @dataclass
@@ -59,15 +60,10 @@ class ScanFilterNode:
         rospy.Subscriber("clearing_cloud", PointCloud2, self._on_clearing, queue_size=1, buff_size=2**24)
         rospy.Subscriber("scan", LaserScan, self._on_scan, queue_size=1, buff_size=2**22)
 
-    def _T_fixed(self, frame: str, stamp):
-        """(4, 4) fixed_frame <- frame at stamp, or None (throttled warning)."""
-        try:
-            t = self.tf_buffer.lookup_transform(self.params.fixed_frame, frame, stamp, rospy.Duration(self.params.tf_timeout))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException) as exc:
-            rospy.logwarn_throttle(5.0, "scan_filter: no tf %s -> %s: %s", frame, self.params.fixed_frame, exc)
-            return None
-        tr, q = t.transform.translation, t.transform.rotation
-        return make_transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w))
+    def _T_fixed(self, frame: str, stamp, consequence: str):
+        """(4, 4) fixed_frame <- frame at stamp, or None (throttled warning that ends with ``consequence``)."""
+        return lookup_matrix(self.tf_buffer, self.params.fixed_frame, frame, stamp, self.params.tf_timeout, "scan_filter",
+                             consequence=consequence)
 
     def _points_fixed(self, msg: PointCloud2):
         try:
@@ -75,7 +71,7 @@ class ScanFilterNode:
         except ConversionError as exc:
             rospy.logwarn_throttle(5.0, "scan_filter: unreadable cloud: %s", exc)
             return None
-        T = self._T_fixed(msg.header.frame_id, msg.header.stamp)
+        T = self._T_fixed(msg.header.frame_id, msg.header.stamp, "cloud not used")
         return None if T is None else transform_points(T, points)
 
     def _on_obstacle(self, msg: PointCloud2) -> None:
@@ -99,7 +95,7 @@ class ScanFilterNode:
 
     def _on_scan(self, msg: LaserScan) -> None:
         out = msg
-        T = self._T_fixed(msg.header.frame_id, msg.header.stamp)
+        T = self._T_fixed(msg.header.frame_id, msg.header.stamp, "scan passed unfiltered")
         if T is not None:
             try:
                 ranges = np.asarray(msg.ranges, dtype=np.float32)

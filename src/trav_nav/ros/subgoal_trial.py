@@ -46,7 +46,8 @@ from std_srvs.srv import Empty
 from trav_nav.base.geometry import invert
 from trav_nav.base.io_utils import write_json_atomic
 from trav_nav.experiments.subgoal_trials import SubgoalMonitor
-from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array, transform_to_matrix
+from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array
+from trav_nav.ros.tf_utils import lookup_matrix
 
 from .params import load_params
 
@@ -177,11 +178,8 @@ class SubgoalTrialNode:
 
     # --- helpers ---
     def T_world_odom(self) -> Optional[np.ndarray]:
-        try:
-            t = self.tf_buffer.lookup_transform("world", "odom", rospy.Time(0), rospy.Duration(0.5))
-        except (tf2_ros.LookupException, tf2_ros.ConnectivityException, tf2_ros.ExtrapolationException):
-            return None
-        return transform_to_matrix(t)
+        """(4, 4) world <- odom, the latest; None (throttled warning) while tf has none."""
+        return lookup_matrix(self.tf_buffer, "world", "odom", rospy.Time(0), 0.5, NODE)
 
     def send_goal(self, xy) -> None:
         T = self.T_world_odom()
