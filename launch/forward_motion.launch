@@ -32,7 +32,7 @@
   <node pkg="trav_nav" type="safety_controller" name="safety_controller" output="screen">
     <rosparam file="$(arg safety_params)" command="load"/>
     <param name="base_frame" value="$(arg base_frame)"/>
-    <param name="speed" value="$(arg speed)"/>
+    <param name="safety/speed" value="$(arg speed)"/>
     <remap from="obstacle_cloud" to="$(arg obstacle_cloud)"/>
     <remap from="cmd_vel" to="$(arg cmd_vel)"/>
   </node>

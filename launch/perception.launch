@@ -23,7 +23,7 @@
     <rosparam file="$(arg params)" command="load"/>
     <param name="bundle" value="$(arg bundle)"/>
     <param name="map_frame" value="$(arg map_frame)"/>
-    <param name="geometry_only" value="$(arg geometry_only)"/>
+    <param name="voxel_map/geometry_only" value="$(arg geometry_only)"/>
     <param name="threshold" value="$(arg threshold)"/>
     <param name="device" value="$(arg device)"/>
     <remap from="rgb/image_raw" to="$(arg rgb)"/>

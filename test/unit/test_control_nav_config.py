@@ -215,7 +215,7 @@ def test_safety_controller_yaml_keys_are_the_params_fields():
 
     from trav_nav.control.safety import SafetyConfig
 
-    params = _load("safety_controller.yaml")
+    params = _load("safety_controller.yaml")["safety"]  # the node's SafetyConfig mapping
     names = {f.name for f in fields(SafetyConfig)}
     assert names <= set(params), f"missing in safety_controller.yaml: {sorted(names - set(params))}"
     assert params["speed"] == 0.1 and params["cloud_timeout"] == 0.5
@@ -227,7 +227,7 @@ def test_scan_filter_yaml_keys_are_the_params_fields_and_cover_the_laser_plane()
 
     from trav_nav.mapping.scan_filter import ScanFilterConfig
 
-    params = _load("scan_filter.yaml")
+    params = _load("scan_filter.yaml")["filter"]  # the node's ScanFilterConfig mapping
     names = {f.name for f in fields(ScanFilterConfig)}
     assert names <= set(params)
     ScanFilterConfig(**{k: v for k, v in params.items() if k in names}).validate()

@@ -92,17 +92,15 @@ def test_depth_of_another_size_scales_the_intrinsics():
 def test_perception_yaml_documents_every_parameter_with_its_default():
     pytest.importorskip("rospy")
     yaml = pytest.importorskip("yaml")
+    from trav_nav.ros.params import params_from_dict
     from trav_nav.ros.perception_node import PerceptionParams
 
     text = (ROOT / "config" / "perception.yaml").read_text()
     values = yaml.safe_load(text)
-    names = [f.name for f in dataclasses.fields(PerceptionParams)]
-    assert sorted(values) == sorted(names)
-    defaults = PerceptionParams()
-    for name in names:
-        assert values[name] == getattr(defaults, name), name
+    assert sorted(values) == sorted(f.name for f in dataclasses.fields(PerceptionParams))
+    assert params_from_dict(PerceptionParams, values) == (PerceptionParams(), [])  # every key known, every value the default
     for line in text.splitlines():
-        if line and not line.startswith((" ", "#")):
+        if line.strip() and not line.lstrip().startswith("#"):
             assert "#" in line, f"undocumented parameter line: {line}"
 
 

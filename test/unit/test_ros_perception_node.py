@@ -1,4 +1,4 @@
-"""The perception node's ROS-free parts: the frame mailbox and the map configuration."""
+"""The perception node's ROS-free parts: the frame mailbox, the map configuration, the default bundle."""
 
 import dataclasses
 import threading
@@ -33,12 +33,20 @@ def test_mailbox_wakes_a_waiting_worker():
     assert got == ["pair"]
 
 
-def test_every_map_field_the_node_declares_reaches_the_voxel_map():
-    params = PerceptionParams(standing_net=False, standing_min_height=0.05, standing_max_height=0.45, ground_max_height=0.3)
-    cfg = params.map_config(0.75, 3, 20)
-    assert (cfg.standing_net, cfg.standing_min_height, cfg.standing_max_height, cfg.ground_max_height) == (False, 0.05, 0.45, 0.3)
-    shared = {f.name for f in dataclasses.fields(PerceptionParams)} & {f.name for f in dataclasses.fields(VoxelMapConfig)}
-    default = PerceptionParams().map_config(0.75, 3, 20)
-    for name in shared - {"threshold"}:
-        assert getattr(default, name) == getattr(PerceptionParams(), name), name
-    assert PerceptionParams().standing_net is True  # the safety net is on unless switched off
+def test_the_voxel_map_config_is_the_embedded_one_with_the_bundle_s_counts_and_the_node_s_threshold():
+    vm = VoxelMapConfig(standing_net=False, standing_min_height=0.05, standing_max_height=0.45, ground_max_height=0.3)
+    cfg = PerceptionParams(voxel_map=vm, threshold=0.6).map_config(0.75, 4, 10)
+    assert cfg == dataclasses.replace(vm, threshold=0.6, num_classes=4, trav_bins=10)
+    assert PerceptionParams(threshold=-1.0).map_config(0.75, 3, 20).threshold == 0.75  # negative: the bundle's
+    assert PerceptionParams().map_config(0.75, 3, 20) == VoxelMapConfig(num_classes=3, trav_bins=20)  # the map's defaults
+    assert PerceptionParams().voxel_map.standing_net is True  # the safety net is on unless switched off
+    with pytest.raises(ValueError, match="threshold must be in"):
+        PerceptionParams(threshold=1.5).map_config(0.75, 3, 20)
+
+
+def test_the_bundle_defaults_to_the_shipped_one():
+    from trav_nav.base.constants import DEFAULT_BUNDLE, DEFAULT_BUNDLE_NAME
+    from trav_nav.ros.perception_node import default_bundle_path
+
+    path = default_bundle_path()
+    assert path == DEFAULT_BUNDLE or str(path).endswith(DEFAULT_BUNDLE_NAME)

@@ -33,7 +33,7 @@ BLOCKED_STATES = (OBSTACLE, HOLDOFF, STALE_CLOUD, NO_CLOUD, NO_TF)
 
 @dataclass
 class SafetyConfig:
-    """Parameters of :class:`SafetyController` (YAML keys of ``config/safety_controller.yaml``)."""
+    """Parameters of :class:`SafetyController` (the ``safety`` mapping of ``config/safety_controller.yaml``)."""
 
     speed: float = 0.1  # forward speed while driving [m/s]
     x_min: float = 0.2  # box, base_link x from [m] (just behind the body's front edge at 0.3 m)

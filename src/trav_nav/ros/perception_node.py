@@ -32,6 +32,7 @@ skipped (throttled warning with the reason); stamp jumping back by more than
 resized (said once); a bundle that fails to load -> one fatal message, exit code 1.
 """
 
+import dataclasses
 import sys
 import threading
 import time
@@ -48,6 +49,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
 from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.constants import DEFAULT_BUNDLE, DEFAULT_BUNDLE_NAME
 from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.ros.conversions import (
@@ -59,16 +61,16 @@ from trav_nav.ros.conversions import (
     points_to_cloud,
     rgb_to_image,
 )
-from trav_nav.ros.params import core_config, load_params
+from trav_nav.ros.params import embedded, load_params
 from trav_nav.ros.tf_utils import lookup_matrix
 
 NODE = "perception_node"
-DEFAULT_BUNDLE_NAME = "models/trav_nav_default.bundle"
 
 
 @dataclass
 class PerceptionParams:
-    """``~`` parameters of the node; YAML keys equal field names (units in config/perception.yaml)."""
+    """``~`` parameters of the node; YAML keys equal field names, ``voxel_map`` a nested mapping
+    (units in config/perception.yaml)."""
 
     bundle: str = ""  # model bundle file; "" = <trav_nav package>/models/trav_nav_default.bundle
     device: str = "cpu"  # torch device of the network ("cpu", "cuda")
@@ -79,24 +81,17 @@ class PerceptionParams:
     sync_slop: float = 0.05  # max stamp difference of a paired RGB and depth image [s]
     sync_queue_size: int = 1  # messages per topic held by the synchronizer
     time_jump_tolerance: float = 1.0  # stamp back by more than this -> map reset [s]
-    voxel_size: float = 0.1  # voxel side [m]
-    max_range: float = 5.0  # depth beyond is dropped [m]
-    min_range: float = 0.1  # depth at or below is dropped [m]
-    stale_frames: int = 10  # voxel unobserved this many consecutive frames -> removed [frames]
-    threshold: float = 0.5  # P(traversable) above which a plant voxel is free; < 0 = the bundle's pixel threshold (paper: 0.75) [-]
-    geometry_only: bool = False  # baseline: every voxel is an obstacle
-    min_probability: float = 0.001  # posterior clamp of classes and traversability [-]
-    likelihood_floor: float = 0.0001  # floor of the likelihood tables [-]
-    depth_resize: str = "nearest"  # depth -> network size: "nearest" or "min"
-    ground_max_height: float = 0.2  # ground labels of points higher above map_frame's z = 0 do not vote [m]; inf: off
-    standing_net: bool = True  # safety net: voxel columns standing on the floor are never freed (false: the paper)
-    standing_min_height: float = 0.1  # band a standing column fills, from [m above map_frame's z = 0]
-    standing_max_height: float = 0.3  # ... to [m]
-    standing_foot_height: float = 0.04  # a standing column's foot: points from this height [m] up to the band ...
-    standing_foot_points: int = 20  # ... at least this many, over all frames
-    standing_roof_height: float = 0.6  # roofs of standing objects (a crate's lid) lower than this [m] stand too ...
-    standing_roof_rings: int = 4  # ... up to this many voxels from a standing column (0: off)
+    # The voxel map's threshold, which the node also takes from the bundle: P(traversable) above
+    # which a plant voxel is free; < 0 = the bundle's pixel threshold (paper: 0.75) [-].
+    threshold: float = VoxelMapConfig.threshold
     diagnostics_period: float = 1.0  # /diagnostics period [s]
+    # The voxel map (and back-projection) config; the node sets its threshold (above) and the
+    # class and traversability-bin counts (the bundle's).
+    voxel_map: VoxelMapConfig = embedded(VoxelMapConfig, exclude={
+        "threshold": "the node's ~threshold sets it (negative: the bundle's pixel threshold)",
+        "num_classes": "the model bundle sets it",
+        "trav_bins": "the model bundle sets it",
+    })
 
     @classmethod
     def from_ros(cls, namespace: str = "~") -> "PerceptionParams":
@@ -104,10 +99,10 @@ class PerceptionParams:
         return load_params(cls, NODE, namespace)
 
     def map_config(self, bundle_threshold: float, num_classes: int, trav_bins: int) -> VoxelMapConfig:
-        """The voxel map's config from the fields of the same names; a negative ``threshold``
-        takes the bundle's pixel threshold."""
+        """``voxel_map`` with the threshold (a negative ``threshold`` takes the bundle's pixel
+        threshold) and the bundle's class and traversability-bin counts."""
         threshold = bundle_threshold if self.threshold < 0 else self.threshold
-        return core_config(VoxelMapConfig, self, threshold=threshold, num_classes=num_classes, trav_bins=trav_bins)
+        return dataclasses.replace(self.voxel_map, threshold=threshold, num_classes=num_classes, trav_bins=trav_bins)
 
 
 class BundleLoadFailed(RuntimeError):
@@ -115,12 +110,14 @@ class BundleLoadFailed(RuntimeError):
 
 
 def default_bundle_path() -> Path:
+    """The shipped bundle: in the package rospkg finds (an installed or sourced workspace), else
+    :data:`trav_nav.base.constants.DEFAULT_BUNDLE` (this source tree's)."""
     try:
         import rospkg
 
         return Path(rospkg.RosPack().get_path("trav_nav")) / DEFAULT_BUNDLE_NAME
     except Exception:  # rospkg missing or package not on ROS_PACKAGE_PATH
-        return Path(__file__).resolve().parents[3] / DEFAULT_BUNDLE_NAME
+        return DEFAULT_BUNDLE
 
 
 def load_model(params: PerceptionParams):

@@ -11,9 +11,9 @@ Publishes
   ``~state`` (std_msgs/String): JSON ``{"stamp", "state", "reason", "v", "w", "points_in_box",
   "nearest_x", "cloud_age"}`` every cycle, for monitoring and the demo's report.
 Parameters (``~``; defaults in :class:`SafetyControllerParams`, YAML in
-``config/safety_controller.yaml``): ``base_frame``, ``rate``, ``tf_timeout``, and the
-:class:`~trav_nav.control.safety.SafetyConfig` fields ``speed``, ``x_min`` .. ``z_max``,
-``min_points``, ``cloud_timeout``, ``holdoff``.
+``config/safety_controller.yaml``): ``base_frame``, ``rate``, ``tf_timeout``, and under
+``safety/`` the :class:`~trav_nav.control.safety.SafetyConfig` fields ``speed``, ``x_min`` ..
+``z_max``, ``min_points``, ``cloud_timeout``, ``holdoff`` (e.g. ``~safety/speed``).
 """
 
 import json
@@ -31,35 +31,25 @@ from std_msgs.msg import String
 from trav_nav.base.geometry import transform_points
 from trav_nav.control.safety import SafetyConfig, SafetyController
 from trav_nav.ros.conversions import cloud_to_points
-from trav_nav.ros.params import core_config, load_params
+from trav_nav.ros.params import embedded, load_params
 from trav_nav.ros.tf_utils import lookup_matrix
+
+NODE = "safety_controller"
 
 
 @dataclass
 class SafetyControllerParams:
-    """``~`` parameters of the node; keys equal field names."""
+    """``~`` parameters of the node; keys equal field names, ``safety`` a nested mapping."""
 
     base_frame: str = "base_link"  # frame of the safety box (REP-105 base_link)
     rate: float = 20.0  # cmd_vel publishing rate [Hz]
     tf_timeout: float = 0.05  # wait for the cloud -> base_frame transform at most this long [s]
-    speed: float = 0.1  # forward speed while driving [m/s]
-    x_min: float = 0.2  # safety box in base_frame [m]
-    x_max: float = 0.8
-    y_min: float = -0.3
-    y_max: float = 0.3
-    z_min: float = 0.1  # the ground lies below z_min
-    z_max: float = 1.0
-    min_points: int = 3  # obstacle points in the box that block [-]
-    cloud_timeout: float = 0.5  # newest cloud older than this -> held [s]
-    holdoff: float = 1.0  # box clear this long before resuming [s]
+    safety: SafetyConfig = embedded(SafetyConfig)  # speed, the box in base_frame, watchdog, hold-off
 
     @classmethod
     def from_ros(cls) -> "SafetyControllerParams":
         """Fill from the private parameter namespace; unknown keys there are reported."""
-        return load_params(cls, "safety_controller")
-
-    def safety_config(self) -> SafetyConfig:
-        return core_config(SafetyConfig, self)
+        return load_params(cls, NODE)
 
 
 class SafetyControllerNode:
@@ -67,7 +57,7 @@ class SafetyControllerNode:
 
     def __init__(self):
         self.params = SafetyControllerParams.from_ros()
-        self.controller = SafetyController(self.params.safety_config())
+        self.controller = SafetyController(self.params.safety)
         self._lock = threading.Lock()
         self._cloud: Optional[PointCloud2] = None
         self._cloud_seq = 0  # increments with every received cloud
@@ -81,9 +71,9 @@ class SafetyControllerNode:
         self.cloud_sub = rospy.Subscriber("obstacle_cloud", PointCloud2, self._on_cloud, queue_size=1, buff_size=2**24)
         rospy.on_shutdown(self._stop)
         self.timer = rospy.Timer(rospy.Duration(1.0 / self.params.rate), self._on_timer, reset=True)
-        rospy.loginfo("safety_controller: box x [%.2f, %.2f] y [%.2f, %.2f] z [%.2f, %.2f] m in %s, speed %.2f m/s",
-                      self.params.x_min, self.params.x_max, self.params.y_min, self.params.y_max,
-                      self.params.z_min, self.params.z_max, self.params.base_frame, self.params.speed)
+        box = self.params.safety
+        rospy.loginfo("%s: box x [%.2f, %.2f] y [%.2f, %.2f] z [%.2f, %.2f] m in %s, speed %.2f m/s", NODE,
+                      box.x_min, box.x_max, box.y_min, box.y_max, box.z_min, box.z_max, self.params.base_frame, box.speed)
 
     def _on_cloud(self, msg: PointCloud2) -> None:
         with self._lock:
@@ -95,13 +85,13 @@ class SafetyControllerNode:
         try:
             points, _ = cloud_to_points(msg)
         except (ValueError, TypeError) as exc:
-            rospy.logwarn_throttle(5.0, "safety_controller: unreadable obstacle cloud: %s", exc)
+            rospy.logwarn_throttle(5.0, "%s: unreadable obstacle cloud: %s", NODE, exc)
             return None
         frame = msg.header.frame_id
         if frame == self.params.base_frame:
             return np.asarray(points, dtype=np.float32)
-        T = lookup_matrix(self.tf_buffer, self.params.base_frame, frame, msg.header.stamp, self.params.tf_timeout,
-                          "safety_controller", consequence="held")
+        T = lookup_matrix(self.tf_buffer, self.params.base_frame, frame, msg.header.stamp, self.params.tf_timeout, NODE,
+                          consequence="held")
         return None if T is None else transform_points(T, points)
 
     def _on_timer(self, event) -> None:
@@ -124,7 +114,7 @@ class SafetyControllerNode:
         state["cloud_age"] = None if stamp is None else round(now - stamp, 4)
         self.state_pub.publish(String(data=json.dumps(state)))
         if cmd.state != self._last_state:
-            rospy.loginfo("safety_controller: %s (%s)", cmd.state, cmd.reason)
+            rospy.loginfo("%s: %s (%s)", NODE, cmd.state, cmd.reason)
             self._last_state = cmd.state
 
     def _stop(self) -> None:
@@ -135,10 +125,10 @@ class SafetyControllerNode:
 
 
 def main() -> None:
-    rospy.init_node("safety_controller")
+    rospy.init_node(NODE)
     try:
         SafetyControllerNode()
     except ValueError as exc:
-        rospy.logfatal("safety_controller: bad parameters: %s", exc)
+        rospy.logfatal("%s: bad parameters: %s", NODE, exc)
         raise SystemExit(2) from exc
     rospy.spin()

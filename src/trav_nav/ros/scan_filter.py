@@ -10,7 +10,9 @@ Publishes
   seen as traversable plant set to NaN (no measurement; costmap_2d neither marks nor clears
   along it). Every scan is republished, also when nothing is dropped or tf is missing (then
   unfiltered, with a throttled warning), so the costmap's expected_update_rate keeps holding.
-Parameters (``~``; :class:`ScanFilterParams`, YAML ``config/scan_filter.yaml``).
+Parameters (``~``; :class:`ScanFilterParams`, YAML ``config/scan_filter.yaml``): ``fixed_frame``,
+``tf_timeout``, and under ``filter/`` the :class:`~trav_nav.mapping.scan_filter.ScanFilterConfig`
+fields ``cell_size``, ``band_min``, ``band_max``, ``memory`` (e.g. ``~filter/memory``).
 """
 
 import threading
@@ -24,33 +26,29 @@ from sensor_msgs.msg import LaserScan, PointCloud2
 from trav_nav.base.geometry import transform_points
 from trav_nav.mapping.scan_filter import ScanFilterConfig, TraversableScanFilter
 from trav_nav.ros.conversions import ConversionError, cloud_to_points
-from trav_nav.ros.params import core_config, load_params
+from trav_nav.ros.params import embedded, load_params
 from trav_nav.ros.tf_utils import lookup_matrix
+
+NODE = "scan_filter"
 
 
 @dataclass
 class ScanFilterParams:
-    """``~`` parameters; keys equal field names."""
+    """``~`` parameters; keys equal field names, ``filter`` a nested mapping."""
 
     fixed_frame: str = "odom"  # frame of the grid memory (REP-105 odom)
     tf_timeout: float = 0.1  # wait for transforms at most [s]
-    cell_size: float = 0.1  # grid cell [m]
-    band_min: float = 0.1  # height band of map points in fixed_frame [m]
-    band_max: float = 0.6
-    memory: float = 30.0  # trust a cell's last observation this long [s]
+    filter: ScanFilterConfig = embedded(ScanFilterConfig)  # grid cell, height band, memory
 
     @classmethod
     def from_ros(cls) -> "ScanFilterParams":
-        return load_params(cls, "scan_filter")
-
-    def filter_config(self) -> ScanFilterConfig:
-        return core_config(ScanFilterConfig, self)
+        return load_params(cls, NODE)
 
 
 class ScanFilterNode:
     def __init__(self):
         self.params = ScanFilterParams.from_ros()
-        self.filter = TraversableScanFilter(self.params.filter_config())
+        self.filter = TraversableScanFilter(self.params.filter)
         self._lock = threading.Lock()
         self._obstacle = None  # latest obstacle cloud message
         self.tf_buffer = tf2_ros.Buffer()
@@ -62,14 +60,14 @@ class ScanFilterNode:
 
     def _T_fixed(self, frame: str, stamp, consequence: str):
         """(4, 4) fixed_frame <- frame at stamp, or None (throttled warning that ends with ``consequence``)."""
-        return lookup_matrix(self.tf_buffer, self.params.fixed_frame, frame, stamp, self.params.tf_timeout, "scan_filter",
+        return lookup_matrix(self.tf_buffer, self.params.fixed_frame, frame, stamp, self.params.tf_timeout, NODE,
                              consequence=consequence)
 
     def _points_fixed(self, msg: PointCloud2):
         try:
             points, _ = cloud_to_points(msg, skip_nans=True)
         except ConversionError as exc:
-            rospy.logwarn_throttle(5.0, "scan_filter: unreadable cloud: %s", exc)
+            rospy.logwarn_throttle(5.0, "%s: unreadable cloud: %s", NODE, exc)
             return None
         T = self._T_fixed(msg.header.frame_id, msg.header.stamp, "cloud not used")
         return None if T is None else transform_points(T, points)
@@ -113,17 +111,17 @@ class ScanFilterNode:
                 out.ranges = filtered.tolist()
                 out.intensities = msg.intensities
             except (ValueError, ConversionError) as exc:
-                rospy.logwarn_throttle(5.0, "scan_filter: scan passed unfiltered: %s", exc)
+                rospy.logwarn_throttle(5.0, "%s: scan passed unfiltered: %s", NODE, exc)
                 out = msg
         self.pub.publish(out)
 
 
 def main() -> None:
-    rospy.init_node("scan_filter")
+    rospy.init_node(NODE)
     try:
         ScanFilterNode()
     except ValueError as exc:
-        rospy.logfatal("scan_filter: bad parameters: %s", exc)
+        rospy.logfatal("%s: bad parameters: %s", NODE, exc)
         raise SystemExit(2) from exc
     rospy.spin()
 
