@@ -25,7 +25,7 @@ _OFFSET = 1 << 30  # cell indices are packed as (ix + OFFSET) << 32 | (iy + OFFS
 
 @dataclass
 class ScanFilterConfig:
-    """Parameters of :class:`TraversableScanFilter` (YAML keys of ``config/scan_filter.yaml``)."""
+    """Parameters of :class:`TraversableScanFilter` (the ``filter:`` keys of ``config/scan_filter.yaml``)."""
 
     cell_size: float = 0.1  # grid cell side [m] (the voxel size)
     band_min: float = 0.1  # height band of map points used, fixed frame z from [m]
