@@ -13,7 +13,7 @@
   <arg name="traversability" default="traversability" doc="output: traversability image (32FC1)"/>
   <arg name="map_frame" default="odom" doc="fixed frame of the voxel map"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline (all voxels are obstacles)"/>
-  <arg name="threshold" default="0.5" doc="P(traversable) above which a plant voxel is free; negative = the bundle's pixel threshold (paper: 0.75)"/>
+  <arg name="threshold" default="" doc="P(traversable) above which a plant voxel is free; negative = the bundle's pixel threshold (paper: 0.75); empty: config/perception.yaml's"/>
   <arg name="device" default="cpu" doc="torch device: cpu or cuda"/>
   <arg name="params" default="$(find trav_nav)/config/perception.yaml" doc="parameter file"/>
   <arg name="node_name" default="perception_node" doc="node name"/>
@@ -24,7 +24,7 @@
     <param name="bundle" value="$(arg bundle)"/>
     <param name="map_frame" value="$(arg map_frame)"/>
     <param name="voxel_map/geometry_only" value="$(arg geometry_only)"/>
-    <param name="threshold" value="$(arg threshold)"/>
+    <param if="$(eval arg('threshold') != '')" name="threshold" value="$(arg threshold)"/>
     <param name="device" value="$(arg device)"/>
     <remap from="rgb/image_raw" to="$(arg rgb)"/>
     <remap from="depth_registered/image_raw" to="$(arg depth)"/>

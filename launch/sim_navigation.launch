@@ -8,7 +8,7 @@
          roslaunch trav_nav sim_navigation.launch obstacles:="[{kind: post, x: 3.6, y: 0.0}]" -->
   <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
-  <arg name="threshold" default="0.5" doc="P(traversable) above which a plant voxel is free"/>
+  <arg name="threshold" default="" doc="P(traversable) above which a plant voxel is free (empty: config/perception.yaml's)"/>
   <arg name="greenhouse" default="A" doc="greenhouse variant (date) A or B"/>
   <arg name="seed" default="0" doc="house layout and sensor-noise seed"/>
   <arg name="start_path" default="0" doc="path the robot starts on"/>

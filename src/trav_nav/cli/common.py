@@ -5,7 +5,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..base.constants import DEFAULT_BUNDLE
+from ..base.constants import DEFAULT_BUNDLE, PAPER_THRESHOLD
+from ..mapping.voxel_map import VoxelMapConfig
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str) -> None:
@@ -18,7 +19,8 @@ def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str)
     parser.add_argument("--house-seed", type=int, default=0, help="greenhouse layout seed (default: %(default)s)")
     parser.add_argument("--path", type=int, default=0, help="which path of the house to drive, 0-2 (default: %(default)s)")
     parser.add_argument("--threshold", type=float, default=None,
-                        help="the voxel map's P(traversable) threshold (default: the map's, 0.5; the paper: 0.75)")
+                        help=f"the voxel map's P(traversable) threshold (default: the map's, {VoxelMapConfig.threshold}; "
+                             f"the paper: {PAPER_THRESHOLD})")
     parser.add_argument("--standing-net", default="on", choices=("on", "off"),
                         help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
     parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
