@@ -1,61 +1,57 @@
-# Defaults of the manual-annotation-free training (`trav_nav build-model` and its steps).
+# Settings of the manual-annotation-free training (`trav_nav build-model` and its steps).
+# Every key is a field of trav_nav.training.config.TrainingConfig, whose defaults are these values
+# (test_training_config checks that they agree); an unknown key or a value of the wrong type is an error.
 # Override any key on the command line: --set ssm.fit.epochs=2 --set device=cuda
 # Each step saves the resolved configuration as <work_dir>/config.<step>.yaml.
-#
-# Budget (this 2-core CPU, DESIGN.md costs: ~0.26 s per 240x128 training image at s=2.0,
-# ~0.15 s per 480x256 inference): `make model` from nothing with these settings took 27 min
-# (1592 s: data 67, source models 646, pseudo-labels 109, SSM 361, masks 15, TEM 362, calibration
-# 30 s) on a machine doing little else, and gave the committed bundle bit for bit; other work on the
-# 2 cores stretches the training steps.
 
 work_dir: build/model_run        # all intermediate outputs
 device: cpu                      # cpu | cuda | cuda:N (multi-GPU: torchrun --nproc_per_node=N)
 threads: 2                       # torch CPU threads (0 = torch default)
-seed: 0
+seed: 0                          # seeds all training randomness; each step adds its own offset
 input_width: 480                 # network input of the bundle [px]; training crops keep this pixel scale
 input_height: 256
 scale: 2.0                       # ESPNetv2 width scale s
-tem_kernel: 3                    # TEM conv kernel (paper: 3; authors' deployed model: 1)
+tem_kernel: 3                    # TEM conv kernel: 3 (paper) | 1 (authors' deployed model)
 
 simulate:                        # stand-in data from the simulator (`trav_nav simulate-data`)
   greenhouse_seed: 0             # the same house for A and B
-  target_frames: 400             # unlabeled Greenhouse A images (SSM training + calibration)
+  target_frames: 400             # unlabeled random views of Greenhouse A (SSM training + calibration)
   source_frames: 200             # labelled images per source domain
-  source_seed: 1
+  source_seed: 1                 # scene seed of the first source domain (+1 per further domain)
   camera_width: 640              # recorded camera [px]
   camera_height: 480
-  traversal_rate: 2.0            # camera rate of the recorded traversal of Greenhouse B [Hz] (2: ~300 frames)
+  traversal_rate: 2.0            # camera rate of the recorded traversal of Greenhouse B [Hz]
   traversal_max_time: 0.0        # stop the traversal after this much sim time [s] (0 = the whole traversal)
 
-sources:
+sources:                         # labelled source datasets, one model each (`trav_nav train-sources`)
   domains: [camvid, cityscapes, freiburg_forest]
   roots: {}                      # domain -> dataset folder; default <work_dir>/data/sources/<domain>
-  label_formats: {}              # camvid: colour|segnet11, cityscapes: labelIds|trainIds
+  label_formats: {}              # camvid: colour|segnet11, cityscapes: labelIds|trainIds (default: the first)
   split: train
   limit: 0                       # images per dataset (0 = all)
-  val_fraction: 0.1
+  val_fraction: 0.1              # images held out for early stopping and the best epoch
   fit:
-    epochs: 15                   # 4 epochs of 80 images left the held-out CE near chance (1.1-1.3)
+    epochs: 15                   # most epochs; the epoch with the best held-out loss is kept
     batch_size: 8
     lr: 1.0e-3                   # Adam, constant
     weight_decay: 1.0e-5
     crop_width: 240              # random crops of the 480x256 images [px]
     crop_height: 128
-    hflip: true
-    patience: 4
-    max_steps_per_epoch: 0
+    hflip: true                  # flip half of the crops horizontally
+    patience: 4                  # stop after this many epochs without a better held-out loss (0 = never)
+    max_steps_per_epoch: 0       # 0 = the whole training set each epoch
     class_weight_max: 0.0        # cap of the ENet class weights (0 = none)
 
-pseudo_labels:
+pseudo_labels:                   # the source models' vote on the target images (`trav_nav pseudo-label`)
   target: ""                     # target images: a recording folder or an image folder; default <work_dir>/data/greenhouse_A
   mode: majority                 # majority | unanimous (disagreement -> ignored)
   heldout_fraction: 0.15         # images kept out of SSM training for P(z_o | l)
   batch_size: 4
 
-ssm:
+ssm:                             # the SSM on the pseudo-labelled target images (`trav_nav train-ssm`)
   init_from: camvid              # source model whose weights start the SSM ("" = random init)
   fit:
-    epochs: 16                   # with 400 target images the best held-out loss came at epoch 11 (the best epoch is kept)
+    epochs: 16                   # most epochs; the epoch with the best held-out loss is kept
     batch_size: 8
     lr: 5.0e-4                   # Adam, constant (paper: 5e-5 for 200 epochs at batch 64)
     weight_decay: 1.0e-5
@@ -64,9 +60,9 @@ ssm:
     hflip: true
     patience: 3
     max_steps_per_epoch: 0
-    class_weight_max: 2.0        # cap of the ENet weights: ~2 % 'artificial' pseudo-labels got 7.4 and leaves became artificial
+    class_weight_max: 2.0        # cap of the ENet class weights: keeps a rare pseudo-label class from dominating the loss
 
-masks:
+masks:                           # traversability masks of the recorded traversal (`trav_nav make-masks`)
   recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B
   trajectory: ""                 # optional TUM file of base_link (e.g. RTAB-Map) replacing base_poses.txt
   voxel_size: 0.05               # [m]
@@ -76,28 +72,28 @@ masks:
   body_z_max: 1.10               # [m]
   body_x_offset: 0.0             # [m] box centre ahead of base_link
   sweep_step: 0.025              # [m] trajectory resampling
-  max_range: 6.0                 # [m]
+  max_range: 6.0                 # [m] depth beyond this is neither mapped nor labelled
   map_pixel_stride: 1            # 1 = every pixel (larger strides miss thin leaves)
 
-tem:
-  epochs: 120                    # paper: 200; the LR cycle is scaled by 120/200 (60 epochs: held-out loss still falling at 57)
+tem:                             # the TEM on frozen SSM features and the masks (`trav_nav train-tem`)
+  epochs: 120                    # most epochs (paper: 200); the best held-out epoch is kept
   batch_size: 8
-  lr: 5.0e-5                     # paper: 5e-5, cyclical x10 (Adam)
-  lr_factor: 10.0
-  lr_up_epochs: 6.0              # paper: 10 of 200 epochs
-  lr_down_epochs: 12.0           # paper: 20 of 200 epochs
-  patience: 25
+  lr: 5.0e-5                     # base of the cyclical schedule (paper: 5e-5, Adam)
+  lr_factor: 10.0                # peak = lr x lr_factor (paper: x10)
+  lr_up_epochs: 6.0              # base -> peak (paper: 10 of 200 epochs, here scaled by epochs / 200)
+  lr_down_epochs: 12.0           # peak -> base (paper: 20 of 200 epochs, scaled likewise)
+  patience: 25                   # stop after this many epochs without a better held-out loss (0 = never)
   heldout_fraction: 0.2          # frames (in blocks) for early stopping and c
-  heldout_block: 10
-  crop_width: 240                # random crops of the cached 480x256 features [px]
+  heldout_block: 10              # consecutive frames per block
+  crop_width: 240                # random crops of the cached 480x256 features [px] (0 = whole frames)
   crop_height: 128
-  unlabeled: plant               # unlabeled pixels of the PU loss, c and P(z_tau|tau): all (paper) | plant (only the SSM's plant
-                                 # pixels; the rest ignored). plant: map frees 65 % of stem voxel-frames instead of 89 % (README)
+  unlabeled: plant               # unlabeled pixels of the PU loss, c and P(z_tau|tau): all (paper, every unmasked pixel) |
+                                 # plant (only the unmasked pixels the SSM calls plant; the others are ignored)
 
-calibration:
+calibration:                     # likelihood tables of the voxel map (`trav_nav calibrate`)
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
 
-bundle:
-  path: models/trav_nav_default.bundle
+bundle:                          # the model bundle (`trav_nav bundle`)
+  path: ""                       # "" = the package's default bundle (trav_nav.base.constants.DEFAULT_BUNDLE_NAME)
   threshold: 0.75                # normalised traversability above which a plant pixel is traversable
-  report: models/trav_nav_default.report.json
+  report: ""                     # training report (.json and .md); "" = beside the bundle, <name>.report.json

@@ -34,9 +34,10 @@ def test_init_from_ssm_copies_weights_and_splits_plant():
 
 def test_baseline_schedule_keeps_the_papers_ratios_to_the_ssm():
     from trav_nav.experiments.baselines.segmentation_data import baseline_fit_config
+    from trav_nav.training.config import TrainingConfig, update_config
 
-    cfg = {"seed": 0, "ssm": {"fit": {"epochs": 12, "lr": 5e-4, "batch_size": 8, "patience": 3}}}
+    cfg = update_config(TrainingConfig(), {"seed": 0, "ssm": {"fit": {"epochs": 12, "lr": 5e-4, "batch_size": 8, "patience": 3}}})
     fit = baseline_fit_config(cfg)
     assert fit.lr == pytest.approx(1e-3) and fit.epochs == 3 and fit.patience == 0 and fit.batch_size == 8
-    cfg["ssm"]["fit"]["epochs"] = 2
+    cfg = update_config(cfg, {"ssm": {"fit": {"epochs": 2}}})
     assert baseline_fit_config(cfg).epochs == 2  # at least 2 epochs

@@ -203,6 +203,7 @@ def test_training_data_generation_never_places_unseen_objects(tmp_path, monkeypa
     """``trav_nav simulate-data`` (training/simdata.py) end to end at a tiny size: every scene it
     builds, the source-domain stand-ins and both greenhouse recordings, has no unseen geom."""
     from trav_nav.datagen.simdata import simulate_training_data
+    from trav_nav.training.config import TrainingConfig, update_config
 
     built = []
     for module in (greenhouse_module, sources_module):
@@ -214,7 +215,7 @@ def test_training_data_generation_never_places_unseen_objects(tmp_path, monkeypa
             return scene
 
         monkeypatch.setattr(module, "compile_scene", capture)
-    cfg = {
+    cfg = update_config(TrainingConfig(), {
         "input_width": 32,
         "input_height": 24,
         "simulate": {
@@ -228,7 +229,7 @@ def test_training_data_generation_never_places_unseen_objects(tmp_path, monkeypa
             "traversal_max_time": 0.4,
         },
         "sources": {"domains": ["camvid", "cityscapes", "freiburg_forest"]},
-    }
+    })
     simulate_training_data(cfg, tmp_path)
     assert sorted(s.name for s in built) == ["camvid", "cityscapes", "freiburg_forest", "greenhouse_A", "greenhouse_B"]
     for scene in built:

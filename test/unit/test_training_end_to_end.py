@@ -11,7 +11,7 @@ import pytest
 from trav_nav.datagen.simdata import export_source_domain, record_random_views, record_straight_drive
 from trav_nav.model.bundle import load_bundle
 from trav_nav.training import pipeline
-from trav_nav.training.config import load_config
+from trav_nav.training.config import apply_overrides, load_config
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def test_pipeline_writes_a_loadable_bundle(run):
     cfg, times = run
     work = pipeline.work_dir(cfg)
     assert set(times) == set(pipeline.STEPS)
-    bundle = load_bundle(cfg["bundle"]["path"])
+    bundle = load_bundle(cfg.bundle.path)
     assert bundle.input_size == (96, 64)
     pred = bundle.predict(np.zeros((96, 128, 3), np.uint8))
     assert pred.labels.shape == (64, 96) and pred.traversability.shape == (64, 96)
@@ -55,8 +55,7 @@ def test_pipeline_writes_a_loadable_bundle(run):
 
 def test_resume_continues_from_the_last_checkpoint(run):
     cfg, _ = run
-    cfg = json.loads(json.dumps(cfg))
-    cfg["tem"]["epochs"] = 4
+    cfg = apply_overrides(cfg, ["tem.epochs=4"])
     summary = pipeline.step_train_tem(cfg, resume=True)
     assert len(summary["history"]["train_loss"]) == 4  # 3 epochs from the first run + 1
 
@@ -65,11 +64,9 @@ def test_plant_only_unlabeled_set_runs_through_training_and_calibration(run):
     # The tiny SSM here may call every pixel plant; the logic itself is tested in
     # test_training_calibration. This checks that both steps take the switch and count the same pixels.
     cfg, _ = run
-    cfg = json.loads(json.dumps(cfg))
     work = pipeline.work_dir(cfg)
     all_counts = np.asarray(json.loads((work / "calibration.json").read_text())["trav_counts"])
-    cfg["tem"]["unlabeled"] = "plant"
-    cfg["tem"]["epochs"] = 1
+    cfg = apply_overrides(cfg, ["tem.unlabeled=plant", "tem.epochs=1"])
     summary = pipeline.step_train_tem(cfg)
     assert summary["unlabeled"] == "plant" and 0.0 <= summary["ignored_pixel_fraction"] < 1.0
     cal = pipeline.step_calibrate(cfg)

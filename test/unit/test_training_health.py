@@ -232,9 +232,10 @@ def _weak_report():
 
 
 def test_update_report_refreshes_the_warnings(tmp_path):
+    from trav_nav.training.config import TrainingConfig
     from trav_nav.training.pipeline import update_report
 
-    cfg = {"work_dir": str(tmp_path)}
+    cfg = TrainingConfig(work_dir=str(tmp_path))
     r = _default()
     for step in ("pseudo_labels", "train_ssm", "train_tem", "calibration"):
         assert update_report(cfg, step, r[step]) == []
@@ -249,12 +250,13 @@ def test_update_report_refreshes_the_warnings(tmp_path):
 
 @pytest.mark.parametrize("weak", [False, True])
 def test_training_report_lists_the_warnings(tmp_path, weak):
+    from trav_nav.training.config import TrainingConfig
     from trav_nav.training.pipeline import write_training_report
 
     report = _weak_report() if weak else _default()
     (tmp_path / "report.json").write_text(json.dumps(report))
     out = tmp_path / "bundle.report.json"
-    write_training_report({"work_dir": str(tmp_path)}, out)
+    write_training_report(TrainingConfig(work_dir=str(tmp_path)), out)
     md = out.with_suffix(".md").read_text()
     compact = json.loads(out.read_text())
     assert "## Warnings" in md and "## Steps" in md

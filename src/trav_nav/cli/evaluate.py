@@ -86,12 +86,11 @@ def run(args) -> int:
         seg_path = Path(args.segmentation)
         if args.retrain or not seg_path.is_file():
             from ..experiments.baselines.segmentation_data import train_from_pipeline
-            from ..training.config import load_config
+            from ..training.config import load_config, update_config
 
-            overrides = [f"work_dir={args.work_dir}"] if args.work_dir else []
-            overrides.append(f"device={args.device}")
-            cfg = load_config(args.training_config, overrides)
-            log.info("training the segmentation baseline into %s (work folder %s)", seg_path, cfg["work_dir"])
+            flags = {"device": args.device, **({"work_dir": args.work_dir} if args.work_dir else {})}
+            cfg = update_config(load_config(args.training_config), flags)
+            log.info("training the segmentation baseline into %s (work folder %s)", seg_path, cfg.work_dir)
             train_from_pipeline(args.bundle, seg_path, cfg, device=args.device, resume=not args.retrain)
         _check_baseline_origin(seg_path, Path(args.bundle))
         results["Segmentation"], kept_seg = evaluate_segmentation_bundle(seg_path, images, keep=keep, device=args.device)

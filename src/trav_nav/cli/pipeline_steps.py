@@ -1,11 +1,40 @@
 """``trav_nav`` subcommands of the training pipeline (one module per subcommand, registered in
-:data:`trav_nav.cli.SUBCOMMANDS`); each is a thin shell around :mod:`trav_nav.training.pipeline`."""
+:data:`trav_nav.cli.SUBCOMMANDS`); each is a thin shell around :mod:`trav_nav.training.pipeline`.
+
+Every subcommand reads the configuration the same way (:func:`config_from_args`) and checks all
+of it (:func:`trav_nav.training.config.validate_config`) before its first step starts.
+"""
 
 import logging
 from pathlib import Path
-from typing import Callable, Tuple
+from typing import Any, Callable, Dict, Tuple
 
-from ..training.config import ConfigError, add_config_arguments, config_from_args
+from ..training.config import DEFAULT_CONFIG_PATH, ConfigError, TrainingConfig, load_config, update_config, validate_config
+
+
+def add_config_arguments(parser) -> None:
+    """The options every training subcommand shares."""
+    parser.add_argument("--config", default=None, help=f"YAML file overriding the defaults ({DEFAULT_CONFIG_PATH.name})")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one setting, e.g. --set ssm.fit.epochs=2 (repeatable)")
+    parser.add_argument("--work-dir", default=None, help="folder for all intermediate outputs (config: work_dir)")
+    parser.add_argument("--device", default=None, help="cpu (default), cuda, cuda:N; multi-GPU: launch with torchrun")
+    parser.add_argument("--resume", action="store_true", help="continue interrupted training from <step>/checkpoints/last.pt")
+
+
+def config_from_args(args) -> TrainingConfig:
+    """Defaults <- ``--config`` <- ``--set`` overrides <- ``--work-dir`` / ``--device`` (and the
+    ``--recording`` / ``--trajectory`` of make-masks)."""
+    cfg = load_config(args.config, list(args.overrides))
+    flags: Dict[str, Any] = {}
+    if getattr(args, "work_dir", None):
+        flags["work_dir"] = args.work_dir
+    if getattr(args, "device", None):
+        flags["device"] = args.device
+    masks = {k: getattr(args, k) for k in ("recording", "trajectory") if getattr(args, k, None)}
+    if masks:
+        flags["masks"] = masks
+    return update_config(cfg, flags)
 
 
 def make(step: str) -> Tuple[Callable, Callable]:
@@ -29,18 +58,14 @@ def make(step: str) -> Tuple[Callable, Callable]:
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
         try:
             cfg = config_from_args(args)
+            validate_config(cfg, require_data=step == "build-model" and args.skip_simulate)
         except ConfigError as exc:
             print(f"trav_nav {step}: {exc}")
             return 2
-        if step == "make-masks":
-            if args.recording:
-                cfg["masks"]["recording"] = args.recording
-            if args.trajectory:
-                cfg["masks"]["trajectory"] = args.trajectory
         if step == "build-model":
             before = {} if args.skip_simulate else {"simulate-data": step_simulate}
             times = pipeline.build_model(cfg, resume=args.resume, before=before)
-            print(f"build-model: {sum(times.values()):.0f} s in total; bundle {cfg['bundle']['path']}")
+            print(f"build-model: {sum(times.values()):.0f} s in total; bundle {pipeline.bundle_path(cfg)}")
             return 0
         fn = step_simulate if step == "simulate-data" else pipeline.STEPS[step]
         if step in ("train-sources", "train-ssm", "train-tem"):

@@ -13,7 +13,7 @@
 import json
 import logging
 from pathlib import Path
-from typing import Dict
+from typing import TYPE_CHECKING, Dict
 
 import numpy as np
 from tqdm import tqdm
@@ -22,6 +22,9 @@ from ..base.geometry import invert
 from ..base.io_utils import write_json_atomic
 from ..data.recording import RecordedFrame, RecordingWriter
 from ..data.sources import write_source_sample
+
+if TYPE_CHECKING:
+    from ..training.config import TrainingConfig
 
 log = logging.getLogger(__name__)
 
@@ -88,9 +91,10 @@ def record_straight_drive(variant: str, out: Path, seed: int, width: int, height
     return n
 
 
-def record_traversal(variant: str, out: Path, seed: int, width: int, height: int, rate: float, max_time: float = 0.0) -> int:
+def record_traversal(variant: str, out: Path, seed: int, width: int, height: int, rate: float, max_time: float) -> int:
     """The robot's traversal of the greenhouse (:func:`trav_nav.datagen.record.record`, as
-    ``trav_nav record --greenhouse <variant> --rate <rate>``); returns the number of frames."""
+    ``trav_nav record --greenhouse <variant> --rate <rate>``), stopped after ``max_time`` seconds
+    of simulated time (0: the whole traversal); returns the number of frames."""
     from ..sim.render import SensorRig
     from ..sim.simulator import SimulatorConfig
     from .record import TraversalConfig, record
@@ -108,30 +112,30 @@ def _mark(path: Path, key: Dict) -> None:
     write_json_atomic(path / ".simulated.json", key)
 
 
-def simulate_training_data(cfg: Dict, data_dir: Path) -> Dict:
+def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
     """All simulator data of the pipeline into ``data_dir`` (see the module docstring).
 
     A part whose folder was completed with the same settings (marker ``.simulated.json``) is
     kept, so that a rerun after an interruption does not render everything again.
     """
-    sc = cfg["simulate"]
-    w, h = int(cfg["input_width"]), int(cfg["input_height"])
+    sc = cfg.simulate
+    w, h = cfg.input_width, cfg.input_height
     summary: Dict = {}
-    for k, domain in enumerate(cfg["sources"]["domains"]):
+    for k, domain in enumerate(cfg.sources.domains):
         root = data_dir / "sources" / domain
-        key = {"domain": domain, "n": int(sc["source_frames"]), "seed": int(sc["source_seed"]) + k, "size": [w, h]}
+        key = {"domain": domain, "n": sc.source_frames, "seed": sc.source_seed + k, "size": [w, h]}
         if not _done(root, key):
             export_source_domain(domain, root, key["n"], key["seed"], w, h)
             _mark(root, key)
         summary[f"source_{domain}"] = key["n"]
-    cw, ch = int(sc["camera_width"]), int(sc["camera_height"])
-    seed = int(sc["greenhouse_seed"])
-    key = {"n": int(sc["target_frames"]), "seed": seed, "size": [cw, ch]}
+    cw, ch = sc.camera_width, sc.camera_height
+    seed = sc.greenhouse_seed
+    key = {"n": sc.target_frames, "seed": seed, "size": [cw, ch]}
     if not _done(data_dir / "greenhouse_A", key):
         record_random_views("A", data_dir / "greenhouse_A", key["n"], seed, cw, ch)
         _mark(data_dir / "greenhouse_A", key)
     summary["greenhouse_A"] = key["n"]
-    rate, max_time = float(sc["traversal_rate"]), float(sc.get("traversal_max_time", 0.0))
+    rate, max_time = sc.traversal_rate, sc.traversal_max_time
     key = {"seed": seed, "size": [cw, ch], "rate": rate, "max_time": max_time}
     if not _done(data_dir / "greenhouse_B", key):
         record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, rate, max_time)
@@ -140,7 +144,7 @@ def simulate_training_data(cfg: Dict, data_dir: Path) -> Dict:
     return summary
 
 
-def step_simulate(cfg: Dict) -> Dict:
+def step_simulate(cfg: "TrainingConfig") -> Dict:
     """The pipeline step ``simulate-data``: :func:`simulate_training_data` into ``<work_dir>/data``."""
     from ..training.pipeline import start_step, update_report, work_dir
 

@@ -12,7 +12,7 @@ features for TEM, calibration) runs on the full 480x256 images.
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, Iterator, List, Optional, Tuple
 
@@ -61,26 +61,31 @@ class SegmentationArrays:
         return SegmentationArrays(self.images[index], self.labels[index])
 
 
-@dataclass
+#: Metadata key of a config dataclass field that is no setting: it is neither read from nor written to
+#: the YAML (:mod:`trav_nav.training.config`); its value says where the field's value comes from.
+DERIVED = "trav_nav.training.derived"
+
+
+@dataclass(frozen=True)
 class FitConfig:
-    """Hyper-parameters of one segmentation training run (source model or SSM)."""
+    """Hyper-parameters of one segmentation training run (a source model, the SSM, the
+    segmentation baseline).
 
-    epochs: int = 4
-    batch_size: int = 8
-    lr: float = 1e-3  #: Adam learning rate (constant, as in the paper's SSM training)
-    weight_decay: float = 1e-5
-    crop_width: int = 240  #: [px]
-    crop_height: int = 128  #: [px]
-    hflip: bool = True
-    patience: int = 0  #: epochs without held-out improvement before stopping; 0 = never stop early
-    seed: int = 0
-    max_steps_per_epoch: int = 0  #: 0 = whole training set per epoch
-    class_weight_max: float = 0.0  #: cap of the ENet class weights (frequency-weighted mean 1); 0 = no cap
+    No defaults: each use has its own values, ``sources.fit`` and ``ssm.fit`` of
+    :class:`~trav_nav.training.config.TrainingConfig` (= config/training.yaml).
+    """
 
-    @classmethod
-    def from_dict(cls, d: Dict) -> "FitConfig":
-        known = set(asdict(cls()).keys())
-        return cls(**{k: v for k, v in d.items() if k in known})
+    epochs: int  #: most epochs to train (the best held-out epoch is kept)
+    batch_size: int
+    lr: float  #: Adam learning rate, constant
+    weight_decay: float  #: Adam weight decay
+    crop_width: int  #: random training crops of the full-size images [px] (see the module docstring)
+    crop_height: int  #: [px]
+    hflip: bool  #: flip half of the crops horizontally
+    patience: int  #: epochs without held-out improvement before stopping; 0 = never stop early
+    max_steps_per_epoch: int  #: 0 = whole training set per epoch
+    class_weight_max: float  #: cap of the ENet class weights (frequency-weighted mean 1); 0 = no cap
+    seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
 
 def random_crops(data: SegmentationArrays, index: np.ndarray, rng: np.random.Generator, width: int, height: int,
@@ -245,5 +250,5 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-__all__ = ["FitConfig", "SegmentationArrays", "fit_segmentation", "evaluate_loss", "predict_batches", "random_crops",
+__all__ = ["DERIVED", "FitConfig", "SegmentationArrays", "fit_segmentation", "evaluate_loss", "predict_batches", "random_crops",
            "to_input", "set_threads", "seed_everything"]

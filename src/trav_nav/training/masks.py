@@ -37,9 +37,10 @@ log = logging.getLogger(__name__)
 MASK_DIR = "trav_mask"
 
 
-@dataclass
+@dataclass(frozen=True)
 class MaskConfig:
-    """Parameters of the traversability masks (lengths in metres)."""
+    """Parameters of the traversability masks (lengths in metres); the defaults are
+    config/training.yaml's ``masks`` (:class:`~trav_nav.training.config.MasksConfig` adds the inputs)."""
 
     voxel_size: float = 0.05  #: [m]
     body_length: float = 0.60  #: [m] along base_link x
@@ -50,14 +51,6 @@ class MaskConfig:
     sweep_step: float = 0.025  #: [m] max distance between resampled base poses
     max_range: float = 6.0  #: [m] depth beyond this is not mapped nor labelled
     map_pixel_stride: int = 1  #: back-project every n-th pixel row/column when building the map (1: all; >1 may miss thin leaves)
-
-    @classmethod
-    def from_dict(cls, d: Dict) -> "MaskConfig":
-        known = set(asdict(cls()).keys())
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown mask parameters {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**d)
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:

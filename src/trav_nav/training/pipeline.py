@@ -28,6 +28,7 @@ import json
 import logging
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Tuple
 
@@ -35,44 +36,55 @@ import numpy as np
 import torch
 
 from ..base.classes import IGNORE_INDEX, NUM_SSM_CLASSES
+from ..base.constants import DEFAULT_BUNDLE_NAME
 from ..base.io_utils import write_json_atomic, write_text_atomic
 from .calibration import ClassLikelihoodAccumulator
 from .checkpoint import load_checkpoint, save_checkpoint
-from .common import FitConfig, SegmentationArrays, seed_everything, set_threads
-from .config import save_resolved
+from .common import SegmentationArrays, seed_everything, set_threads
+from .config import TrainingConfig, config_dict, save_resolved
 from .distributed import DistContext, barrier, init_distributed
 from .health import TrainingWarning, check_report, warning_dicts
 from .images import load_source_arrays, load_target_images
-from .masks import MaskConfig, evaluate_masks, make_masks, mask_frames
+from .masks import evaluate_masks, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
 from .sources import MODEL_FILE, load_model_file, train_source_model
 from .ssm import train_ssm
-from .tem import TemConfig, cache_features, load_masks, split_blocks, tem_targets, train_tem, traversability_counts
+from .tem import cache_features, load_masks, split_blocks, tem_targets, train_tem, traversability_counts
 
 log = logging.getLogger(__name__)
 
-Config = Dict[str, Any]
+Config = TrainingConfig
 
 
 # ----------------------------------------------------------------------------- helpers
 def work_dir(cfg: Config) -> Path:
-    return Path(cfg["work_dir"])
+    return Path(cfg.work_dir)
 
 
 def input_size(cfg: Config) -> Tuple[int, int]:
-    return int(cfg["input_width"]), int(cfg["input_height"])
+    return cfg.input_width, cfg.input_height
 
 
 def target_dir(cfg: Config) -> Path:
-    return Path(cfg["pseudo_labels"]["target"] or work_dir(cfg) / "data" / "greenhouse_A")
+    return Path(cfg.pseudo_labels.target or work_dir(cfg) / "data" / "greenhouse_A")
 
 
 def traversal_dir(cfg: Config) -> Path:
-    return Path(cfg["masks"]["recording"] or work_dir(cfg) / "data" / "greenhouse_B")
+    return Path(cfg.masks.recording or work_dir(cfg) / "data" / "greenhouse_B")
 
 
 def source_root(cfg: Config, domain: str) -> Path:
-    return Path(cfg["sources"]["roots"].get(domain) or work_dir(cfg) / "data" / "sources" / domain)
+    return Path(cfg.sources.roots.get(domain) or work_dir(cfg) / "data" / "sources" / domain)
+
+
+def bundle_path(cfg: Config) -> Path:
+    """``bundle.path``, or the package's default bundle (relative to the working folder, as ``work_dir``)."""
+    return Path(cfg.bundle.path or DEFAULT_BUNDLE_NAME)
+
+
+def report_path(cfg: Config) -> Path:
+    """``bundle.report``, or ``<bundle path without .bundle>.report.json`` beside the bundle."""
+    return Path(cfg.bundle.report) if cfg.bundle.report else bundle_path(cfg).with_suffix(".report.json")
 
 
 def _json(obj):
@@ -112,18 +124,12 @@ def print_warnings(warnings: List[TrainingWarning], step: Optional[str] = None) 
 
 def start_step(cfg: Config, step: str) -> DistContext:
     """Threads, seeds and the distributed context of a step; rank 0 saves the resolved config."""
-    set_threads(int(cfg.get("threads", 0)))
-    seed_everything(int(cfg["seed"]))
-    ctx = init_distributed(str(cfg["device"]))
+    set_threads(cfg.threads)
+    seed_everything(cfg.seed)
+    ctx = init_distributed(cfg.device)
     if ctx.is_main:
         save_resolved(cfg, work_dir(cfg) / f"config.{step}.yaml")
     return ctx
-
-
-def _fit_config(section: Dict, seed: int) -> FitConfig:
-    d = dict(section)
-    d["seed"] = seed
-    return FitConfig.from_dict(d)
 
 
 def _split(n: int, fraction: float, seed: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -139,15 +145,15 @@ def step_train_sources(cfg: Config, resume: bool = False) -> Dict:
     """One source model per domain on its labelled dataset (mapped to 4 trav_nav classes)."""
     ctx = start_step(cfg, "train-sources")
     w, h = input_size(cfg)
-    sc = cfg["sources"]
+    sc = cfg.sources
     out: Dict[str, Any] = {}
-    for k, domain in enumerate(sc["domains"]):
-        data = load_source_arrays(domain, source_root(cfg, domain), sc["split"], w, h, sc["label_formats"].get(domain),
-                                  limit=int(sc["limit"]), show=ctx.is_main)
-        train_idx, val_idx = _split(len(data), float(sc["val_fraction"]), int(cfg["seed"]) + k)
-        fit = _fit_config(sc["fit"], int(cfg["seed"]) + 100 * k)
+    for k, domain in enumerate(sc.domains):
+        data = load_source_arrays(domain, source_root(cfg, domain), sc.split, w, h, sc.label_formats.get(domain) or None,
+                                  limit=sc.limit, show=ctx.is_main)
+        train_idx, val_idx = _split(len(data), sc.val_fraction, cfg.seed + k)
+        fit = replace(sc.fit, seed=cfg.seed + 100 * k)
         summary = train_source_model(data.subset(train_idx), data.subset(val_idx) if val_idx.size else None, fit,
-                                     work_dir(cfg) / "source_models" / domain, ctx, float(cfg["scale"]), resume, domain)
+                                     work_dir(cfg) / "source_models" / domain, ctx, cfg.scale, resume, domain)
         out[domain] = summary
         log.info("source model %s: best held-out loss %.4f (epoch %d), %.0f s", domain, summary["best_loss"], summary["best_epoch"],
                  summary["seconds"])
@@ -158,7 +164,7 @@ def step_train_sources(cfg: Config, resume: bool = False) -> Dict:
 
 def _source_models(cfg: Config, device: torch.device) -> List[torch.nn.Module]:
     models = []
-    for domain in cfg["sources"]["domains"]:
+    for domain in cfg.sources.domains:
         path = work_dir(cfg) / "source_models" / domain / MODEL_FILE
         models.append(load_model_file(path, device))
     return models
@@ -171,16 +177,15 @@ def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optio
     target = Path(target) if target is not None else target_dir(cfg)
     out_dir = Path(out_dir) if out_dir is not None else work_dir(cfg) / "pseudo_labels"
     names, images = load_target_images(target, w, h, show=ctx.is_main)
-    pc = cfg["pseudo_labels"]
+    pc = cfg.pseudo_labels
     stats: Dict[str, Any] = {}
     if ctx.is_main:
-        stats = generate_pseudo_labels(_source_models(cfg, ctx.device), images, names, out_dir, ctx.device, pc["mode"],
-                                       int(pc["batch_size"]))
-        train_idx, held_idx = split_blocks(len(names), float(pc["heldout_fraction"]), 10)
+        stats = generate_pseudo_labels(_source_models(cfg, ctx.device), images, names, out_dir, ctx.device, pc.mode, pc.batch_size)
+        train_idx, held_idx = split_blocks(len(names), pc.heldout_fraction, 10)
         write_json_atomic(out_dir / "split.json", {"target": str(target), "train": [names[i] for i in train_idx],
                                                    "heldout": [names[i] for i in held_idx]})
         stats.update(target=str(target), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)),
-                     source_domains=list(cfg["sources"]["domains"]))
+                     source_domains=list(cfg.sources.domains))
         stats.update(_pseudo_label_accuracy(target, out_dir, names, w, h))
         write_json_atomic(out_dir / "stats.json", _json(stats))
         print_warnings(update_report(cfg, "pseudo_labels", stats), "pseudo_labels")
@@ -223,12 +228,11 @@ def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
     """The SSM on the pseudo-labelled target images (uncertainty-weighted loss)."""
     ctx = start_step(cfg, "train-ssm")
     _, data = _target_arrays(cfg, "train", ctx.is_main)
-    train_idx, val_idx = _split(len(data), 0.1, int(cfg["seed"]) + 7)
-    sc = cfg["ssm"]
-    init = work_dir(cfg) / "source_models" / sc["init_from"] / MODEL_FILE if sc["init_from"] else None
+    train_idx, val_idx = _split(len(data), 0.1, cfg.seed + 7)
+    sc = cfg.ssm
+    init = work_dir(cfg) / "source_models" / sc.init_from / MODEL_FILE if sc.init_from else None
     summary = train_ssm(data.subset(train_idx), data.subset(val_idx) if val_idx.size else None,
-                        _fit_config(sc["fit"], int(cfg["seed"]) + 1000), work_dir(cfg) / "ssm", ctx, float(cfg["scale"]),
-                        int(cfg["tem_kernel"]), init, resume)
+                        replace(sc.fit, seed=cfg.seed + 1000), work_dir(cfg) / "ssm", ctx, cfg.scale, cfg.tem_kernel, init, resume)
     if ctx.is_main:
         print_warnings(update_report(cfg, "train_ssm", summary), "train_ssm")
     return summary
@@ -237,12 +241,10 @@ def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
 def step_make_masks(cfg: Config) -> Dict:
     """Traversability masks of the recorded traversal; coverage/precision against the simulator's GT if present."""
     start_step(cfg, "make-masks")
-    mc = dict(cfg["masks"])
-    recording, trajectory = traversal_dir(cfg), mc.pop("trajectory") or None
-    mc.pop("recording")
+    recording, trajectory = traversal_dir(cfg), cfg.masks.trajectory or None
     out = work_dir(cfg) / "masks"
     t0 = time.time()
-    result = make_masks(recording, MaskConfig.from_dict(mc), out, trajectory)
+    result = make_masks(recording, cfg.masks.mask_config(), out, trajectory)
     summary: Dict[str, Any] = {"recording": str(recording), "frames": int(len(result.frames)), "map_voxels": result.num_map_voxels,
                                "traversed_voxels": result.num_traversed_voxels, "positive_pixel_fraction": result.positive_fraction,
                                "seconds": time.time() - t0}
@@ -290,9 +292,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     net = load_model_file(work_dir(cfg) / "ssm" / MODEL_FILE, ctx.device)
     net.freeze_ssm()
     features, masks = _tem_data(cfg, net, ctx)
-    tc = dict(cfg["tem"])
-    tc["seed"] = int(cfg["seed"]) + 2000
-    tem_cfg = TemConfig.from_dict(tc)
+    tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
     targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device)
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
     summary["unlabeled"] = tem_cfg.unlabeled
@@ -314,16 +314,15 @@ def step_calibrate(cfg: Config) -> Dict:
     net.load_state_dict(state["model"])
     net.to(ctx.device).eval()
     c = float(state["c"])
-    cc = cfg["calibration"]
-    prior = float(cc["prior"])
+    prior = cfg.calibration.prior
     names, held = _target_arrays(cfg, "heldout", ctx.is_main)
     if not len(held):
         raise ValueError("no held-out target images for P(z_o | l); raise pseudo_labels.heldout_fraction")
     cls_acc = ClassLikelihoodAccumulator(NUM_SSM_CLASSES)
-    pred = predict_classes(net, held.images, ctx.device, int(cfg["pseudo_labels"]["batch_size"]), desc="calibration")
+    pred = predict_classes(net, held.images, ctx.device, cfg.pseudo_labels.batch_size, desc="calibration")
     cls_acc.add(held.labels, pred)
     features, masks = _tem_data(cfg, net, ctx)
-    unlabeled = TemConfig.from_dict(dict(cfg["tem"])).unlabeled
+    unlabeled = cfg.tem.unlabeled
     targets = tem_targets(net, features, masks, unlabeled, ctx.device)
     trav_acc = traversability_counts(net, features, targets, c, np.arange(len(features)), ctx.device)
     ev = _ssm_accuracy(cfg, names, pred)
@@ -371,20 +370,20 @@ def step_bundle(cfg: Config) -> Dict:
     report = json.loads((work_dir(cfg) / "report.json").read_text())
     provenance = {
         "data": "simulator stand-ins: Greenhouse A (unlabeled target images), Greenhouse B (traversal + masks), "
-                f"source domains {cfg['sources']['domains']}; no target ground truth used in training",
-        "seeds": {"seed": cfg["seed"], "greenhouse_seed": cfg["simulate"]["greenhouse_seed"]},
-        "training": {k: cfg[k] for k in ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
+                f"source domains {cfg.sources.domains}; no target ground truth used in training",
+        "seeds": {"seed": cfg.seed, "greenhouse_seed": cfg.simulate.greenhouse_seed},
+        "training": {k: config_dict(getattr(cfg, k)) for k in ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
         "report": {k: report.get(k) for k in ("masks", "pseudo_labels") if k in report},
     }
-    meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=float(cfg["bundle"]["threshold"]),
+    meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=cfg.bundle.threshold,
                       class_likelihood=np.asarray(cal["class_likelihood"]), trav_likelihood=np.asarray(cal["trav_likelihood"]),
                       provenance=_json(provenance), training_warnings=[str(w) for w in check_report(report)])
-    path = Path(cfg["bundle"]["path"])
+    path = bundle_path(cfg)
     save_bundle(path, net, meta)
     size = path.stat().st_size
     summary = {"path": str(path), "bytes": size, "c": float(cal["c"])}
     update_report(cfg, "bundle", summary)
-    write_training_report(cfg, Path(cfg["bundle"]["report"]))
+    write_training_report(cfg, report_path(cfg))
     print(f"bundle: {path} ({size / 1e6:.1f} MB), c = {cal['c']:.4f}, {len(meta.training_warnings)} training warning(s)")
     return summary
 
@@ -403,7 +402,7 @@ def write_training_report(cfg: Config, path: Path) -> None:
                 compact[step]["history"] = s["history"]
     compact["warnings"] = warning_dicts(warnings)
     write_json_atomic(path, compact)
-    lines = ["# trav_nav default model: training report", "", f"Config: `{cfg['work_dir']}/config.*.yaml`.", "", "## Warnings", ""]
+    lines = ["# trav_nav default model: training report", "", f"Config: `{cfg.work_dir}/config.*.yaml`.", "", "## Warnings", ""]
     lines += [f"- **{w.step}** ({w.code}): {w.message}" for w in warnings] or ["No warnings."]
     lines += ["", "## Steps", ""]
     m = report.get("masks", {})
@@ -464,9 +463,9 @@ def build_model(cfg: Config, resume: bool = False, before: Optional[Dict[str, Ca
         log.info("step %s: %.0f s", name, times[name])
         print(f"== {name}: {times[name]:.0f} s", flush=True)
     warnings = update_report(cfg, "timing_seconds", dict(times, total=sum(times.values())))
-    write_training_report(cfg, Path(cfg["bundle"]["report"]))
+    write_training_report(cfg, report_path(cfg))
     if warnings:
-        print(f"build-model: {len(warnings)} warning(s) about weak steps (also in {cfg['bundle']['report']}, its .md and "
+        print(f"build-model: {len(warnings)} warning(s) about weak steps (also in {report_path(cfg)}, its .md and "
               "the bundle):", flush=True)
         print_warnings(warnings)
     else:

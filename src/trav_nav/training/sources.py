@@ -31,7 +31,7 @@ MODEL_FILE = "model.pt"
 
 
 def train_source_model(train: SegmentationArrays, val: Optional[SegmentationArrays], cfg: FitConfig, out_dir: Path,
-                       ctx: DistContext, scale: float = 2.0, resume: bool = False, domain: str = "source") -> Dict:
+                       ctx: DistContext, scale: float, resume: bool = False, domain: str = "source") -> Dict:
     """Train one source model; writes ``<out_dir>/model.pt`` (and checkpoints). Returns a summary."""
     torch.manual_seed(cfg.seed)
     net = TravNet(num_classes=NUM_SOURCE_CLASSES, scale=scale)

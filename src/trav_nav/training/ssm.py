@@ -45,7 +45,7 @@ def init_from(net: TravNet, state_dict: Dict[str, torch.Tensor]) -> int:
 
 
 def train_ssm(train: SegmentationArrays, val: Optional[SegmentationArrays], cfg: FitConfig, out_dir: Path, ctx: DistContext,
-              scale: float = 2.0, tem_kernel: int = 3, init_model: Optional[Path] = None, resume: bool = False) -> Dict:
+              scale: float, tem_kernel: int, init_model: Optional[Path] = None, resume: bool = False) -> Dict:
     """Train the SSM on (image, pseudo-label) pairs; writes ``<out_dir>/model.pt``. Returns a summary.
 
     ``train.labels`` / ``val.labels`` are pseudo-labels (OTHER and IGNORE_INDEX are ignored).

@@ -17,8 +17,7 @@ then trains on those features only:
   deployment uses clamp(sigmoid / c, 0, 1);
 * learning rate: the paper's cyclical schedule (Smith 2017, triangular): from ``lr`` up by
   ``lr_factor`` (x10) over ``lr_up_epochs`` and back over ``lr_down_epochs``, repeated. The
-  paper used 10 and 20 epochs of a 200-epoch run; shorter runs scale both by epochs / 200
-  (defaults in config/training.yaml);
+  paper used 10 and 20 epochs of a 200-epoch run; shorter runs scale both by epochs / 200;
 * early stop when the held-out loss has not improved for ``patience`` epochs; the best epoch's
   TEM is kept; resumable checkpoints ``last.pt`` / ``best.pt``.
 """
@@ -26,7 +25,7 @@ then trains on those features only:
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Sequence, Tuple
 
@@ -41,7 +40,7 @@ from ..base.constants import TRAV_BINS
 from ..model.network import TEM_IN_CHANNELS, TravNet
 from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
-from .common import predict_batches
+from .common import DERIVED, predict_batches
 from .distributed import DistContext, barrier, reduce_mean
 from .masks import read_mask
 
@@ -52,32 +51,27 @@ IGNORE = 2
 UNLABELED_CHOICES = ("all", "plant")
 
 
-@dataclass
+@dataclass(frozen=True)
 class TemConfig:
-    """Hyper-parameters of the TEM training."""
+    """Hyper-parameters of the TEM training; the defaults are config/training.yaml's ``tem``."""
 
-    epochs: int = 60
+    epochs: int = 120  #: most epochs to train (the best held-out epoch is kept)
     batch_size: int = 8
     lr: float = 5e-5  #: base learning rate of the cyclical schedule (paper: 5e-5)
     lr_factor: float = 10.0  #: peak = lr * lr_factor (paper: x10)
-    lr_up_epochs: float = 3.0  #: paper: 10 of 200 epochs
-    lr_down_epochs: float = 6.0  #: paper: 20 of 200 epochs
-    patience: int = 15  #: epochs without held-out improvement before stopping; 0 = never
-    heldout_fraction: float = 0.2
-    heldout_block: int = 10  #: frames per split block
-    crop_width: int = 0  #: random crops of the cached features [px]; 0 = whole frames
-    crop_height: int = 0
-    unlabeled: str = "all"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; training.yaml's default)
-    seed: int = 0
+    lr_up_epochs: float = 6.0  #: epochs from base to peak (paper: 10 of 200 epochs; scaled by epochs / 200)
+    lr_down_epochs: float = 12.0  #: epochs from peak back to base (paper: 20 of 200 epochs; scaled likewise)
+    patience: int = 25  #: epochs without held-out improvement before stopping; 0 = never
+    heldout_fraction: float = 0.2  #: fraction of the frames (in blocks) for early stopping and c
+    heldout_block: int = 10  #: consecutive frames per split block
+    crop_width: int = 240  #: random crops of the cached features [px]; 0 = whole frames
+    crop_height: int = 128  #: [px]
+    unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
+    seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
     def __post_init__(self) -> None:
         if self.unlabeled not in UNLABELED_CHOICES:
             raise ValueError(f"tem.unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {self.unlabeled!r}")
-
-    @classmethod
-    def from_dict(cls, d: Dict) -> "TemConfig":
-        known = set(asdict(cls()).keys())
-        return cls(**{k: v for k, v in d.items() if k in known})
 
 
 def cyclical_lr(epoch: float, base: float, factor: float, up: float, down: float) -> float:

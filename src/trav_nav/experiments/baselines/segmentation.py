@@ -15,7 +15,7 @@ Class indices: 0 plant (i.e. other plant), 1 artificial, 2 ground (as in trav_na
 import hashlib
 import logging
 from pathlib import Path
-from typing import Dict, Optional, Tuple
+from typing import TYPE_CHECKING, Dict, Optional, Tuple
 
 import numpy as np
 import torch
@@ -23,6 +23,9 @@ import torch
 from ...base.classes import CLASS_COLOURS, IGNORE_INDEX, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
 from ...base.io_utils import PathLike
 from ...model.network import NetOutput, TravNet
+
+if TYPE_CHECKING:
+    from ...training.common import FitConfig
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +101,7 @@ def train_segmentation_baseline(
     pseudo_labels: np.ndarray,
     masks: np.ndarray,
     out_path: PathLike,
-    fit_config=None,
+    fit_config: "FitConfig",
     work_dir: Optional[PathLike] = None,
     device: str = "cpu",
     resume: bool = True,
@@ -112,14 +115,14 @@ def train_segmentation_baseline(
         images: (N, H, W, 3) uint8 RGB of the TEM training images (Greenhouse B), at 480x256.
         pseudo_labels: (N, H, W) uint8 their pseudo-labels; masks: (N, H, W) their traversability masks.
         out_path: the bundle to write.
-        fit_config: :class:`trav_nav.training.common.FitConfig` (constant learning rate).
+        fit_config: the schedule, constant learning rate (:func:`.segmentation_data.baseline_fit_config`).
         work_dir: checkpoints (resumable); default ``<out_path>.work``.
     """
     from ...model.bundle import BundleMeta, load_network, save_bundle
-    from ...training.common import FitConfig, SegmentationArrays, fit_segmentation, seed_everything
+    from ...training.common import SegmentationArrays, fit_segmentation, seed_everything
     from ...training.distributed import init_distributed
 
-    cfg = fit_config or FitConfig()
+    cfg = fit_config
     seed_everything(cfg.seed)
     ssm, ssm_meta = load_network(ssm_bundle)
     net = init_from_ssm(ssm)

@@ -13,15 +13,19 @@ are the SSM's. The SSM's schedule is read from the TEM bundle's provenance (the 
 the SSM inside it), falling back to the pipeline configuration.
 """
 
-import copy
 import json
 import logging
+from dataclasses import replace
 from pathlib import Path
-from typing import Dict, Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
 from ...base.io_utils import PathLike, write_json_atomic
+
+if TYPE_CHECKING:
+    from ...training.common import FitConfig
+    from ...training.config import TrainingConfig
 
 log = logging.getLogger(__name__)
 
@@ -31,19 +35,14 @@ EPOCH_RATIO = 0.25
 MIN_EPOCHS = 2
 
 
-def baseline_fit_config(cfg: Dict):
+def baseline_fit_config(cfg: "TrainingConfig") -> "FitConfig":
     """The baseline's :class:`~trav_nav.training.common.FitConfig` from the pipeline config's ``ssm.fit``."""
-    from ...training.common import FitConfig
-
-    d = dict(cfg["ssm"]["fit"])
-    d["lr"] = float(d["lr"]) * LR_RATIO
-    d["epochs"] = max(MIN_EPOCHS, int(round(int(d["epochs"]) * EPOCH_RATIO)))
-    d["patience"] = 0
-    d["seed"] = int(cfg["seed"]) + 3000
-    return FitConfig.from_dict(d)
+    fit = cfg.ssm.fit
+    return replace(fit, lr=fit.lr * LR_RATIO, epochs=max(MIN_EPOCHS, int(round(fit.epochs * EPOCH_RATIO))), patience=0,
+                   seed=cfg.seed + 3000)
 
 
-def load_training_data(cfg: Dict, device: str = "cpu"):
+def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
     """(frames, images (N, H, W, 3) uint8, pseudo-labels (N, H, W) uint8, masks (N, H, W) uint8, stats)."""
     import torch
 
@@ -72,15 +71,14 @@ def load_training_data(cfg: Dict, device: str = "cpu"):
         stats = json.loads(stats_path.read_text())
     else:
         dev = torch.device(device)
-        models = [load_model_file(work / "source_models" / d / MODEL_FILE, dev) for d in cfg["sources"]["domains"]]
-        stats = generate_pseudo_labels(models, images, names, label_dir, dev, cfg["pseudo_labels"]["mode"],
-                                       int(cfg["pseudo_labels"]["batch_size"]))
+        models = [load_model_file(work / "source_models" / d / MODEL_FILE, dev) for d in cfg.sources.domains]
+        stats = generate_pseudo_labels(models, images, names, label_dir, dev, cfg.pseudo_labels.mode, cfg.pseudo_labels.batch_size)
         write_json_atomic(stats_path, stats)
     pseudo = load_pseudo_labels(label_dir, names, w, h)
     return frames, images, pseudo, masks, stats
 
 
-def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional[Dict] = None, device: str = "cpu",
+def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional["TrainingConfig"] = None, device: str = "cpu",
                         resume: bool = True) -> Path:
     """Train the segmentation baseline on the pipeline's Greenhouse B data; writes the bundle ``out_path``.
 
@@ -91,17 +89,19 @@ def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional[
         resume: continue from the checkpoints in ``<work_dir>/baseline_segmentation/checkpoints``.
     """
     from ...model.bundle import read_meta
-    from ...training.common import set_threads
-    from ...training.config import load_config
+    from ...training.common import FitConfig, set_threads
+    from ...training.config import load_config, setting_names, update_config
     from ...training.pipeline import work_dir
     from .segmentation import train_segmentation_baseline
 
-    cfg = copy.deepcopy(cfg) if cfg is not None else load_config()
-    set_threads(int(cfg.get("threads", 0)))
-    # the schedule follows the SSM that is in the bundle (its training config travels in the provenance)
+    cfg = cfg if cfg is not None else load_config()
+    set_threads(cfg.threads)
+    # the schedule follows the SSM that is in the bundle (its training config travels in the provenance;
+    # keys that FitConfig no longer has are left out)
     ssm_fit = read_meta(tem_bundle).provenance.get("training", {}).get("ssm", {}).get("fit")
     if isinstance(ssm_fit, dict):
-        cfg["ssm"]["fit"] = dict(cfg["ssm"]["fit"], **ssm_fit)
+        known = set(setting_names(FitConfig))
+        cfg = update_config(cfg, {"ssm": {"fit": {k: v for k, v in ssm_fit.items() if k in known}}})
     frames, images, pseudo, masks, stats = load_training_data(cfg, device)
     fit = baseline_fit_config(cfg)
     log.info("segmentation baseline: %d Greenhouse B frames, %d epochs at constant lr %.2g", len(frames), fit.epochs, fit.lr)
