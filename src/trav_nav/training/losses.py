@@ -84,8 +84,8 @@ def enet_class_weights(labels: np.ndarray, num_classes: int, ignore_index: int =
     of an unweighted cross entropy). Labels outside 0..num_classes-1 (``ignore_index``, "other")
     are not counted. A class that never occurs gets the weight of frequency 0 (the largest).
     ``max_weight`` > 0 then clips every weight to at most that value (after the scaling; no
-    re-scaling): a class with ~2 % of noisy pseudo-labels otherwise gets ~7x the weight of the
-    others and the network over-predicts it (leaves as "artificial").
+    re-scaling), so that a rare class of noisy pseudo-labels cannot get several times the weight
+    of the others and be over-predicted.
     """
     labels = np.asarray(labels).ravel()
     counts = np.bincount(labels[labels < num_classes].astype(np.int64), minlength=num_classes)[:num_classes].astype(np.float64)
