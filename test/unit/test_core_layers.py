@@ -16,8 +16,11 @@ Nothing imports ``cli``; only ``cli`` imports ``ros``.
 """
 
 import ast
+import os
 import pathlib
 import shutil
+import subprocess
+import sys
 from typing import Dict, Iterator, List, Set, Tuple
 
 import pytest
@@ -116,6 +119,21 @@ def test_subcommands_live_in_cli():
     assert not outside, f"subcommands outside trav_nav.cli: {outside}"
     missing = {name: mod for name, (mod, _) in SUBCOMMANDS.items() if not _is_module(SRC, mod)}
     assert not missing, f"subcommands without a module: {missing}"
+
+
+def test_every_subcommand_parses_its_help():
+    from trav_nav.cli import SUBCOMMANDS, build_parser
+
+    for name in SUBCOMMANDS:
+        with pytest.raises(SystemExit) as exc:
+            build_parser(name).parse_args([name, "--help"])
+        assert exc.value.code == 0, name
+
+
+def test_python_dash_m_runs_the_command_line():
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
+    result = subprocess.run([sys.executable, "-m", "trav_nav.cli", "--help"], env=env, capture_output=True, text=True)
+    assert result.returncode == 0 and "build-model" in result.stdout, result.stderr
 
 
 @pytest.mark.parametrize(

@@ -57,6 +57,3 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = parser.parse_args(argv)
     return int(_load(args.command).run(args) or 0)
 
-
-if __name__ == "__main__":
-    sys.exit(main())
