@@ -7,13 +7,17 @@ import numpy as np
 import pytest
 
 from trav_nav.experiments.closed_loop import (
+    FIGURE_COLOURS,
     GroundTruthPerception,
+    SceneOutline,
     TrialConfig,
     TrialResult,
     markdown_table,
+    plot_report,
     run_experiments,
     run_trial,
     summarize,
+    topdown_figure,
 )
 
 SHORT = dict(variant="B", path_length=2.5, start_offset=-0.3, stuck_time=5.0, settle_time=3.0)  # B: 80 % leaf coverage
@@ -121,6 +125,76 @@ def test_run_experiments_writes_report_and_figure(tmp_path, perception):
     assert "| leaf-covered path |" in (tmp_path / "report.md").read_text()
     png = (tmp_path / "topdown.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10000
+
+
+def _synthetic_panels():
+    """Two trials of one method and one of the other over a hand-made map with every class."""
+    from trav_nav.base.classes import ARTIFICIAL, GROUND, PLANT
+
+    # (class, height, free): ground only on the floor; floor and overhead voxels of other classes too.
+    kinds = [(GROUND, 0.02, False), (PLANT, 0.3, False), (ARTIFICIAL, 0.6, False), (PLANT, 0.6, True), (ARTIFICIAL, 0.02, False),
+             (PLANT, 1.5, True), (ARTIFICIAL, 1.5, False)] * 10
+    rng = np.random.default_rng(0)
+    n = len(kinds)
+    pts = np.column_stack([rng.uniform(0, 3, n), rng.uniform(-1, 1, n), [k[1] for k in kinds]]).astype(np.float32)
+    labels = np.array([k[0] for k in kinds], np.uint8)
+    free = np.array([k[2] for k in kinds])
+    t = np.linspace(0, 20, 50)
+    traj = np.column_stack([t, -0.5 + 0.1 * t, np.zeros_like(t), np.zeros_like(t)])
+    stop = [{"t": 5.0, "x": 0.0, "y": 0.0, "state": "obstacle", "reason": "points in box"}]
+    ours = [TrialResult("leaves", "traversability", seed, traversed=True, interventions=seed, distance=1.5, stops=stop * (seed + 1),
+                        trajectory=traj + [0, 0, 0.02 * seed, 0], map_points=pts, map_labels=labels, map_free=free) for seed in (0, 1)]
+    base = [TrialResult("post", "geometry", 0, stuck=True, distance=-0.1, stops=stop, stopping_distance=0.4, trajectory=traj[:5],
+                        map_points=pts, map_labels=labels, map_free=np.zeros(n, bool))]
+    outline = SceneOutline(np.array([0.0, 0.0]), np.array([3.0, 0.0]), 1.0, posts=[(1.5, 0.0, 0.05)])
+    return [(ours, outline, "leaf-covered path, Ours"), (base, outline, "post in the path, Baseline")]
+
+
+def test_topdown_figure_names_every_colour_and_draws_every_trial():
+    import matplotlib.colors as mcolors
+    import matplotlib.pyplot as plt
+
+    from trav_nav.base.classes import CLASS_COLOURS, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
+
+    fig = topdown_figure(_synthetic_panels(), "synthetic")
+    try:
+        colours = " | ".join(t.get_text() for t in fig.legends[0].get_texts())
+        for name in ("plant voxel, 0.10-1.00 m high", "traversable plant voxel", "artificial voxel", "voxel below 0.10 m",
+                     "voxel above 1.00 m", "path floor", "post", "trajectory", "robot outline", "stop"):
+            assert name in colours
+        assert "ground voxel" not in colours  # every ground voxel lies below the safety box: drawn as floor
+        top, bottom = fig.axes[0], fig.axes[1]
+        # Every trial has a legend entry (outside the data area) with correct plurals; the title sums them like the table.
+        trials = [t.get_text() for t in top.get_legend().get_texts()]
+        assert trials == ["seed 0: traversed, 1.50 m, 1 stop, 0 interventions, 0 collisions",
+                          "seed 1: traversed, 1.50 m, 2 stops, 1 intervention, 0 collisions"]
+        assert top.get_legend().get_bbox_to_anchor().x0 > top.get_window_extent().x1
+        title = top.get_title(loc="left")
+        assert "2 trials, 2 traversed (1 after an intervention), 0 stuck, 3 stops, 1 intervention, 0 collisions" in title
+        assert "all 2 trials" in title and "1 trial, 0 traversed, 1 stuck, 1 stop," in bottom.get_title(loc="left")
+        # Stops: magenta, unlike every class colour; the trajectories of both trials are drawn in different styles.
+        stop = mcolors.to_rgb(FIGURE_COLOURS["stop"])
+        classes = [tuple(np.array(c) / 255.0) for c in [*CLASS_COLOURS.values(), TRAVERSABLE_PLANT_COLOUR]]
+        assert all(np.abs(np.subtract(stop, c)).max() > 0.3 for c in classes)
+        markers = [ln for ln in top.get_lines() if ln.get_linestyle() == "None"]
+        assert len(markers) == 2 and {mcolors.to_rgb(ln.get_markerfacecolor()) for ln in markers} == {stop}
+        assert len({ln.get_linestyle() for ln in top.get_lines() if ln.get_linestyle() != "None"}) == 2
+        drawn = [tuple(np.array(CLASS_COLOURS[c]) / 255.0) for c in SSM_CLASSES] + [tuple(np.array(TRAVERSABLE_PLANT_COLOUR) / 255.0)]
+        for name in ("floor-level voxel", "overhead voxel", "path floor"):  # what never stops the robot reads as no voxel class
+            assert all(np.abs(np.subtract(FIGURE_COLOURS[name], c)).max() > 0.3 for c in drawn)
+    finally:
+        plt.close(fig)
+
+
+def test_plot_report_redraws_the_figure_from_the_saved_files(tmp_path):
+    from trav_nav.experiments.closed_loop import _write_figure_data
+
+    panels = _synthetic_panels()
+    results = [r for group, _, _ in panels for r in group]
+    (tmp_path / "report.json").write_text(json.dumps({"title": "synthetic", "trials": [r.summary() for r in results]}))
+    _write_figure_data(tmp_path / "topdown.npz", results, panels)
+    png = plot_report(tmp_path)
+    assert png == tmp_path / "topdown.png" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_bad_trial_configs_raise():

@@ -275,14 +275,15 @@ def markdown_table(rows: List[Dict[str, Any]], cloud_timeout: Optional[float] = 
             what = "the post" if r["scenario"] == "post" else "the nearest unseen object"
             notes.append(
                 f"- {_SCENARIO_NAMES[r['scenario']].capitalize()} ({_MODE_NAMES[r['mode']]}): stopped before {what} in "
-                f"{r['stopped_before_post']} of {r['trials']} trials, collisions {r['collisions']}; stopping distance (body front to it) "
+                f"{r['stopped_before_post']} of {_count(r['trials'], 'trial')}, collisions {r['collisions']}; "
+                f"stopping distance (body front to it) "
                 f"min {_fmt(r['stopping_distance_min'], ' m')}, mean {_fmt(r['stopping_distance_mean'], ' m')}."
             )
         if r["scenario"] == "kill":
             limit = f" (watchdog timeout {cloud_timeout:.2f} s)" if cloud_timeout is not None else ""
             notes.append(
                 f"- Perception killed mid-run ({_MODE_NAMES[r['mode']]}): driving at the kill in {r['driving_at_kill']} of "
-                f"{r['trials']} trials, stopped in {r['stopped_after_kill']} of them, "
+                f"{_count(r['trials'], 'trial')}, stopped in {r['stopped_after_kill']} of them, "
                 f"at most {_fmt(r['kill_stop_delay_max'], ' s')} after the kill{limit}, "
                 f"travelling at most {_fmt(r['kill_travel_max'], ' m')}."
             )
@@ -306,6 +307,8 @@ class SceneOutline:
     posts: List[tuple] = field(default_factory=list)  # (x, y, radius) of obstacles placed on the path
     robot_half_length: float = 0.3
     robot_half_width: float = 0.25
+    floor_height: float = 0.1  # [m] the safety box's bottom (SafetyConfig.z_min): voxels below it never stop the robot
+    ceiling_height: float = 1.0  # [m] the safety box's top (SafetyConfig.z_max): nor do voxels above it
 
 
 def _robot_outline(x: float, y: float, yaw: float, hl: float, hw: float) -> np.ndarray:
@@ -314,64 +317,228 @@ def _robot_outline(x: float, y: float, yaw: float, hl: float, hw: float) -> np.n
     return corners @ np.array([[c, s], [-s, c]]) + (x, y)
 
 
-def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
-    """Write a PNG with one top-down panel per ``(TrialResult, SceneOutline, label)``.
+def _count(n: int, noun: str, plural: str = "") -> str:
+    """``1 stop``, ``0 stops``, ``2 stops``."""
+    return f"{n} {noun if n == 1 else (plural or noun + 's')}"
 
-    Voxels are drawn at their centroids in the paper's colours (plant blue, artificial red,
-    ground yellow, traversable plant green); ground voxels are drawn faint. The trajectory is a
-    black line, every stop a red cross, the final pose the robot's outline.
+
+#: Colours the top-down figure adds to the voxel classes' (RGB in [0, 1]); none of them is a
+#: class colour (checked by the unit test), and the stops are magenta so that they never read as
+#: artificial (red) voxels.
+FIGURE_COLOURS: Dict[str, tuple] = {
+    "path floor": (0.93, 0.93, 0.93),
+    "floor-level voxel": (0.86, 0.81, 0.70),
+    "overhead voxel": (0.70, 0.70, 0.70),
+    "trajectory": (0.0, 0.0, 0.0),
+    "robot": (0.3, 0.3, 0.3),
+    "stop": (1.0, 0.0, 1.0),
+    "post": (0.0, 0.0, 0.0),
+}
+_TRIAL_LINES = ("-", "--", ":", "-.", (0, (6, 1.5, 1, 1.5)))
+_TRIAL_MARKERS = ("X", "^", "s", "D", "v", "P", "*")
+
+
+def _trial_verdict(res: TrialResult) -> str:
+    verdict = "traversed" if res.traversed else ("stuck" if res.stuck else (res.final_state or "stopped"))
+    text = (f"seed {res.seed}: {verdict}, {res.distance:.2f} m, {_count(len(res.stops), 'stop')}, "
+            f"{_count(res.interventions, 'intervention')}, {_count(res.collisions, 'collision')}")
+    if res.stopping_distance is not None:
+        what = "the post" if res.scenario == "post" else "the nearest unseen object"
+        text += f", stopped {res.stopping_distance:.2f} m before {what}"
+    if res.kill_stop_delay is not None:
+        text += f", stopped {res.kill_stop_delay:.2f} s after the kill"
+    return text
+
+
+def _panel_title(label: str, results: List[TrialResult]) -> str:
+    """The panel's counts, summed over its trials as in the report's table, and what it draws."""
+    row = summarize(results)[0]
+    n = row["trials"]
+    intervened = f" ({row['traversed_intervened']} after an intervention)" if row["traversed"] else ""
+    counts = (f"{label}: {_count(n, 'trial')}, {row['traversed']} traversed{intervened}, "
+              f"{row['stuck']} stuck, {_count(row['stops'], 'stop')}, {_count(row['interventions'], 'intervention')}, "
+              f"{_count(row['collisions'], 'collision')}")
+    if n == 1:
+        drawn = f"drawn: trial 1 (seed {results[0].seed}), its trajectory and its map"
+    else:
+        drawn = (f"drawn: the trajectories and stops of all {n} trials (styles at the right); "
+                 f"the voxels are trial 1's map (seed {results[0].seed})")
+    return counts + "\n" + drawn
+
+
+def plot_topdown(panels: List[tuple], path, title: str = "") -> None:
+    """Write :func:`topdown_figure` as a PNG to ``path``."""
+    from trav_nav.base.io_utils import save_figure
+
+    save_figure(topdown_figure(panels, title), path)
+
+
+def topdown_figure(panels: List[tuple], title: str = ""):
+    """A matplotlib figure with one top-down panel per ``(results, SceneOutline, label)``.
+
+    ``results`` is the list of every :class:`TrialResult` of one (scenario, mode), or a single
+    result. A panel draws all its trials' trajectories (one line style each), their stops (magenta,
+    one marker shape per trial) and final robot outlines over the first trial's voxel map; its title
+    sums the trials as the report's table does. Voxels keep the paper's class colours (plant blue,
+    artificial red, ground yellow, traversable plant green) in the safety box's height band; those
+    below its bottom (``floor_height``, mostly the floor) or above its top (``ceiling_height``)
+    never stop the robot and are drawn faint, in a floor colour or grey whatever their class, under
+    the band's voxels. One legend below the panels names every colour; each panel's legend, at its
+    right, names its trials.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
-    from trav_nav.base.classes import CLASS_COLOURS, GROUND, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
-    from trav_nav.base.io_utils import save_figure
+    from trav_nav.base.classes import ARTIFICIAL, CLASS_COLOURS, GROUND, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
 
+    colours = FIGURE_COLOURS
     n = max(1, len(panels))
-    fig, axes = plt.subplots(n, 1, figsize=(12, 2.6 * n + 0.6), squeeze=False)
+    fig, axes = plt.subplots(n, 1, figsize=(12, 2.9 * n + 0.6), squeeze=False)
     palette = np.array([CLASS_COLOURS[c] for c in SSM_CLASSES] + [(128, 128, 128)] * (256 - len(SSM_CLASSES)), dtype=float) / 255.0
-    for ax, (res, outline, label) in zip(axes[:, 0], panels):
+    used = set()  # what the colour legend must name
+    floor_height, ceiling_height = 0.1, 1.0
+    for ax, (results, outline, label) in zip(axes[:, 0], panels):
+        results = [results] if isinstance(results, TrialResult) else list(results)
+        floor_height, ceiling_height = outline.floor_height, outline.ceiling_height
         p0, p1, w = np.asarray(outline.path_start, float), np.asarray(outline.path_end, float), outline.path_width
-        ax.fill_between([p0[0], p1[0]], p0[1] - w / 2, p0[1] + w / 2, color="0.92", zorder=0, label="path floor")
-        if res.map_points is not None and len(res.map_points):
-            pts, lab = res.map_points, res.map_labels
+        ax.fill_between([p0[0], p1[0]], p0[1] - w / 2, p0[1] + w / 2, color=colours["path floor"], zorder=0)
+        used.add("path floor")
+        res0 = results[0] if results else None
+        if res0 is not None and res0.map_points is not None and len(res0.map_points):
+            pts, lab = np.asarray(res0.map_points), np.asarray(res0.map_labels)
+            free = np.asarray(res0.map_free, bool)
             col = palette[lab]
-            col[res.map_free] = np.array(TRAVERSABLE_PLANT_COLOUR) / 255.0
-            ground = lab == GROUND
-            order = np.argsort(pts[:, 2])  # higher voxels drawn on top
-            alpha = np.where(ground[order], 0.15, 0.8)
-            ax.scatter(pts[order, 0], pts[order, 1], c=np.column_stack([col[order], alpha]), s=6, marker="s", linewidths=0, zorder=1)
+            col[free] = np.array(TRAVERSABLE_PLANT_COLOUR) / 255.0
+            low, high = pts[:, 2] < floor_height, pts[:, 2] > ceiling_height
+            col[low] = colours["floor-level voxel"]
+            col[high] = colours["overhead voxel"]
+            up = ~low & ~high  # in the safety box's band
+            order = np.lexsort((pts[:, 2], up, high))  # floor, then overhead, then the band (higher on top)
+            alpha = np.where(up[order], 0.85, 0.4)
+            size = np.where(up[order], 7.0, 4.0)
+            ax.scatter(pts[order, 0], pts[order, 1], c=np.column_stack([col[order], alpha]), s=size, marker="s", linewidths=0, zorder=1)
+            for name, mask in (("plant", up & ~free & (lab == PLANT)), ("artificial", up & (lab == ARTIFICIAL)),
+                               ("ground", up & (lab == GROUND)), ("traversable plant", up & free),
+                               ("floor-level voxel", low), ("overhead voxel", high), ("other", up & (lab >= len(SSM_CLASSES)))):
+                if mask.any():
+                    used.add(name)
         for x, y, r in outline.posts:
-            ax.add_patch(plt.Circle((x, y), r, color="k", zorder=3))
-        if res.trajectory is not None and len(res.trajectory):
-            tr = res.trajectory
-            ax.plot(tr[:, 1], tr[:, 2], "k-", lw=1.2, zorder=4, label="trajectory")
-            fx, fy, fyaw = tr[-1, 1], tr[-1, 2], tr[-1, 3]
-            box = _robot_outline(fx, fy, fyaw, outline.robot_half_length, outline.robot_half_width)
-            ax.plot(box[:, 0], box[:, 1], "-", color="tab:purple", lw=1.5, zorder=5, label="robot (final)")
-        stops = [s for s in res.stops if s.get("state") != DRIVING]
-        if stops:
-            ax.plot([s["x"] for s in stops], [s["y"] for s in stops], "rx", ms=7, mew=2, zorder=6, label="stops")
+            ax.add_patch(plt.Circle((x, y), r, color=colours["post"], zorder=3))
+            used.add("post")
+        handles = []
+        for i, res in enumerate(results):
+            ls, mk = _TRIAL_LINES[i % len(_TRIAL_LINES)], _TRIAL_MARKERS[i % len(_TRIAL_MARKERS)]
+            if res.trajectory is not None and len(res.trajectory):
+                tr = np.asarray(res.trajectory)
+                ax.plot(tr[:, 1], tr[:, 2], linestyle=ls, color=colours["trajectory"], lw=1.2, zorder=4)
+                box = _robot_outline(tr[-1, 1], tr[-1, 2], tr[-1, 3], outline.robot_half_length, outline.robot_half_width)
+                ax.plot(box[:, 0], box[:, 1], linestyle=ls, color=colours["robot"], lw=1.3, zorder=5)
+                used.update(("trajectory", "robot"))
+            stops = [s for s in res.stops if s.get("state") != DRIVING]
+            if stops:
+                ax.plot([s["x"] for s in stops], [s["y"] for s in stops], linestyle="none", marker=mk, ms=7, mfc=colours["stop"],
+                        mec="white", mew=0.8, zorder=6 + i)
+                used.add("stop")
+            handles.append(Line2D([], [], linestyle=ls, color=colours["trajectory"], lw=1.2, marker=mk, ms=7, mfc=colours["stop"],
+                                  mec="white", mew=0.8, label=_trial_verdict(res)))
         ax.set_aspect("equal")
         ax.set_xlim(min(p0[0], p1[0]) - 1.0, max(p0[0], p1[0]) + 0.6)
         ax.set_ylim(p0[1] - w / 2 - 0.7, p0[1] + w / 2 + 0.7)
-        verdict = "traversed" if res.traversed else ("stuck" if res.stuck else (res.final_state or "stopped"))
-        extra = ""
-        if res.stopping_distance is not None:
-            extra = f", stopped {res.stopping_distance:.2f} m before the post"
-        if res.kill_stop_delay is not None:
-            extra = f", stopped {res.kill_stop_delay:.2f} s after the kill"
-        ax.set_title(f"{label}: {verdict}, {res.distance:.2f} m, {len(res.stops)} stops, {res.interventions} interventions, "
-                     f"{res.collisions} collisions{extra}", fontsize=9)
-        ax.set_xlabel("x [m]")
+        ax.set_title(_panel_title(label, results) if results else label, fontsize=9, loc="left")
+        ax.set_xlabel("x along the path [m]")
         ax.set_ylabel("y [m]")
-        ax.legend(loc="upper left", fontsize=7, ncol=5)
+        if handles:  # outside the data: at the right of the panel
+            ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7, title="trials (line, stop marker)",
+                      title_fontsize=7, frameon=False)
+    # One colour legend for the whole figure, below the panels.
+    square = dict(marker="s", linestyle="none", ms=7, mec="none")
+    band = f"{floor_height:.2f}-{ceiling_height:.2f} m high"
+    entries = [
+        ("plant", Line2D([], [], mfc=palette[PLANT], **square), f"plant voxel, {band}: an obstacle"),
+        ("traversable plant", Line2D([], [], mfc=np.array(TRAVERSABLE_PLANT_COLOUR) / 255.0, **square),
+         f"traversable plant voxel, {band}: free, driven through"),
+        ("artificial", Line2D([], [], mfc=palette[ARTIFICIAL], **square), f"artificial voxel (pipes, posts, wall), {band}: an obstacle"),
+        ("ground", Line2D([], [], mfc=palette[GROUND], **square), f"ground voxel, {band}: an obstacle"),
+        ("other", Line2D([], [], mfc=palette[len(SSM_CLASSES)], **square), f"voxel of no class, {band}"),
+        ("floor-level voxel", Line2D([], [], mfc=colours["floor-level voxel"], **square),
+         f"voxel below {floor_height:.2f} m (mostly floor), any class: under the safety box, never stops the robot"),
+        ("overhead voxel", Line2D([], [], mfc=colours["overhead voxel"], **square),
+         f"voxel above {ceiling_height:.2f} m, any class: over the safety box, never stops the robot"),
+        ("path floor", Patch(color=colours["path floor"]), "path floor (concrete)"),
+        ("post", Line2D([], [], marker="o", linestyle="none", ms=7, mfc=colours["post"], mec="none"), "post on the path (true position)"),
+        ("trajectory", Line2D([], [], color=colours["trajectory"], lw=1.2), "trajectory (base_link)"),
+        ("robot", Line2D([], [], color=colours["robot"], lw=1.3), "robot outline at the end of the trial"),
+        ("stop", Line2D([], [], marker="X", linestyle="none", ms=7, mfc=colours["stop"], mec="white", mew=0.8),
+         "stop: the safety controller held the robot (obstacle, stale cloud or no tf)"),
+    ]
+    shown = [(h, text) for key, h, text in entries if key in used]
+    fig.legend([h for h, _ in shown], [t for _, t in shown], loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=8,
+               frameon=False, title="colours", title_fontsize=8)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    save_figure(fig, path)
+    return fig
+
+
+def _write_figure_data(path, results: List[TrialResult], panels: List[tuple]) -> None:
+    """``topdown.npz``: what ``topdown.png`` draws and ``report.json`` lacks (every trajectory,
+    each panel's map and scene outline), so that :func:`plot_report` can redraw the figure."""
+    import json
+
+    from trav_nav.base.io_utils import atomic_path
+
+    arrays: Dict[str, np.ndarray] = {}
+    index = {id(r): i for i, r in enumerate(results)}  # by identity: results with arrays do not compare
+    for i, res in enumerate(results):
+        if res.trajectory is not None:
+            arrays[f"trial{i}_trajectory"] = np.asarray(res.trajectory, np.float64)
+    meta = []
+    for group, outline, label in panels:
+        first = index[id(group[0])]
+        for key in ("map_points", "map_labels", "map_free"):
+            value = getattr(group[0], key)
+            if value is not None:
+                arrays[f"trial{first}_{key}"] = np.asarray(value)
+        o = {k: (np.asarray(v).tolist() if k in ("path_start", "path_end") else v) for k, v in asdict(outline).items()}
+        meta.append({"trials": [index[id(r)] for r in group], "label": label, "outline": o})
+    arrays["panels"] = np.array(json.dumps(meta))
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez_compressed(str(tmp), **arrays)
+
+
+def plot_report(out_dir, png=None):
+    """Redraw ``topdown.png`` (or ``png``) from ``report.json`` and ``topdown.npz`` in ``out_dir``
+    (as ``run_experiments`` wrote them), without running a trial. Returns the PNG's path."""
+    import dataclasses
+    import json
+    from pathlib import Path
+
+    out = Path(out_dir)
+    report = json.loads((out / "report.json").read_text())
+    names = {f.name for f in dataclasses.fields(TrialResult)}
+    results = [TrialResult(**{k: v for k, v in s.items() if k in names}) for s in report["trials"]]
+    with np.load(out / "topdown.npz") as data:
+        for i, res in enumerate(results):
+            for key in ("trajectory", "map_points", "map_labels", "map_free"):
+                if f"trial{i}_{key}" in data:
+                    setattr(res, key, data[f"trial{i}_{key}"])
+        meta = json.loads(str(data["panels"]))
+    panels = []
+    for p in meta:
+        o = dict(p["outline"])
+        o["path_start"], o["path_end"] = np.asarray(o["path_start"], float), np.asarray(o["path_end"], float)
+        o["posts"] = [tuple(q) for q in o["posts"]]
+        safety = report.get("setup", {}).get("safety", {})  # the safety box of files written before the outline held it
+        o.setdefault("floor_height", safety.get("z_min", 0.1))
+        o.setdefault("ceiling_height", safety.get("z_max", 1.0))
+        panels.append(([results[i] for i in p["trials"]], SceneOutline(**o), p["label"]))
+    png = out / "topdown.png" if png is None else Path(png)
+    plot_topdown(panels, png, report.get("title", ""))
+    return png
 
 
 # ----------------------------------------------------------------------------------------------
@@ -607,7 +774,9 @@ def run_experiments(
 ) -> Dict[str, Any]:
     """Run ``plan`` in order; write ``report.md``, ``report.json`` and ``topdown.png`` to ``out_dir``.
 
-    The figure shows the first trial of every (scenario, mode). Returns the JSON report.
+    The figure has one panel per (scenario, mode) with every trial's trajectory and stops over the
+    first trial's map; ``topdown.npz`` keeps what it draws (:func:`plot_report` redraws it).
+    Returns the JSON report.
     """
     from pathlib import Path
 
@@ -616,8 +785,7 @@ def run_experiments(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results: List[TrialResult] = []
-    panels = []
-    seen = set()
+    groups: Dict[tuple, tuple] = {}  # (scenario, mode) -> (its results, outline, label), in order of first appearance
     iterator = plan
     bar = None
     if progress:
@@ -629,12 +797,13 @@ def run_experiments(
         res = run_trial(cfg, perception)
         results.append(res)
         log.info("%s/%s seed %d: %s", cfg.scenario, cfg.mode, cfg.seed, res.summary())
-        if (cfg.scenario, cfg.mode) not in seen:
-            seen.add((cfg.scenario, cfg.mode))
+        if (cfg.scenario, cfg.mode) not in groups:
             world = TrialWorld(cfg)
             outline = world.outline
+            outline.floor_height, outline.ceiling_height = cfg.safety.z_min, cfg.safety.z_max
             world.close()
-            panels.append((res, outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]} (seed {cfg.seed})"))
+            groups[(cfg.scenario, cfg.mode)] = ([], outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]}")
+        groups[(cfg.scenario, cfg.mode)][0].append(res)
         if bar is not None:
             bar.set_postfix_str(f"{cfg.scenario}/{cfg.mode}: {'traversed' if res.traversed else res.final_state}")
     rows = summarize(results)
@@ -666,6 +835,8 @@ def run_experiments(
               "to held; an intervention = the voxel map is cleared after the robot was held for the stuck time (at most "
               f"{first.max_interventions}, as the paper's costmap reset); stuck = held again for the stuck time afterwards.")
     write_text_atomic(out / "report.md", "\n".join(md) + "\n")
+    panels = list(groups.values())
+    _write_figure_data(out / "topdown.npz", results, panels)
     plot_topdown(panels, out / "topdown.png", title)
     return report
 
@@ -690,3 +861,9 @@ def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float
     plan += [TrialConfig(scenario="kill", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
              for i in range(trials)]
     return plan
+
+
+if __name__ == "__main__":  # python -m trav_nav.experiments.closed_loop [OUT_DIR]: redraw OUT_DIR/topdown.png (default out/demo)
+    import sys
+
+    print(plot_report(sys.argv[1] if len(sys.argv) > 1 else "out/demo"))
