@@ -42,6 +42,8 @@ from ..base.parts import NUM_PARTS, PARTS
 
 #: Names of the supported source datasets (the ``domain`` of the simulator's stand-ins).
 SOURCE_DOMAINS: Tuple[str, ...] = ("camvid", "cityscapes", "freiburg_forest")
+#: Label formats of the domains that have several, the default first.
+LABEL_FORMATS: Dict[str, Tuple[str, ...]] = {"camvid": ("colour", "segnet11"), "cityscapes": ("labelIds", "trainIds")}
 
 
 class SourceDatasetError(RuntimeError):
@@ -428,9 +430,9 @@ def open_source_dataset(domain: str, root: PathLike, split: str = "train", label
     ``label_format``: CamVid "colour"/"segnet11", Cityscapes "labelIds"/"trainIds"; None = default.
     """
     if domain == "camvid":
-        return CamVidDataset(root, split, label_format or "colour")
+        return CamVidDataset(root, split, label_format or LABEL_FORMATS["camvid"][0])
     if domain == "cityscapes":
-        return CityscapesDataset(root, split, label_format or "labelIds")
+        return CityscapesDataset(root, split, label_format or LABEL_FORMATS["cityscapes"][0])
     if domain == "freiburg_forest":
         return FreiburgForestDataset(root, split)
     raise SourceDatasetError(f"unknown source domain {domain!r}; expected one of {SOURCE_DOMAINS}")

@@ -41,7 +41,6 @@ DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "training
 
 #: Label formats of the source datasets that have several (:func:`trav_nav.data.sources.open_source_dataset`);
 #: the first is the default.
-LABEL_FORMATS = {"camvid": ("colour", "segnet11"), "cityscapes": ("labelIds", "trainIds")}
 
 
 class ConfigError(ValueError):
@@ -69,7 +68,7 @@ class SourcesConfig:
 
     domains: List[str] = field(default_factory=lambda: ["camvid", "cityscapes", "freiburg_forest"])
     roots: Dict[str, str] = field(default_factory=dict)  #: domain -> dataset folder; default <work_dir>/data/sources/<domain>
-    label_formats: Dict[str, str] = field(default_factory=dict)  #: domain -> label format (:data:`LABEL_FORMATS`)
+    label_formats: Dict[str, str] = field(default_factory=dict)  #: domain -> label format (:data:`trav_nav.data.sources.LABEL_FORMATS`)
     split: str = "train"  #: dataset split to train on
     limit: int = 0  #: most images per dataset; 0 = all
     val_fraction: float = 0.1  #: images held out for early stopping
@@ -351,7 +350,7 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
     ``require_data``: also the default data folders under ``<work_dir>/data`` (a run that does not
     simulate them first).
     """
-    from ..data.sources import SOURCE_DOMAINS
+    from ..data.sources import LABEL_FORMATS, SOURCE_DOMAINS
     from ..model.espnetv2 import SCALES
     from .pseudo_labels import VOTE_MODES
 
