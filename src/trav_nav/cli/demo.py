@@ -17,12 +17,21 @@ from .common import add_common_arguments, load, plan_overrides
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, trials=3, out="out/demo")
     parser.add_argument("--baseline-trials", type=int, default=1, help="trials of the geometry-only baseline (default: %(default)s)")
+    parser.add_argument("--replot", action="store_true",
+                        help="run no trial: redraw <out>/topdown.png from the report.json and topdown.npz of an earlier run")
 
 
 def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from trav_nav.experiments.closed_loop import forward_motion_plan, markdown_table, run_experiments
+    from trav_nav.experiments.closed_loop import forward_motion_plan, markdown_table, plot_report, run_experiments
 
+    if args.replot:
+        try:
+            print(f"figure: {plot_report(args.out)}")
+        except FileNotFoundError as e:
+            sys.stderr.write(f"trav_nav demo --replot: {e}; run the demo into {args.out} first\n")
+            return 2
+        return 0
     perception = load(args)
     if perception is None:
         return 2

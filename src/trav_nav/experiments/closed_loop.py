@@ -862,8 +862,3 @@ def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float
              for i in range(trials)]
     return plan
 
-
-if __name__ == "__main__":  # python -m trav_nav.experiments.closed_loop [OUT_DIR]: redraw OUT_DIR/topdown.png (default out/demo)
-    import sys
-
-    print(plot_report(sys.argv[1] if len(sys.argv) > 1 else "out/demo"))
