@@ -4,6 +4,7 @@ map-threshold, unseen-objects)."""
 import argparse
 import sys
 from pathlib import Path
+from typing import Callable
 
 from ..base.constants import DEFAULT_BUNDLE, PAPER_THRESHOLD
 from ..mapping.voxel_map import VoxelMapConfig
@@ -57,3 +58,22 @@ def plan_overrides(args) -> dict:
     if voxel_map:
         overrides["voxel_map"] = VoxelMapConfig(**voxel_map)
     return overrides
+
+
+def run_closed_loop(args, command: str, make_plan: Callable[..., list], title: str) -> int:
+    """Load ``--model``, build the plan (``make_plan(**plan_overrides(args))``), run it into
+    ``--out`` and print the table; 2 with a message on a missing bundle or a bad argument."""
+    from ..experiments.closed_loop import markdown_table, run_experiments
+
+    perception = load(args)
+    if perception is None:
+        return 2
+    try:
+        plan = make_plan(**plan_overrides(args))
+    except ValueError as e:
+        sys.stderr.write(f"trav_nav {command}: {e}\n")
+        return 2
+    report = run_experiments(plan, perception, args.out, title)
+    print(markdown_table(report["rows"], plan[0].safety.cloud_timeout))
+    print(f"report: {Path(args.out) / 'report.md'}, figure: {Path(args.out) / 'topdown.png'}")
+    return 0

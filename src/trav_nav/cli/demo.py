@@ -9,9 +9,8 @@ leaves; the geometry-only baseline stops. Prints the table and writes ``report.m
 import argparse
 import logging
 import sys
-from pathlib import Path
 
-from .common import add_common_arguments, load, plan_overrides
+from .common import add_common_arguments, run_closed_loop
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from trav_nav.experiments.closed_loop import forward_motion_plan, markdown_table, plot_report, run_experiments
+    from ..experiments.closed_loop import forward_motion_plan, plot_report
 
     if args.replot:
         try:
@@ -32,16 +31,8 @@ def run(args) -> int:
             sys.stderr.write(f"trav_nav demo --replot: {e}; run the demo into {args.out} first\n")
             return 2
         return 0
-    perception = load(args)
-    if perception is None:
-        return 2
-    try:
-        plan = forward_motion_plan(args.trials, args.seed, args.variant, args.path_length, baseline_trials=args.baseline_trials,
-                                   **plan_overrides(args))
-    except ValueError as e:
-        sys.stderr.write(f"trav_nav demo: {e}\n")
-        return 2
-    report = run_experiments(plan, perception, args.out, f"Forward motion through leaf-covered paths (greenhouse {args.variant})")
-    print(markdown_table(report["rows"], plan[0].safety.cloud_timeout))
-    print(f"report: {Path(args.out) / 'report.md'}, figure: {Path(args.out) / 'topdown.png'}")
-    return 0
+    return run_closed_loop(
+        args, "demo",
+        lambda **overrides: forward_motion_plan(args.trials, args.seed, args.variant, args.path_length,
+                                                baseline_trials=args.baseline_trials, **overrides),
+        f"Forward motion through leaf-covered paths (greenhouse {args.variant})")

@@ -7,10 +7,8 @@ the watchdog timeout). Writes ``report.md``, ``report.json`` and ``topdown.png``
 
 import argparse
 import logging
-import sys
-from pathlib import Path
 
-from .common import add_common_arguments, load, plan_overrides
+from .common import add_common_arguments, run_closed_loop
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,17 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from trav_nav.experiments.closed_loop import full_plan, markdown_table, run_experiments
+    from ..experiments.closed_loop import full_plan
 
-    perception = load(args)
-    if perception is None:
-        return 2
-    try:
-        plan = full_plan(args.trials, args.seed, args.variant, args.path_length, **plan_overrides(args))
-    except ValueError as e:
-        sys.stderr.write(f"trav_nav navigation-report: {e}\n")
-        return 2
-    report = run_experiments(plan, perception, args.out, f"Closed-loop navigation experiments (greenhouse {args.variant})")
-    print(markdown_table(report["rows"], plan[0].safety.cloud_timeout))
-    print(f"report: {Path(args.out) / 'report.md'}, figure: {Path(args.out) / 'topdown.png'}")
-    return 0
+    return run_closed_loop(
+        args, "navigation-report",
+        lambda **overrides: full_plan(args.trials, args.seed, args.variant, args.path_length, **overrides),
+        f"Closed-loop navigation experiments (greenhouse {args.variant})")
