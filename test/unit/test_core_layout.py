@@ -36,6 +36,8 @@ def test_core_files_import_no_ros_at_top_level():
 def test_importing_every_core_module_loads_no_rospy():
     modules = []
     for path in _core_files():
+        if path.name == "__main__.py":  # importing it runs the command line
+            continue
         parts = path.relative_to(SRC).with_suffix("").parts
         if parts[-1] == "__init__":
             parts = parts[:-1]
