@@ -17,6 +17,18 @@ export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-$MUJOCO_GL}"
 export MALLOC_MMAP_THRESHOLD_=1000000000 MALLOC_TRIM_THRESHOLD_=1000000000 MALLOC_TOP_PAD_=268435456
 export PYTHONDONTWRITEBYTECODE=1
 export ROS_HOME="${ROS_HOME:-$_trav_nav_root/.ws/ros_home}"
-# shellcheck disable=SC1091
-source "$_trav_nav_root/.ws/devel/setup.bash"
+# catkin's setup.bash passes its positional arguments on to setup.sh: source it from a function
+# called without any, so that the caller's arguments (a script's "$@") never reach it.
+_trav_nav_source_ws() {
+  # shellcheck disable=SC1091
+  source "$_trav_nav_root/.ws/devel/setup.bash"
+}
+_trav_nav_source_ws
+unset -f _trav_nav_source_ws
+# roscd, rosls, ... are shell functions of rosbash (Noetic's setup.bash sources them; Debian puts
+# them with bash's completions).
+if [ -f /usr/share/bash-completion/completions/rosbash ] && ! type roscd >/dev/null 2>&1; then
+  # shellcheck disable=SC1091
+  source /usr/share/bash-completion/completions/rosbash
+fi
 unset _trav_nav_root
