@@ -97,7 +97,8 @@ $(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup
 
 # A rosdep database for catkin_lint without network: Debian's rosdep rules for the ROS packages
 # and test/rosdep/keys.yaml for the other keys of package.xml, under $(ROSDEP_HOME) (not ~/.ros),
-# with an empty rosdistro index so that nothing is downloaded.
+# with an empty rosdistro index so that nothing is downloaded (its one rosdep view is 'debian'). The
+# workspace is sourced for the check, so that the underlay's move_base counts as known.
 ROSDEP_HOME := $(WS)/rosdep_home
 ROSDEP_ENV := ROS_HOME=$(ROSDEP_HOME) ROSDEP_SOURCE_PATH=$(ROSDEP_HOME)/sources.list.d \
   ROSDISTRO_INDEX_URL=file://$(ROSDEP_HOME)/index-v4.yaml
@@ -113,7 +114,7 @@ lint: setup $(STAMPS)/rosdep
 	@echo "== ruff"
 	@$(VENV)/bin/ruff check .
 	@echo "== catkin_lint --strict (dependency keys checked against rosdep)"
-	@$(ROSDEP_ENV) catkin_lint --strict -W2 $(WS)/src/trav_nav
+	@$(RUN_ENV) $(ROSDEP_ENV) catkin_lint --strict -W2 --rosdistro debian $(WS)/src/trav_nav
 	@echo
 
 unit: setup
