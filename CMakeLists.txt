@@ -27,10 +27,9 @@ install(DIRECTORY config launch models
 if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   # forward_leaves.test (closed loop through the whole leaf-covered path with the ROS nodes and
-  # the trained bundle) is run by hand: with the committed bundle (tem.unlabeled: plant) it passed
-  # 7 of 7 runs on this machine, but with the previous one it passed 3 of 4 and the fourth (a CI run)
-  # stopped for good at 5.2 m, at leaf stalks the TEM does not free (README, "Known limitations").
-  # Seven runs do not make it safe to gate CI on.
+  # the trained bundle) is run by hand: whether the robot gets through depends on the bundle
+  # freeing every leaf stalk in the path, which the TEM does not always do (README, "Known
+  # limitations"), so it cannot gate CI.
   # The in-process trials of the same drive run in CI with ground-truth perception
   # (test/unit/test_experiments_closed_loop.py).
   add_rostest(test/rostest/conversion_roundtrip.test)
