@@ -145,10 +145,15 @@ def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
 
 
 def step_simulate(cfg: "TrainingConfig") -> Dict:
-    """The pipeline step ``simulate-data``: :func:`simulate_training_data` into ``<work_dir>/data``."""
+    """The pipeline step ``simulate-data``: :func:`simulate_training_data` into ``<work_dir>/data``
+    (distributed: rank 0 simulates, the others wait)."""
+    from ..training.distributed import barrier
     from ..training.pipeline import start_step, update_report, work_dir
 
-    start_step(cfg, "simulate")
-    summary = simulate_training_data(cfg, work_dir(cfg) / "data")
-    update_report(cfg, "simulate", summary)
+    ctx = start_step(cfg, "simulate")
+    summary: Dict = {}
+    if ctx.is_main:
+        summary = simulate_training_data(cfg, work_dir(cfg) / "data")
+        update_report(cfg, "simulate", summary)
+    barrier(ctx)
     return summary

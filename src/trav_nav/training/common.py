@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from ..model.network import IMAGENET_MEAN, IMAGENET_STD, NetOutput, TravNet
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
-from .distributed import DistContext, barrier, make_sampler, reduce_mean, wrap_model
+from .distributed import DistContext, barrier, broadcast_state, make_sampler, reduce_mean, wrap_model
 
 log = logging.getLogger(__name__)
 
@@ -178,6 +178,9 @@ def fit_segmentation(net: TravNet, train: SegmentationArrays, val: Optional[Segm
             count += len(index)
             bar.set_postfix(loss=f"{total / max(count, 1):.3f}", **{k: f"{v:.3f}" for k, v in stats.items()})
         train_loss = reduce_mean(total / max(count, 1), count, ctx)
+        # parameters agree (DDP), batch-norm running statistics are each process's own: keep rank 0's,
+        # as DDP does before every forward, so that the held-out loss and the checkpoint see one model
+        broadcast_state(net, ctx, buffers_only=True)
         val_loss = evaluate_loss(net, val, loss_fn, cfg, ctx) if val is not None and len(val) else math.nan
         history["train_loss"].append(train_loss)
         history["val_loss"].append(val_loss)

@@ -5,15 +5,28 @@ same command with ``torchrun --nproc_per_node=N -m trav_nav.cli train-ssm --devi
 torchrun sets ``WORLD_SIZE``/``RANK``/``LOCAL_RANK``, each process then trains on its shard of
 every epoch (:func:`make_sampler` -> DistributedSampler), gradients are averaged by DDP, and only
 rank 0 writes checkpoints, images and reports (:attr:`DistContext.is_main`).
+
+What is averaged: the SSM's gradients by DDP (the mean of the ranks' per-batch mean losses);
+batch-norm statistics are per process in each forward and rank 0's running statistics are the
+ones kept (DDP broadcasts them before every forward, :func:`broadcast_state` at every epoch end);
+the TEM's gradients by :func:`average_gradients`, weighted by each rank's counted pixels, which
+makes N processes with batch b step exactly as one process with batch N * b; reported losses by
+:func:`reduce_mean`. Tested on CPU with gloo under torchrun in test/unit/test_training_distributed.py.
 """
 
 import os
 from dataclasses import dataclass
-from typing import Optional
+from datetime import timedelta
+from typing import Iterable, Optional
 
 import torch
 import torch.distributed as dist
 from torch import nn
+
+#: How long a collective waits for the other processes. The ranks wait at a barrier while rank 0
+#: alone simulates, pseudo-labels, makes masks, caches TEM features or writes the bundle, which can
+#: take longer than torch's defaults (NCCL 10 min, gloo 30 min).
+TIMEOUT = timedelta(hours=1)
 
 
 @dataclass
@@ -46,7 +59,7 @@ def init_distributed(device: str = "cpu") -> DistContext:
         else:
             dev = torch.device("cpu")
         if not dist.is_initialized():
-            dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo")
+            dist.init_process_group(backend="nccl" if dev.type == "cuda" else "gloo", timeout=TIMEOUT)
         return DistContext(dist.get_rank(), dist.get_world_size(), dev)
     return DistContext(0, 1, torch.device(device))
 
@@ -77,6 +90,38 @@ def reduce_mean(value: float, weight: float, ctx: DistContext) -> float:
     t = torch.tensor([value * weight, weight], dtype=torch.float64, device=ctx.device)
     dist.all_reduce(t)
     return float(t[0] / max(float(t[1]), 1e-12))
+
+
+def broadcast_state(module: nn.Module, ctx: DistContext, buffers_only: bool = False) -> None:
+    """Copy rank 0's buffers (and parameters unless ``buffers_only``) of ``module`` to every process."""
+    if not ctx.distributed:
+        return
+    tensors = list(module.buffers()) if buffers_only else [*module.parameters(), *module.buffers()]
+    with torch.no_grad():
+        for t in tensors:
+            dist.broadcast(t.data, 0)
+
+
+def average_gradients(params: Iterable[nn.Parameter], weight: float, ctx: DistContext) -> None:
+    """Replace the gradients of ``params`` by their mean over the processes weighted by ``weight``
+    (this process's share of the loss' denominator, e.g. its counted pixels): sum_r w_r g_r / sum_r w_r.
+
+    With per-process losses that are means over w_r items this is the gradient of the mean over all
+    items, i.e. what one process computes on the union of the batches. A process whose batch is empty
+    passes weight 0 (missing gradients count as zeros). One all_reduce for all ``params``.
+    """
+    params = list(params)
+    if not ctx.distributed:
+        return
+    flat = [(p.grad if p.grad is not None else torch.zeros_like(p)).reshape(-1) * weight for p in params]
+    t = torch.cat(flat + [torch.tensor([float(weight)], dtype=flat[0].dtype, device=ctx.device)])
+    dist.all_reduce(t)
+    total = max(float(t[-1]), 1e-12)
+    offset = 0
+    for p in params:
+        n = p.numel()
+        p.grad = (t[offset:offset + n] / total).view_as(p).clone()
+        offset += n
 
 
 def barrier(ctx: DistContext) -> None:

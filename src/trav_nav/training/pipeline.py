@@ -239,10 +239,19 @@ def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
 
 
 def step_make_masks(cfg: Config) -> Dict:
-    """Traversability masks of the recorded traversal; coverage/precision against the simulator's GT if present."""
-    start_step(cfg, "make-masks")
-    recording, trajectory = traversal_dir(cfg), cfg.masks.trajectory or None
+    """Traversability masks of the recorded traversal; coverage/precision against the simulator's GT if present.
+
+    Distributed: rank 0 makes them, the others wait and return its summary."""
+    ctx = start_step(cfg, "make-masks")
     out = work_dir(cfg) / "masks"
+    if ctx.is_main:
+        summary = _make_masks(cfg, out)
+    barrier(ctx)
+    return summary if ctx.is_main else json.loads((out / "report.json").read_text())
+
+
+def _make_masks(cfg: Config, out: Path) -> Dict:
+    recording, trajectory = traversal_dir(cfg), cfg.masks.trajectory or None
     t0 = time.time()
     result = make_masks(recording, cfg.masks.mask_config(), out, trajectory)
     summary: Dict[str, Any] = {"recording": str(recording), "frames": int(len(result.frames)), "map_voxels": result.num_map_voxels,
@@ -300,6 +309,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
         print_warnings(update_report(cfg, "train_tem", summary), "train_tem")
+    barrier(ctx)  # tem/model.pt exists for every rank once this returns
     return summary
 
 
@@ -334,6 +344,7 @@ def step_calibrate(cfg: Config) -> Dict:
         write_json_atomic(work_dir(cfg) / "calibration.json", _json(summary))
         print_warnings(update_report(cfg, "calibration", {k: v for k, v in summary.items() if not k.endswith("counts")}),
                        "calibration")
+    barrier(ctx)
     return summary
 
 
@@ -358,11 +369,18 @@ def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
 
 def step_bundle(cfg: Config) -> Dict:
     """Write the model bundle (TorchScript + c + likelihood tables + provenance + the training
-    warnings of ``report.json``) and the training report."""
+    warnings of ``report.json``) and the training report. Distributed: rank 0 writes, the others wait."""
+    ctx = start_step(cfg, "bundle")
+    if ctx.is_main:
+        summary = _bundle(cfg)
+    barrier(ctx)
+    return summary if ctx.is_main else {"path": str(bundle_path(cfg))}
+
+
+def _bundle(cfg: Config) -> Dict:
     from ..model.bundle import BundleMeta, save_bundle
     from ..model.network import TravNet
 
-    start_step(cfg, "bundle")
     state = load_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE)
     net = TravNet(**state["net_config"])
     net.load_state_dict(state["model"])
@@ -462,6 +480,8 @@ def build_model(cfg: Config, resume: bool = False, before: Optional[Dict[str, Ca
         times[name] = time.time() - t0
         log.info("step %s: %.0f s", name, times[name])
         print(f"== {name}: {times[name]:.0f} s", flush=True)
+    if not init_distributed(cfg.device).is_main:  # rank 0 writes the report and prints
+        return times
     warnings = update_report(cfg, "timing_seconds", dict(times, total=sum(times.values())))
     write_training_report(cfg, report_path(cfg))
     if warnings:

@@ -21,7 +21,7 @@ from ..base.classes import OTHER
 from ..model.network import TravNet
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, fit_segmentation
-from .distributed import DistContext
+from .distributed import DistContext, barrier
 from .losses import enet_class_weights, segmentation_loss
 
 log = logging.getLogger(__name__)
@@ -43,6 +43,7 @@ def train_source_model(train: SegmentationArrays, val: Optional[SegmentationArra
     summary = fit_segmentation(net, train, val, loss_fn, cfg, Path(out_dir) / "checkpoints", ctx, resume, desc=f"source {domain}")
     if ctx.is_main:
         save_checkpoint(Path(out_dir) / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "domain": domain})
+    barrier(ctx)  # model.pt exists for every rank once this returns
     summary["class_weights"] = weights.cpu().tolist()
     return summary
 

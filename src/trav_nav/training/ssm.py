@@ -22,7 +22,7 @@ from ..base.classes import IGNORE_INDEX, NUM_SSM_CLASSES
 from ..model.network import TravNet
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import FitConfig, SegmentationArrays, fit_segmentation
-from .distributed import DistContext
+from .distributed import DistContext, barrier
 from .losses import enet_class_weights, uncertainty_weighted_loss
 
 log = logging.getLogger(__name__)
@@ -66,6 +66,7 @@ def train_ssm(train: SegmentationArrays, val: Optional[SegmentationArrays], cfg:
     summary = fit_segmentation(net, train, val, loss_fn, cfg, Path(out_dir) / "checkpoints", ctx, resume, desc="SSM")
     if ctx.is_main:
         save_checkpoint(Path(out_dir) / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config()})
+    barrier(ctx)  # model.pt exists for every rank once this returns
     summary.update(class_weights=weights.cpu().tolist(), init_tensors_copied=copied,
                    init_model=None if init_model is None else str(init_model))
     return summary

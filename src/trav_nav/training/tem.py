@@ -41,7 +41,7 @@ from ..model.network import TEM_IN_CHANNELS, TravNet
 from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
 from .common import DERIVED, predict_batches
-from .distributed import DistContext, barrier, reduce_mean
+from .distributed import DistContext, average_gradients, barrier, broadcast_state, reduce_mean
 from .masks import read_mask
 
 log = logging.getLogger(__name__)
@@ -114,13 +114,21 @@ def cache_features(net: TravNet, images: np.ndarray, path: Path, device: torch.d
     return np.load(str(path), mmap_mode="r")
 
 
-def _crop(features: np.ndarray, masks: np.ndarray, index: np.ndarray, rng, cw: int, ch: int):
-    n, c, h, w = features.shape
+def _crop_offsets(shape: Tuple[int, ...], n: int, rng, cw: int, ch: int):
+    """(xs, ys) of ``n`` random crops of frames ``shape`` (N, C, H, W), or None for whole frames."""
+    h, w = shape[2], shape[3]
     if cw <= 0 or ch <= 0 or (cw >= w and ch >= h):
-        return np.asarray(features[np.sort(index)]), masks[np.sort(index)]
+        return None
     cw, ch = min(cw, w), min(ch, h)
-    xs = rng.integers(0, w - cw + 1, len(index))
-    ys = rng.integers(0, h - ch + 1, len(index))
+    return rng.integers(0, w - cw + 1, n), rng.integers(0, h - ch + 1, n)
+
+
+def _crop(features: np.ndarray, masks: np.ndarray, index: np.ndarray, offsets, cw: int, ch: int):
+    if offsets is None:
+        return np.asarray(features[np.sort(index)]), masks[np.sort(index)]
+    h, w = features.shape[2], features.shape[3]
+    cw, ch = min(cw, w), min(ch, h)
+    xs, ys = offsets
     f = np.stack([features[i, :, y:y + ch, x:x + cw] for i, x, y in zip(index, xs, ys)])
     m = np.stack([masks[i, y:y + ch, x:x + cw] for i, x, y in zip(index, xs, ys)])
     return f, m
@@ -218,8 +226,6 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     tem_params = list(net.tem_parameters())
     for p in tem_params:
         p.requires_grad_(True)
-    if ctx.distributed:  # average the TEM's gradients by hand (one conv; DDP would wrap the whole net)
-        import torch.distributed as dist
     opt = torch.optim.Adam(tem_params, lr=cfg.lr)
     train_idx, held_idx = split_blocks(len(features), cfg.heldout_fraction, cfg.heldout_block)
     if held_idx.size == 0 or not (masks[held_idx] == 1).any():
@@ -237,31 +243,41 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
         start, best_loss, best_epoch = int(state["epoch"]), float(state["best_loss"]), int(state["best_epoch"])
         history = {k: list(v) for k, v in state["history"].items()}
         log.info("TEM: resumed at epoch %d", start)
-    steps = int(math.ceil(len(train_idx) / (cfg.batch_size * ctx.world_size)))
+    # Distributed: step s takes the global batch order[s*B:(s+1)*B], B = batch_size * world_size, and
+    # its crops from the (seed, epoch) generator that every rank shares; rank r trains on every
+    # world_size-th of them and the gradients are averaged weighted by counted pixels, so that N
+    # processes with batch b step as one process with batch N * b (same frames, crops, learning rate).
+    broadcast_state(net.tem, ctx)
+    step_size = cfg.batch_size * ctx.world_size
+    steps = int(math.ceil(len(train_idx) / step_size))
     t0 = time.time()
     epochs_run = 0
     bar = tqdm(range(start, cfg.epochs), desc="TEM", disable=not ctx.is_main, mininterval=2.0)
     for epoch in bar:
         rng = np.random.default_rng([cfg.seed, epoch])
-        order = rng.permutation(train_idx)[ctx.rank::ctx.world_size]
+        order = rng.permutation(train_idx)
         total, count = 0.0, 0
-        for s, b in enumerate(_batches(order, cfg.batch_size)):
+        for s in range(steps):
             lr = cyclical_lr(epoch + s / max(steps, 1), cfg.lr, cfg.lr_factor, cfg.lr_up_epochs, cfg.lr_down_epochs)
             for g in opt.param_groups:
                 g["lr"] = lr
-            f, m = _crop(features, masks, b, rng, cfg.crop_width, cfg.crop_height)
-            logit = _tem_logits(net, f, ctx.device)
-            y = torch.from_numpy(m.astype(np.float32)).to(ctx.device)[:, None]
-            loss = pu_bce(logit, y)
+            batch = order[s * step_size:(s + 1) * step_size]
+            offsets = _crop_offsets(features.shape, len(batch), rng, cfg.crop_width, cfg.crop_height)
+            b = batch[ctx.rank::ctx.world_size]  # may be empty on the last step; the rank still joins the all_reduce
             opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if ctx.distributed:
-                for p in tem_params:
-                    dist.all_reduce(p.grad)
-                    p.grad /= ctx.world_size
+            counted = 0
+            if len(b):
+                mine = None if offsets is None else (offsets[0][ctx.rank::ctx.world_size], offsets[1][ctx.rank::ctx.world_size])
+                f, m = _crop(features, masks, b, mine, cfg.crop_width, cfg.crop_height)
+                logit = _tem_logits(net, f, ctx.device)
+                y = torch.from_numpy(m.astype(np.float32)).to(ctx.device)[:, None]
+                loss = pu_bce(logit, y)
+                loss.backward()
+                counted = int((y != IGNORE).sum())
+                total += float(loss.detach()) * len(b)
+                count += len(b)
+            average_gradients(tem_params, counted, ctx)
             opt.step()
-            total += float(loss.detach()) * len(b)
-            count += len(b)
         train_loss = reduce_mean(total / max(count, 1), count, ctx)
         val_loss = heldout_loss(net, features, masks, held_idx, cfg, ctx)
         history["train_loss"].append(train_loss)
