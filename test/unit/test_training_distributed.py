@@ -12,13 +12,13 @@ What is compared, and to which tolerance:
   training frames so that the last step has 1 frame: rank 1's batch is empty). The TEM is one conv
   without batch statistics and its gradients are averaged weighted by counted pixels, so both runs
   take the same steps; only the order of float32 sums differs. Tolerance ``TOL`` = 1e-5 (max abs
-  difference of the TEM's parameters after 3 epochs, held-out losses, c); observed 1.5e-7.
+  difference of the TEM's parameters after 3 epochs, held-out losses, c).
 * Gradient averaging of DDP (:func:`~trav_nav.training.distributed.wrap_model`,
   :func:`~trav_nav.training.distributed.make_sampler`, :func:`~trav_nav.training.distributed.reduce_mean`)
   on a small module without batch norm: rank r gets perm[r::2] of the sampler's permutation, one
   process with batch 2b over the same permutation sees the same samples per step, and DDP averages
   the gradients of per-sample mean losses, so the parameters after 6 Adam steps agree to ``TOL``
-  (observed 3e-8, float32 rounding; the parameters moved by 5e-2).
+  (float32 rounding only).
 * SSM (:func:`~trav_nav.training.ssm.train_ssm`): TravNet has batch norm, whose statistics are per
   process batch, and each rank draws its own crops, so 2 processes cannot equal one; checked instead:
   both ranks finish with the same history, the training loss falls, parameters and buffers are
@@ -28,10 +28,9 @@ What is compared, and to which tolerance:
   hold exactly the expected files (no temporary or partial file).
 * Resume: runs interrupted after epoch 1 (an exception out of the epoch-end barrier on both ranks,
   after rank 0's checkpoint) are resumed by new processes and end where the uninterrupted runs
-  end (``TOL``; observed 0.0: every epoch seeds its own sampler, crops and learning rate).
+  end (``TOL``; every epoch seeds its own sampler, crops and learning rate).
 
-Skipped only if torch.distributed or gloo is unavailable. Duration: 26-37 s on 2 cores with other jobs
-running (two torchrun launches of 10-18 s, about half of each is start-up).
+Skipped only if torch.distributed or gloo is unavailable. Two torchrun launches of a few seconds each.
 """
 
 import json
