@@ -1,0 +1,388 @@
+"""Node load of the ROS stack on the simulator: rates, times, stale-cloud stops, CPU by node.
+
+Starts, headless and on a private ROS master, one configuration at a time, lets the robot drive
+forward for a fixed wall time and reports from the topics (prints a table, asserts nothing):
+
+* the perception node's ``/diagnostics``: processed rate (``rate_hz``) against ``received_hz``
+  (synchronized RGB-D pairs; the camera runs at 5 Hz), ``dropped_replaced``, skipped frames,
+  stage times (network, map, cycle) and its own image-stamp -> publish latency;
+* ``obstacle_cloud``: rate per wall second and per sim second, and the latency from the cloud's
+  header stamp (= the image stamp) to the sim clock at receipt here;
+* the safety controller's ``~state``: stops by reason (transitions from ``driving`` into a held
+  state), the share of cycles in each state;
+* CPU per node process (utime + stime from ``/proc/<pid>/stat``, threads and child processes
+  included) in % of one core, so that the simulator's share of the 2 cores is visible.
+
+Configurations (``--configs``):
+
+* ``a``: ``demo.launch`` (greenhouse_sim + perception_node + safety_controller);
+* ``b``: ``sim_navigation.launch`` (adds scan_filter + move_base) plus the safety controller of
+  ``forward_motion.launch``, from a launch file written into ``--out``; move_base gets no goal, so
+  it only keeps its costmaps up to date while the safety controller drives;
+* ``c``: ``a`` beside 2 busy-loop processes (one per core) started after the warm-up.
+
+The default run (``a`` for 20 s) keeps ``make bench`` short; without ``roslaunch`` or the package
+it prints why and exits 0. The README's run:
+
+    source scripts/env.bash; python bench/bench_node_load.py --configs a,b,c --duration 120 --out out/bench_node_load
+"""
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import statistics
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = {
+    "a": "demo.launch (sim + perception + safety controller)",
+    "b": "sim_navigation.launch (+ scan_filter + move_base) + safety controller",
+    "c": "a + 2 busy-loop processes",
+}
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+MAP_STAGES = ("projection", "binning", "bayes_update", "pruning", "clouds")  # after the network
+HELD = ("obstacle", "holdoff", "stale_cloud", "no_cloud", "no_tf")
+
+CONFIG_B_LAUNCH = """<launch>
+  <!-- written by bench/bench_node_load.py: sim_navigation.launch + the forward safety controller -->
+  <include file="$(find trav_nav)/launch/sim_navigation.launch"/>
+  <node pkg="trav_nav" type="safety_controller" name="safety_controller" output="screen">
+    <rosparam file="$(find trav_nav)/config/safety_controller.yaml" command="load"/>
+  </node>
+</launch>
+"""
+
+
+# ------------------------------------------------------------------ processes and CPU
+def _proc_table():
+    """pid -> (ppid, utime + stime ticks) of every process."""
+    table = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        table[int(entry)] = (int(fields[1]), int(fields[11]) + int(fields[12]))
+    return table
+
+
+def _cmdline(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return [a.decode(errors="replace") for a in f.read().split(b"\0") if a]
+    except OSError:
+        return []
+
+
+def _name(pid):
+    args = _cmdline(pid)
+    for a in args:
+        if a.startswith("__name:="):
+            return a.split(":=", 1)[1]
+    for a in args[:3]:
+        base = os.path.basename(a)
+        if base in ("rosmaster", "roslaunch", "rosout"):
+            return base
+    return os.path.basename(args[1] if len(args) > 1 and "python" in args[0] else (args[0] if args else str(pid)))
+
+
+def node_cpu_ticks(root_pid, extra):
+    """{name: ticks} for the direct children of roslaunch (with their descendants), roslaunch
+    itself and the ``extra`` {name: pid} processes (without their children)."""
+    table = _proc_table()
+    children = {}
+    for pid, (ppid, _) in table.items():
+        children.setdefault(ppid, []).append(pid)
+
+    def subtree(pid):
+        total, stack = 0, [pid]
+        while stack:
+            p = stack.pop()
+            total += table.get(p, (0, 0))[1]
+            stack.extend(children.get(p, []))
+        return total
+
+    out = {"roslaunch": table.get(root_pid, (0, 0))[1]}
+    for pid in children.get(root_pid, []):
+        name = _name(pid)
+        out[name] = out.get(name, 0) + subtree(pid)
+    for name, pid in extra.items():  # own threads only (roslaunch is a child of this script)
+        out[name] = out.get(name, 0) + table.get(pid, (0, 0))[1]
+    return out
+
+
+# ------------------------------------------------------------------ one configuration (child process)
+def _pct(values, q):
+    if not values:
+        return float("nan")
+    s = sorted(values)
+    return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
+
+
+def run_one(config, duration, warmup_timeout, port, out_dir):
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}")
+    os.environ["ROS_MASTER_URI"] = env["ROS_MASTER_URI"]
+    if config == "b":
+        launch = out_dir / "config_b.launch"
+        launch.write_text(CONFIG_B_LAUNCH)
+        args = ["roslaunch", "-p", str(port), str(launch)]
+    else:
+        args = ["roslaunch", "-p", str(port), "trav_nav", "demo.launch"]
+    log = open(out_dir / f"roslaunch_{config}.log", "w")
+    launch_proc = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    busy = []
+    try:
+        import rosgraph
+
+        master = rosgraph.Master("/bench_node_load")
+        t0 = time.monotonic()
+        while True:
+            if launch_proc.poll() is not None:
+                raise RuntimeError(f"roslaunch exited with {launch_proc.returncode}; see {log.name}")
+            try:
+                if master.hasParam("/use_sim_time"):
+                    break
+            except Exception:
+                pass
+            if time.monotonic() - t0 > 60:
+                raise RuntimeError("no ROS master with /use_sim_time after 60 s")
+            time.sleep(0.5)
+        return _measure(config, duration, warmup_timeout, launch_proc, busy)
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+        try:
+            os.killpg(launch_proc.pid, signal.SIGINT)
+            launch_proc.wait(timeout=20)
+        except (subprocess.TimeoutExpired, ProcessLookupError):
+            try:
+                os.killpg(launch_proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            launch_proc.wait()
+        log.close()
+
+
+def _measure(config, duration, warmup_timeout, launch_proc, busy):
+    import rospy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+
+    rospy.init_node("bench_node_load", anonymous=True, disable_signals=True)
+    lock = threading.Lock()
+    rec = {"on": False, "clouds": [], "diag": [], "states": [], "first_cloud": None}
+
+    def on_cloud(msg):
+        now = rospy.get_rostime().to_sec()
+        wall = time.monotonic()
+        _seq, secs, nsecs = struct.unpack_from("<III", msg._buff, 0)
+        with lock:
+            if rec["first_cloud"] is None:
+                rec["first_cloud"] = wall
+            if rec["on"]:
+                rec["clouds"].append((wall, now, secs + 1e-9 * nsecs))
+
+    def on_diag(msg):
+        for st in msg.status:
+            if "perception" in st.name:
+                with lock:
+                    if rec["on"]:
+                        rec["diag"].append({kv.key: kv.value for kv in st.values})
+
+    def on_state(msg):
+        with lock:
+            if rec["on"]:
+                rec["states"].append(json.loads(msg.data)["state"])
+
+    rospy.Subscriber("/obstacle_cloud", rospy.AnyMsg, on_cloud, queue_size=20)
+    rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=20)
+    rospy.Subscriber("/safety_controller/state", String, on_state, queue_size=200)
+    t0 = time.monotonic()
+    while rec["first_cloud"] is None:
+        if launch_proc.poll() is not None:
+            raise RuntimeError(f"roslaunch exited with {launch_proc.returncode} before the first obstacle_cloud")
+        if time.monotonic() - t0 > warmup_timeout:
+            raise RuntimeError(f"no obstacle_cloud within {warmup_timeout:.0f} s")
+        time.sleep(0.2)
+    warmup = time.monotonic() - t0
+    time.sleep(3.0)  # let the first frames' start-up cost pass
+    extra = {}
+    if config == "c":
+        for i in range(2):
+            p = subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            busy.append(p)
+            extra[f"busy_loop_{i}"] = p.pid
+    extra["bench (this script)"] = os.getpid()
+    ticks0 = node_cpu_ticks(launch_proc.pid, extra)
+    load0 = os.getloadavg()
+    wall0, sim0 = time.monotonic(), rospy.get_rostime().to_sec()
+    with lock:
+        rec["on"] = True
+    time.sleep(duration)
+    with lock:
+        rec["on"] = False
+    wall1, sim1 = time.monotonic(), rospy.get_rostime().to_sec()
+    ticks1 = node_cpu_ticks(launch_proc.pid, extra)
+    load1 = os.getloadavg()
+    if launch_proc.poll() is not None:
+        raise RuntimeError(f"roslaunch exited with {launch_proc.returncode} during the measurement")
+    wall, sim = wall1 - wall0, sim1 - sim0
+    cpu = {n: 100.0 * (ticks1.get(n, 0) - ticks0.get(n, 0)) / CLK_TCK / wall for n in ticks1}
+    cpu = {n: round(v, 1) for n, v in sorted(cpu.items(), key=lambda kv: -kv[1]) if v >= 0.05}
+
+    def diag_values(key):
+        out = []
+        for d in rec["diag"]:
+            try:
+                v = float(d[key])
+            except (KeyError, ValueError):
+                continue
+            if v == v:
+                out.append(v)
+        return out
+
+    times = {}
+    for key in sorted({k for d in rec["diag"] for k in d if k.startswith("time_")}):
+        v = diag_values(key)
+        times[key[len("time_"):-len("_ms")]] = round(statistics.mean(v), 2) if v else None
+    map_stages = [times.get(k) for k in MAP_STAGES if times.get(k) is not None]
+    times["map"] = round(sum(map_stages), 2) if map_stages else None
+    skipped = Counter()
+    for d in rec["diag"]:
+        for k, v in d.items():
+            if k.startswith("skipped_"):
+                skipped[k[len("skipped_"):]] += int(v)
+    latency = [1e3 * (now - stamp) for _, now, stamp in rec["clouds"]]
+    states = rec["states"]
+    stops = Counter()
+    for prev, cur in zip(states, states[1:]):
+        if prev == "driving" and cur in HELD:
+            stops[cur] += 1
+    share = {s: round(100.0 * n / len(states), 1) for s, n in Counter(states).most_common()} if states else {}
+    rate = diag_values("rate_hz")
+    received = diag_values("received_hz")
+    result = {
+        "config": config,
+        "description": CONFIGS[config],
+        "date": time.strftime("%Y-%m-%d"),
+        "wall_s": round(wall, 1),
+        "sim_s": round(sim, 1),
+        "real_time_factor": round(sim / wall, 3),
+        "warmup_wall_s": round(warmup, 1),
+        "loadavg_before": [round(x, 2) for x in load0],
+        "loadavg_after": [round(x, 2) for x in load1],
+        "cpu_count": os.cpu_count(),
+        "perception": {
+            "diagnostics_messages": len(rec["diag"]),
+            "rate_hz_mean": round(statistics.mean(rate), 2) if rate else None,
+            "received_hz_mean": round(statistics.mean(received), 2) if received else None,
+            "dropped_replaced": int(sum(diag_values("dropped_replaced"))),
+            "skipped": dict(skipped),
+            "latency_ms_mean": round(statistics.mean(diag_values("latency_ms")), 1) if diag_values("latency_ms") else None,
+            "latency_max_ms": round(max(diag_values("latency_max_ms")), 1) if diag_values("latency_max_ms") else None,
+            "times_ms_mean": times,
+        },
+        "obstacle_cloud": {
+            "count": len(rec["clouds"]),
+            "hz_wall": round(len(rec["clouds"]) / wall, 2),
+            "hz_sim": round(len(rec["clouds"]) / sim, 2) if sim > 0 else None,
+            "stamp_to_receipt_sim_ms": {
+                "p50": round(_pct(latency, 50), 1),
+                "p90": round(_pct(latency, 90), 1),
+                "max": round(max(latency), 1) if latency else None,
+            },
+        },
+        "safety_controller": {
+            "cycles": len(states),
+            "stops": dict(stops),
+            "stale_cloud_stops_per_wall_min": round(60.0 * stops["stale_cloud"] / wall, 2),
+            "stale_cloud_stops_per_sim_min": round(60.0 * stops["stale_cloud"] / sim, 2) if sim > 0 else None,
+            "state_share_pct": share,
+        },
+        "cpu_pct_of_one_core": cpu,
+    }
+    rospy.signal_shutdown("done")
+    return result
+
+
+def format_table(r):
+    p, c, s = r["perception"], r["obstacle_cloud"], r["safety_controller"]
+    t = p["times_ms_mean"]
+    lat = c["stamp_to_receipt_sim_ms"]
+
+    def ms(key):
+        return "n/a" if t.get(key) is None else f"{t[key]:.1f}"
+
+    lines = [
+        f"config {r['config']}: {r['description']}",
+        f"  {r['wall_s']:.0f} s wall = {r['sim_s']:.1f} s sim (factor {r['real_time_factor']:.2f}), "
+        f"{r['cpu_count']} CPUs, load {r['loadavg_before'][0]:.2f} -> {r['loadavg_after'][0]:.2f}",
+        f"  perception   rate {p['rate_hz_mean']} Hz of {p['received_hz_mean']} Hz received (camera 5 Hz sim), "
+        f"dropped_replaced {p['dropped_replaced']}, skipped {p['skipped'] or 0}",
+        f"               network {ms('network')} ms, map {ms('map')} ms, "
+        f"cycle {ms('cycle')} ms (means of the 1 s diagnostics); own latency {p['latency_ms_mean']} ms mean, {p['latency_max_ms']} ms max",
+        f"  obstacle_cloud {c['count']} clouds: {c['hz_wall']:.2f} Hz wall, {c['hz_sim']:.2f} Hz sim; "
+        f"stamp -> receipt (sim) p50 {lat['p50']:.0f} ms, p90 {lat['p90']:.0f} ms, max {lat['max']} ms",
+        f"  safety       stops {s['stops'] or 0}; stale_cloud {s['stale_cloud_stops_per_wall_min']:.2f}/wall min, "
+        f"{s['stale_cloud_stops_per_sim_min']:.2f}/sim min; cycles {s['cycles']}, state share % {s['state_share_pct']}",
+        "  CPU % of one core: " + ", ".join(f"{n} {v:.1f}" for n, v in r["cpu_pct_of_one_core"].items()),
+        f"  stage times ms: {t}",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--configs", default="a", help="comma-separated subset of a,b,c (default a)")
+    ap.add_argument("--duration", type=float, default=20.0, help="measured wall seconds per configuration (default 20)")
+    ap.add_argument("--warmup-timeout", type=float, default=120.0, help="wall seconds to wait for the first obstacle_cloud")
+    ap.add_argument("--port", type=int, default=11511, help="private ROS master port")
+    ap.add_argument("--out", default="out/bench_node_load", help="folder for the JSON and the roslaunch logs")
+    ap.add_argument("--run-one", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if args.run_one:
+        result = run_one(args.run_one, args.duration, args.warmup_timeout, args.port, out_dir)
+        (out_dir / f"config_{args.run_one}.json").write_text(json.dumps(result, indent=2))
+        return 0
+    if shutil.which("roslaunch") is None:
+        print("bench_node_load: skipped: no roslaunch on PATH (source the catkin workspace's setup.bash)")
+        return 0
+    try:
+        subprocess.run(["rospack", "find", "trav_nav"], check=True, capture_output=True)
+    except (OSError, subprocess.CalledProcessError):
+        print("bench_node_load: skipped: rospack cannot find package trav_nav (source the workspace)")
+        return 0
+    results = []
+    for config in [c.strip() for c in args.configs.split(",") if c.strip()]:
+        if config not in CONFIGS:
+            ap.error(f"unknown config {config!r}")
+        cmd = [sys.executable, __file__, "--run-one", config, "--duration", str(args.duration),
+               "--warmup-timeout", str(args.warmup_timeout), "--port", str(args.port), "--out", str(out_dir)]
+        rc = subprocess.run(cmd).returncode
+        path = out_dir / f"config_{config}.json"
+        if rc != 0 or not path.exists():
+            print(f"bench_node_load: config {config} failed (exit {rc}); see {out_dir}/roslaunch_{config}.log")
+            continue
+        result = json.loads(path.read_text())
+        results.append(result)
+        print(format_table(result), flush=True)
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
