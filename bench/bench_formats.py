@@ -43,18 +43,12 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-W, H = 480, 256
+from bench_inference import H, W, _image  # noqa: E402  (the same input size and test image)
+
 TOL = 1e-4
 Runner = Callable[[np.ndarray], Tuple[np.ndarray, np.ndarray, np.ndarray]]
-
-
-def _image(seed: int = 0) -> np.ndarray:
-    import cv2
-
-    rng = np.random.default_rng(seed)
-    small = rng.integers(0, 256, (H // 8, W // 8, 3), dtype=np.uint8)
-    return cv2.resize(small, (W, H), interpolation=cv2.INTER_CUBIC)  # same image as bench_inference.py
 
 
 def _first_line(e: BaseException) -> str:
