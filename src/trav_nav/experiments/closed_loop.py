@@ -307,8 +307,8 @@ class SceneOutline:
     posts: List[tuple] = field(default_factory=list)  # (x, y, radius) of obstacles placed on the path
     robot_half_length: float = 0.3
     robot_half_width: float = 0.25
-    floor_height: float = 0.1  # [m] the safety box's bottom (SafetyConfig.z_min): voxels below it never stop the robot
-    ceiling_height: float = 1.0  # [m] the safety box's top (SafetyConfig.z_max): nor do voxels above it
+    floor_height: float = SafetyConfig.z_min  # [m] the safety box's bottom: voxels below it never stop the robot
+    ceiling_height: float = SafetyConfig.z_max  # [m] the safety box's top: nor do voxels above it
 
 
 def _robot_outline(x: float, y: float, yaw: float, hl: float, hw: float) -> np.ndarray:
@@ -400,7 +400,7 @@ def topdown_figure(panels: List[tuple], title: str = ""):
     fig, axes = plt.subplots(n, 1, figsize=(12, 2.9 * n + 0.6), squeeze=False)
     palette = np.array([CLASS_COLOURS[c] for c in SSM_CLASSES] + [(128, 128, 128)] * (256 - len(SSM_CLASSES)), dtype=float) / 255.0
     used = set()  # what the colour legend must name
-    floor_height, ceiling_height = 0.1, 1.0
+    floor_height, ceiling_height = SceneOutline.floor_height, SceneOutline.ceiling_height  # the legend's without a panel
     for ax, (results, outline, label) in zip(axes[:, 0], panels):
         results = [results] if isinstance(results, TrialResult) else list(results)
         floor_height, ceiling_height = outline.floor_height, outline.ceiling_height
@@ -532,9 +532,6 @@ def plot_report(out_dir, png=None):
         o = dict(p["outline"])
         o["path_start"], o["path_end"] = np.asarray(o["path_start"], float), np.asarray(o["path_end"], float)
         o["posts"] = [tuple(q) for q in o["posts"]]
-        safety = report.get("setup", {}).get("safety", {})  # the safety box of files written before the outline held it
-        o.setdefault("floor_height", safety.get("z_min", 0.1))
-        o.setdefault("ceiling_height", safety.get("z_max", 1.0))
         panels.append(([results[i] for i in p["trials"]], SceneOutline(**o), p["label"]))
     png = out / "topdown.png" if png is None else Path(png)
     plot_topdown(panels, png, report.get("title", ""))
@@ -576,6 +573,8 @@ class TrialWorld:
             posts=[(o.x, o.y, o.size) for o in scene.obstacles],
             robot_half_length=self.robot.config.length / 2,
             robot_half_width=self.robot.config.width / 2,
+            floor_height=cfg.safety.z_min,
+            ceiling_height=cfg.safety.z_max,
         )
 
     def progress(self) -> float:
@@ -800,7 +799,6 @@ def run_experiments(
         if (cfg.scenario, cfg.mode) not in groups:
             world = TrialWorld(cfg)
             outline = world.outline
-            outline.floor_height, outline.ceiling_height = cfg.safety.z_min, cfg.safety.z_max
             world.close()
             groups[(cfg.scenario, cfg.mode)] = ([], outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]}")
         groups[(cfg.scenario, cfg.mode)][0].append(res)
