@@ -68,7 +68,7 @@ def make(step: str) -> Tuple[Callable, Callable]:
             print(f"build-model: {sum(times.values()):.0f} s in total; bundle {pipeline.bundle_path(cfg)}")
             return 0
         fn = step_simulate if step == "simulate-data" else pipeline.STEPS[step]
-        if step in ("train-sources", "train-ssm", "train-tem"):
+        if step in pipeline.RESUMABLE:
             fn(cfg, resume=args.resume)
         elif step == "pseudo-label":
             fn(cfg, Path(args.target) if args.target else None, Path(args.out) if args.out else None)

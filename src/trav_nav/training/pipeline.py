@@ -455,6 +455,9 @@ def write_training_report(cfg: Config, path: Path) -> None:
     write_text_atomic(path.with_suffix(".md"), "\n".join(lines) + "\n")
 
 
+#: The steps that take ``resume`` (they train from checkpoints).
+RESUMABLE = ("train-sources", "train-ssm", "train-tem")
+
 #: The training steps, in order: recordings and images -> bundle. The simulator's data step
 #: (:func:`trav_nav.datagen.simdata.step_simulate`) runs before them when ``build-model`` simulates.
 STEPS: Dict[str, Callable] = {
@@ -473,7 +476,7 @@ def build_model(cfg: Config, resume: bool = False, before: Optional[Dict[str, Ca
     times: Dict[str, float] = {}
     for name, fn in {**(before or {}), **STEPS}.items():
         t0 = time.time()
-        if name in ("train-sources", "train-ssm", "train-tem"):
+        if name in RESUMABLE:
             fn(cfg, resume=resume)
         else:
             fn(cfg)
