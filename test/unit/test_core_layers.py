@@ -80,7 +80,7 @@ def imported_modules(path: pathlib.Path, src: pathlib.Path = SRC) -> Iterator[Tu
                 yield (sub if _is_module(src, sub) else target), node.lineno
 
 
-def layer(module: str, src: pathlib.Path = SRC) -> str:
+def layer(module: str) -> str:
     """The layer of a trav_nav module: its folder; the top-level package itself is ``base``."""
     parts = module.split(".")
     return "base" if len(parts) == 1 else parts[1]
