@@ -47,7 +47,7 @@ RUN_ENV := source $(ROOT)/scripts/env.bash;
 
 all: test
 
-setup: $(STAMPS)/ws
+setup: $(STAMPS)/ws $(STAMPS)/compiled
 
 $(STAMPS)/apt: Makefile
 	@mkdir -p $(STAMPS)
@@ -94,6 +94,14 @@ $(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup
 	@install -m 755 $(ROOT)/scripts/venv_trav_nav $(VENV)/bin/trav_nav
 	@echo $(ROOT)/src > $$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/trav_nav.pth
 	@touch $@
+
+# The default bundle compiled for this machine (AOTInductor, about a minute on 2 cores, once per
+# bundle, machine and torch version; kept in ~/.cache/trav_nav/aoti), which the perception node's
+# `runtime: auto` runs. Where it cannot be built, the eager runtime runs and set-up goes on.
+$(STAMPS)/compiled: $(STAMPS)/ws models/trav_nav_default.bundle
+	@echo "== the default bundle compiled for this machine (trav_nav bundle-compile)"
+	@if $(RUN_ENV) trav_nav bundle-compile --frames 0; then touch $@; \
+	  else echo "WARNING: no compiled bundle: the perception node runs the eager runtime (see README, The model bundle)"; fi
 
 # A rosdep database for catkin_lint without network: Debian's rosdep rules for the ROS packages
 # and test/rosdep/keys.yaml for the other keys of package.xml, under $(ROSDEP_HOME) (not ~/.ros),

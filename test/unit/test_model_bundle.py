@@ -1,7 +1,10 @@
-"""Model bundle: round trip, optimised inference equals the reference, corrupt files rejected."""
+"""Model bundle: round trip, optimised inference equals the reference, corrupt files rejected,
+format 1 (TorchScript) bundles still load and upgrade, the compiled (AOTInductor) runtime."""
 
 import hashlib
+import io
 import json
+import logging
 import zipfile
 from pathlib import Path
 
@@ -12,6 +15,7 @@ import torch
 from trav_nav.base.constants import traversability_bins
 from trav_nav.model.bundle import (
     FORMAT_VERSION,
+    READABLE_VERSIONS,
     BundleError,
     BundleMeta,
     argmax_labels,
@@ -20,6 +24,7 @@ from trav_nav.model.bundle import (
     load_network,
     read_meta,
     save_bundle,
+    upgrade_bundle,
 )
 from trav_nav.model.network import DeployModel, TravNet
 
@@ -34,22 +39,10 @@ def _one_thread():
     torch.set_num_threads(before)
 
 SIZE = (64, 48)  # (W, H): small for speed
-
-
-def _trained_like_net(seed=0):
-    """A network with non-trivial batch-norm statistics and PReLU slopes (as after training)."""
-    torch.manual_seed(seed)
-    net = TravNet(num_classes=3, scale=0.5, tem_kernel=3)
-    with torch.no_grad():
-        for m in net.modules():
-            if isinstance(m, torch.nn.BatchNorm2d):
-                m.running_mean.uniform_(-0.2, 0.2)
-                m.running_var.uniform_(0.5, 2.0)
-                m.weight.uniform_(0.5, 1.5)
-                m.bias.uniform_(-0.2, 0.2)
-            elif isinstance(m, torch.nn.PReLU):
-                m.weight.uniform_(0.0, 0.5)
-    return net.eval()
+DATA = Path(__file__).resolve().parents[1] / "data"
+#: A format 1 bundle (TorchScript model.pt) of the trained_like_net() fixture's network and
+#: _meta(), written by the code of 4d85a8b, the last to write format 1.
+LEGACY_V1 = DATA / "legacy_v1_tiny.bundle"
 
 
 def _meta(**kw):
@@ -63,28 +56,29 @@ def _meta(**kw):
 
 
 @pytest.fixture(scope="module")
-def saved(tmp_path_factory):
+def saved(tmp_path_factory, trained_like_net):
     path = tmp_path_factory.mktemp("bundle") / "model.tnb"
-    net = _trained_like_net()
+    net = trained_like_net()
     meta = save_bundle(path, net, _meta())
     return path, net, meta
 
 
-def _rewrite(src, dst, meta_fn=None, model_fn=None, drop=None, fix_sha=False):
+def _rewrite(src, dst, meta_fn=None, model_fn=None, drop=None, fix_sha=False, member="weights.pt",
+             sha_key="weights_sha256"):
     with zipfile.ZipFile(src) as zf:
         doc = json.loads(zf.read("meta.json"))
-        model = zf.read("model.pt")
+        model = zf.read(member)
     if meta_fn:
         meta_fn(doc)
     if model_fn:
         model = model_fn(model)
         if fix_sha:
-            doc["model_sha256"] = hashlib.sha256(model).hexdigest()
+            doc[sha_key] = hashlib.sha256(model).hexdigest()
     with zipfile.ZipFile(dst, "w") as zf:
         if drop != "meta.json":
             zf.writestr("meta.json", json.dumps(doc))
-        if drop != "model.pt":
-            zf.writestr("model.pt", model)
+        if drop != member:
+            zf.writestr(member, model)
     return dst
 
 
@@ -174,17 +168,21 @@ def test_missing_truncated_and_random_files(saved, tmp_path):
 
 
 @pytest.mark.parametrize("variant, message", [
-    (dict(drop="model.pt"), "lacks the member 'model.pt'"),
+    (dict(drop="weights.pt"), "lacks the member 'weights.pt'"),
     (dict(drop="meta.json"), "lacks the member 'meta.json'"),
     (dict(model_fn=lambda b: b[:-10] + bytes(10)), "checksum mismatch"),
-    (dict(meta_fn=lambda d: d.update(model_sha256="0" * 64)), "checksum mismatch"),
-    (dict(model_fn=lambda b: b"not torchscript at all", fix_sha=True), "not a loadable TorchScript module"),
-    (dict(meta_fn=lambda d: d.update(format_version=99)), "format version 99; this code reads version 1"),
+    (dict(meta_fn=lambda d: d.update(weights_sha256="0" * 64)), "checksum mismatch"),
+    (dict(model_fn=lambda b: b"not a weights file at all", fix_sha=True), "weights.pt is not a loadable weights file"),
+    (dict(model_fn=lambda b: _torch_bytes({"net": [1, 2]}), fix_sha=True), "holds dict, not a state dict of tensors"),
+    (dict(model_fn=lambda b: _torch_bytes({"encoder.x": torch.zeros(2)}), fix_sha=True),
+     "weights do not match architecture"),
+    (dict(meta_fn=lambda d: d.update(format_version=99)), "format version 99; this code reads versions 1 and 2"),
+    (dict(meta_fn=lambda d: d.update(architecture={"num_classes": 3, "scale": 1.0, "tem_kernel": 3})),
+     "weights do not match architecture"),
     (dict(meta_fn=lambda d: d.update(class_likelihood=[[0.5, 0.5], [0.5, 0.5]])),
      r"class_likelihood has shape \(2, 2\), expected \(3, 3\) for 3 classes"),
     (dict(meta_fn=lambda d: d.update(trav_likelihood=[[0.1] * 10] * 2)), r"trav_likelihood has shape \(2, 10\)"),
     (dict(meta_fn=lambda d: d.update(c=0.0)), r"c must be in \(0, 1\]"),
-    (dict(meta_fn=lambda d: d.update(c=0.9)), "differs from the module"),
     (dict(meta_fn=lambda d: d.update(input_size=[0, 256])), "input_size must be two positive integers"),
     (dict(meta_fn=lambda d: d.update(classes=["a", "b"], colours=[[0, 0, 0]] * 2,
                                      class_likelihood=np.eye(2).tolist())), "num_classes=3 but 2 classes"),
@@ -196,20 +194,38 @@ def test_corrupt_variants_rejected_with_their_message(saved, tmp_path, variant, 
         load_bundle(bad)
 
 
+def _torch_bytes(obj):
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
+def test_weights_are_read_without_unpickling_code(saved, tmp_path):
+    # weights_only loading: a pickle that would run code is refused, not executed
+    class Evil:
+        def __reduce__(self):
+            return (Path.touch, (tmp_path / "ran",))
+
+    bad = _rewrite(saved[0], tmp_path / "bad.tnb", model_fn=lambda b: _torch_bytes({"x": Evil()}), fix_sha=True)
+    with pytest.raises(BundleError, match="not a loadable weights file"):
+        load_bundle(bad)
+    assert not (tmp_path / "ran").exists()
+
+
 def test_invalid_json_rejected(saved, tmp_path):
     bad = tmp_path / "bad.tnb"
     with zipfile.ZipFile(saved[0]) as src, zipfile.ZipFile(bad, "w") as dst:
         dst.writestr("meta.json", "{not json")
-        dst.writestr("model.pt", src.read("model.pt"))
+        dst.writestr("weights.pt", src.read("weights.pt"))
     with pytest.raises(BundleError, match="not valid JSON"):
         load_bundle(bad)
 
 
-def test_training_warnings_round_trip(tmp_path):
+def test_training_warnings_round_trip(tmp_path, trained_like_net):
     warnings = ["masks: only 0.80 % of the traversal frames' pixels are in the traversability masks (threshold 1.0 %).",
                 "train_tem: c = 0.0187 (threshold 0.05)."]
     path = tmp_path / "warned.tnb"
-    written = save_bundle(path, _trained_like_net(), _meta(training_warnings=warnings))
+    written = save_bundle(path, trained_like_net(), _meta(training_warnings=warnings))
     assert written.training_warnings == warnings
     meta = read_meta(path)
     assert meta.training_warnings == warnings and isinstance(meta.training_warnings, list)
@@ -261,3 +277,123 @@ def test_loading_a_bundle_runs_numpy_blas_on_one_thread(saved):
     blas = [d for d in threadpoolctl.threadpool_info() if d["user_api"] == "blas"]
     assert blas, "numpy loaded no BLAS that threadpoolctl can see"
     assert all(d["num_threads"] == 1 for d in blas)
+
+
+def test_writes_format_2_with_weights_and_no_torchscript(saved):
+    with zipfile.ZipFile(saved[0]) as zf:
+        assert sorted(zf.namelist()) == ["meta.json", "weights.pt"]
+        doc = json.loads(zf.read("meta.json"))
+        weights = zf.read("weights.pt")
+    assert FORMAT_VERSION == 2 and doc["format_version"] == 2 and READABLE_VERSIONS == (1, 2)
+    assert doc["weights_sha256"] == hashlib.sha256(weights).hexdigest()
+    state = torch.load(io.BytesIO(weights), weights_only=True)
+    assert set(state) == set(saved[1].state_dict())
+
+
+def test_format_1_bundle_loads_and_predicts_as_its_network(trained_like_net):
+    bundle = load_bundle(LEGACY_V1)
+    assert bundle.meta.format_version == 1 and bundle.meta.c == pytest.approx(0.6)
+    net = trained_like_net()  # the network the fixture file was written from
+    rebuilt, meta = load_network(LEGACY_V1)
+    for (k, a), (k2, b) in zip(net.state_dict().items(), rebuilt.state_dict().items()):
+        assert k == k2 and torch.equal(a, b)
+    rgb = np.random.default_rng(3).integers(0, 256, (SIZE[1], SIZE[0], 3), dtype=np.uint8)
+    with torch.no_grad():
+        probs, trav = DeployModel(net, 0.6, fast=False).eval()(torch.from_numpy(rgb).permute(2, 0, 1)[None].float())
+    pred = bundle.predict(rgb)
+    np.testing.assert_allclose(pred.class_probs, probs[0].numpy(), atol=1e-4, rtol=0)
+    np.testing.assert_allclose(pred.traversability, trav[0, 0].numpy(), atol=1e-4, rtol=0)
+
+
+def test_format_1_checks_stay(tmp_path):
+    kw = dict(member="model.pt", sha_key="model_sha256")
+    bad = _rewrite(LEGACY_V1, tmp_path / "c.tnb", meta_fn=lambda d: d.update(c=0.9), **kw)
+    with pytest.raises(BundleError, match="differs from the module"):
+        load_bundle(bad)
+    bad = _rewrite(LEGACY_V1, tmp_path / "ts.tnb", model_fn=lambda b: b"not torchscript", fix_sha=True, **kw)
+    with pytest.raises(BundleError, match=r"not a loadable TorchScript module \(format 1\)"):
+        load_bundle(bad)
+    bad = _rewrite(LEGACY_V1, tmp_path / "drop.tnb", drop="model.pt", **kw)
+    with pytest.raises(BundleError, match="lacks the member 'model.pt'"):
+        read_meta(bad)
+
+
+def test_upgrade_rewrites_format_1_with_the_same_weights_and_metadata(tmp_path):
+    dst = tmp_path / "up.tnb"
+    written = upgrade_bundle(LEGACY_V1, dst)
+    old, new = read_meta(LEGACY_V1), read_meta(dst)
+    assert new.format_version == 2 and written.format_version == 2
+    assert new.provenance["upgraded_from_format"] == 1
+    assert new.provenance["code_version"] == old.provenance["code_version"]  # who trained it, not who upgraded
+    for name in ("classes", "colours", "input_size", "c", "threshold", "architecture", "training_warnings"):
+        assert getattr(new, name) == getattr(old, name), name
+    np.testing.assert_array_equal(new.trav_likelihood, old.trav_likelihood)
+    a, _ = load_network(LEGACY_V1)
+    b, _ = load_network(dst)
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    again = upgrade_bundle(dst, dst)  # in place, format 2 -> 2: unchanged weights, no upgrade note added
+    assert again.provenance["upgraded_from_format"] == 1
+
+
+def test_committed_default_bundle_is_format_2():
+    path = Path(__file__).resolve().parents[2] / "models" / "trav_nav_default.bundle"
+    assert read_meta(path).format_version == FORMAT_VERSION
+
+
+def test_unknown_runtime_rejected(saved):
+    with pytest.raises(BundleError, match=r"unknown runtime 'onnx'; choose one of \['auto', 'eager', 'aoti'\]"):
+        load_bundle(saved[0], runtime="onnx")
+
+
+def test_aoti_runtime_compiles_once_checks_and_rebuilds_a_corrupt_package(saved, tmp_path, caplog):
+    from trav_nav.model import compiled
+
+    if compiled.unsupported_reason():
+        pytest.skip(compiled.unsupported_reason())
+    path = saved[0]
+    cache = tmp_path / "cache"
+    doc = json.loads(zipfile.ZipFile(path).read("meta.json"))
+    package = compiled.package_path(cache, doc["weights_sha256"], SIZE)
+    with pytest.raises(BundleError, match="no compiled package .* `trav_nav bundle-compile --bundle "):
+        load_bundle(path, runtime="aoti", compiled_cache=cache, compile_missing=False)
+    package.parent.mkdir(parents=True)
+    package.write_bytes(b"PK\x03\x04 a truncated package")
+    with pytest.raises(BundleError, match="it does not load or run"):
+        load_bundle(path, runtime="aoti", compiled_cache=cache, compile_missing=False)
+    assert load_bundle(path, runtime="auto", compiled_cache=cache).runtime == "eager"  # never compiles
+    assert package.read_bytes() == b"PK\x03\x04 a truncated package"
+    with caplog.at_level(logging.WARNING, logger="trav_nav.model.compiled"):
+        bundle = load_bundle(path, runtime="aoti", compiled_cache=cache)  # rebuilds the corrupt package
+    assert "is unusable" in caplog.text and bundle.runtime == "aoti"
+    assert package.stat().st_size > 10_000 and list(cache.iterdir()) == [package]  # no temporary left
+    eager = load_bundle(path)
+    rng = np.random.default_rng(5)
+    images = [rng.integers(0, 256, (SIZE[1], SIZE[0], 3), dtype=np.uint8) for _ in range(2)]
+    for got, ref in zip(bundle.predict_batch(images), eager.predict_batch(images)):
+        np.testing.assert_allclose(got.class_probs, ref.class_probs, atol=1e-4, rtol=0)
+        np.testing.assert_allclose(got.traversability, ref.traversability, atol=1e-4, rtol=0)
+        np.testing.assert_array_equal(got.labels, ref.labels)
+    mtime = package.stat().st_mtime_ns
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="trav_nav.model.compiled"):
+        load_bundle(path, runtime="aoti", compiled_cache=cache, compile_missing=False)  # from the cache
+    assert package.stat().st_mtime_ns == mtime and "compiling" not in caplog.text
+    auto = load_bundle(path, runtime="auto", compiled_cache=cache)
+    assert auto.runtime == "aoti" and load_bundle(path, runtime="auto", compiled_cache=tmp_path / "empty").runtime == "eager"
+    with pytest.raises(BundleError, match="CPU only"):
+        load_bundle(path, runtime="aoti", compiled_cache=cache, device="meta")
+    from trav_nav.cli import main
+
+    assert main(["bundle-compile", "--bundle", str(path), "--cache", str(cache), "--frames", "2", "--threads", "1"]) == 0
+    assert package.stat().st_mtime_ns == mtime  # the cached package, checked, not rebuilt
+
+
+def test_bundle_upgrade_command(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    out = tmp_path / "up.tnb"
+    assert main(["bundle-upgrade", str(LEGACY_V1), "--out", str(out)]) == 0
+    assert read_meta(out).format_version == 2 and "(format 1) ->" in capsys.readouterr().out
+    assert main(["bundle-upgrade", str(out)]) == 0 and "already format 2" in capsys.readouterr().out
+    assert main(["bundle-upgrade", str(tmp_path / "missing.tnb")]) == 1
+    assert "does not exist" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""TravNet: outputs, fused logits, TEM on detached features, parameter groups, TorchScript export."""
+"""TravNet: outputs, fused logits, TEM on detached features, parameter groups, the inference optimisations."""
 
 import pytest
 import torch
@@ -64,13 +64,24 @@ def test_parameter_groups_partition_and_freeze():
     assert not net.encoder.training and not net.decoder.training
 
 
-def test_torchscript_equals_eager(net):
-    scripted = torch.jit.script(net)
+def test_folding_batch_norms_keeps_outputs_and_refuses_training_mode(trained_like_net):
+    import copy
+
+    from trav_nav.model.runtime import fold_batch_norms
+
+    net = trained_like_net(seed=1)
+    folded = copy.deepcopy(net)
+    n_bn = sum(isinstance(m, torch.nn.BatchNorm2d) for m in net.modules())
+    n = fold_batch_norms(folded)
+    left = sum(isinstance(m, torch.nn.BatchNorm2d) for m in folded.modules())
+    assert n > 0 and left == n_bn - n  # the batch norms after a PReLU-less conv are folded; BR's stay
     x = torch.randn(1, 3, 40, 56)
     with torch.no_grad():
-        ref, got = net(x), scripted(x)
+        ref, got = net(x), folded(x)
     for a, b in zip(ref, got):
-        torch.testing.assert_close(a, b, rtol=0, atol=1e-6)
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="eval mode"):
+        fold_batch_norms(copy.deepcopy(net).train())
 
 
 def test_deploy_model_normalises_and_calibrates(net):

@@ -8,6 +8,8 @@
   in the network and in its training loss.
 - :data:`DEFAULT_BUNDLE`: the shipped model bundle (``make model`` writes it); the launch files,
   the perception node and the command line all fall back to it.
+- :data:`BUNDLE_RUNTIMES`: how a bundle's network can run (``load_bundle(runtime=...)``, the
+  perception node's ``~runtime``).
 """
 
 from pathlib import Path
@@ -29,6 +31,10 @@ PACKAGE_ROOT = Path(__file__).resolve().parents[3]
 #: The shipped bundle, relative to :data:`PACKAGE_ROOT` and as an absolute path.
 DEFAULT_BUNDLE_NAME = "models/trav_nav_default.bundle"
 DEFAULT_BUNDLE = PACKAGE_ROOT / DEFAULT_BUNDLE_NAME
+
+#: "auto": the package compiled for this machine where the cache has one, else eager PyTorch;
+#: "eager": PyTorch; "aoti": the AOTInductor package (built when missing). See trav_nav.model.compiled.
+BUNDLE_RUNTIMES = ("auto", "eager", "aoti")
 
 
 def traversability_bins(traversability, bins: int = TRAV_BINS) -> np.ndarray:

@@ -27,6 +27,8 @@ SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "train-tem": ("trav_nav.cli.train_tem", "train the TEM on frozen SSM features and the masks (PU learning)"),
     "calibrate": ("trav_nav.cli.calibrate", "likelihood tables P(z_o|l), P(z_tau|tau) of the voxel map"),
     "bundle": ("trav_nav.cli.bundle", "write the model bundle from the trained network and calibration"),
+    "bundle-compile": ("trav_nav.cli.bundle_compile", "compile a model bundle for this machine (AOTInductor) and time it"),
+    "bundle-upgrade": ("trav_nav.cli.bundle_upgrade", "rewrite a model bundle of an older format (1: TorchScript) in the current one"),
     "build-model": ("trav_nav.cli.build_model", "the whole training pipeline from nothing (make model)"),
     "bag-to-recording": ("trav_nav.cli.bag_to_recording", "convert a robot's rosbag (RGB, depth, camera_info, tf) to a recording folder"),
     "record": ("trav_nav.cli.record", "drive the simulated robot through every path once; write a recording folder and/or a rosbag"),

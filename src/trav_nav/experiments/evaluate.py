@@ -451,8 +451,7 @@ class BundleNetwork:
 
     Evaluates the bundle's weights with :class:`~trav_nav.model.network.DeployModel` at c = 1,
     i.e. (softmax of the fused logits, sigmoid of the TEM logit). The deployed traversability
-    is ``clamp(sigmoid / c, 0, 1)`` with the bundle's c (``BundleMeta.c``). Eager execution
-    avoids the TorchScript executor's slow first calls, which dominate a run over ~40 images.
+    is ``clamp(sigmoid / c, 0, 1)`` with the bundle's c (``BundleMeta.c``).
     """
 
     def __init__(self, path: PathLike, device: str = "cpu") -> None:

@@ -1,19 +1,25 @@
-"""The model bundle: one file with the deployable TorchScript network and everything a
-consumer needs to use it (classes and colours, input size, normalisation, the PU constant c,
-the traversability threshold, the likelihood tables of the voxel map, the architecture and
-provenance).
+"""The model bundle: one file with the network's weights and everything a consumer needs to use
+them (classes and colours, input size, normalisation, the PU constant c, the traversability
+threshold, the likelihood tables of the voxel map, the architecture and provenance).
 
-Container: a zip file with two members,
+Container (format 2): a zip file with two members,
 
-- ``meta.json``: the :class:`BundleMeta` fields plus ``model_sha256``, the SHA-256 of ``model.pt``
-  (fields in :data:`OPTIONAL_FIELDS` may be absent: bundles written before them still load);
-- ``model.pt``: ``torch.jit.save`` of :class:`~trav_nav.model.network.DeployModel` (not frozen,
-  so that :func:`load_network` can rebuild the eager :class:`TravNet` from its state dict).
+- ``meta.json``: the :class:`BundleMeta` fields plus ``weights_sha256``, the SHA-256 of
+  ``weights.pt`` (fields in :data:`OPTIONAL_FIELDS` may be absent: bundles written before them
+  still load);
+- ``weights.pt``: ``torch.save`` of the :class:`~trav_nav.model.network.TravNet` state dict
+  (tensors only), read with ``torch.load(weights_only=True)``.
 
-Nothing is unpickled: metadata is JSON and the network is TorchScript (``torch.jit.load``).
-:func:`load_bundle` checks the file and raises :class:`BundleError` with the reason
-(missing, truncated or corrupt container, missing member, format version, checksum,
-TorchScript, inconsistent metadata, outputs that disagree with the metadata).
+Nothing executable is unpickled: metadata is JSON, and ``weights_only`` loading admits tensors
+and plain containers only. The network is rebuilt from ``meta.architecture`` and run eagerly
+(:func:`load_bundle`), with its batch norms folded and the CPU kernel choices of
+:mod:`trav_nav.model.runtime`; ``runtime="aoti"`` runs an ahead-of-time compiled package of the
+same network instead (:mod:`trav_nav.model.compiled`, built per machine). Format 1 bundles (a
+TorchScript ``model.pt``, written up to 2026-12-18) still load: their weights are taken
+from the TorchScript module; ``trav_nav bundle-upgrade`` rewrites one in format 2.
+:func:`load_bundle` checks the file and raises :class:`BundleError` with the reason (missing,
+truncated or corrupt container, missing member, format version, checksum, weights, inconsistent
+metadata, outputs that disagree with the metadata).
 
 Outputs of :meth:`ModelBundle.predict` are at the network input size ``input_size``
 (W, H) = (480, 256) by default, whatever the camera size; a consumer that projects them
@@ -24,6 +30,7 @@ import copy
 import hashlib
 import io
 import json
+import logging
 import math
 import os
 import subprocess
@@ -31,7 +38,7 @@ import warnings
 import zipfile
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import cv2
 import numpy as np
@@ -39,16 +46,24 @@ import torch
 
 import trav_nav
 from trav_nav.base.classes import CLASS_COLOURS, SSM_CLASSES
-from trav_nav.base.constants import PAPER_THRESHOLD, TRAV_BINS
+from trav_nav.base.constants import BUNDLE_RUNTIMES, PAPER_THRESHOLD, TRAV_BINS
 from trav_nav.base.io_utils import write_bytes_atomic
 from trav_nav.model.network import IMAGENET_MEAN, IMAGENET_STD, DeployModel, TravNet
-from trav_nav.model.runtime import limit_blas_threads, optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
+from trav_nav.model.runtime import fold_batch_norms, limit_blas_threads, route_grouped_pointwise_to_onednn, tune_malloc
 
 PathLike = Union[str, "os.PathLike[str]"]
+LOG = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
+#: The container format :func:`save_bundle` writes.
+FORMAT_VERSION = 2
+#: The formats :func:`load_bundle` reads: 1 = TorchScript ``model.pt``, 2 = ``weights.pt``.
+READABLE_VERSIONS = (1, 2)
 META_MEMBER = "meta.json"
-MODEL_MEMBER = "model.pt"
+WEIGHTS_MEMBER = "weights.pt"
+LEGACY_MODEL_MEMBER = "model.pt"
+#: Per format version: the payload member and its checksum key in ``meta.json``.
+_PAYLOAD = {1: (LEGACY_MODEL_MEMBER, "model_sha256"), 2: (WEIGHTS_MEMBER, "weights_sha256")}
+RUNTIMES = BUNDLE_RUNTIMES
 DEFAULT_INPUT_SIZE: Tuple[int, int] = (480, 256)
 #: :class:`BundleMeta` fields that ``meta.json`` may lack; they then take their defaults.
 OPTIONAL_FIELDS = ("training_warnings",)
@@ -103,7 +118,8 @@ class BundleMeta:
         training_warnings: one sentence per weak training step found by
             :func:`trav_nav.training.health.check_report` (``"<step>: <message>"``); empty when none
             were found or the bundle predates them.
-        format_version: container format version (:data:`FORMAT_VERSION`).
+        format_version: container format version: :data:`FORMAT_VERSION` when written, any
+            of :data:`READABLE_VERSIONS` when read.
     """
 
     classes: List[str] = field(default_factory=lambda: list(SSM_CLASSES))
@@ -144,8 +160,9 @@ class BundleMeta:
     def validate(self) -> None:
         """Raise :class:`BundleError` naming the first inconsistency."""
         n = self.num_classes
-        if self.format_version != FORMAT_VERSION:
-            raise BundleError(f"unsupported bundle format version {self.format_version!r} (this code reads {FORMAT_VERSION})")
+        if self.format_version not in READABLE_VERSIONS:
+            raise BundleError(f"unsupported bundle format version {self.format_version!r} "
+                              f"(this code reads {_versions_text()})")
         if n < 1 or len(set(self.classes)) != n:
             raise BundleError(f"classes must be a non-empty list of distinct names, got {self.classes!r}")
         if len(self.colours) != n or any(len(col) != 3 or not all(0 <= int(v) <= 255 for v in col) for col in self.colours):
@@ -177,7 +194,7 @@ class BundleMeta:
 
     @classmethod
     def from_json_dict(cls, d: Dict[str, Any]) -> "BundleMeta":
-        """Build from ``meta.json`` content; unknown keys (``model_sha256``) are ignored, absent
+        """Build from ``meta.json`` content; unknown keys (the checksums) are ignored, absent
         :data:`OPTIONAL_FIELDS` take their defaults."""
         names = {f for f in cls.__dataclass_fields__}
         missing = sorted(names - set(d) - set(OPTIONAL_FIELDS))
@@ -217,16 +234,21 @@ class ModelBundle:
 
     Attributes:
         meta: the :class:`BundleMeta`.
-        module: the (optimised) TorchScript module: (B, 3, H, W) RGB in [0, 255] (float32 or
-            uint8) -> (class_probs (B, C, H, W), traversability (B, 1, H, W)).
+        module: the inference module (eager :class:`~trav_nav.model.network.DeployModel`, or
+            the compiled package's wrapper for runtime "aoti"): (B, 3, H, W) uint8 RGB (the
+            eager module also takes float32 in [0, 255]) -> (class_probs (B, C, H, W),
+            traversability (B, 1, H, W)).
         device: torch device of the module.
         path: the file it came from.
+        runtime: "eager" or "aoti" (see :func:`load_bundle`).
 
     ``predict`` reuses an internal buffer: call it from one thread at a time.
     """
 
-    def __init__(self, module: torch.jit.ScriptModule, meta: BundleMeta, device: torch.device, path: Path) -> None:
+    def __init__(self, module: Callable[[torch.Tensor], Tuple[torch.Tensor, torch.Tensor]], meta: BundleMeta,
+                 device: torch.device, path: Path, runtime: str = "eager") -> None:
         self.module = module
+        self.runtime = runtime
         self.meta = meta
         self.device = device
         self.path = path
@@ -316,37 +338,41 @@ def _unwrap(net: torch.nn.Module) -> TravNet:
     return inner
 
 
-def save_bundle(path: PathLike, net: TravNet, meta: BundleMeta) -> BundleMeta:
-    """Script ``DeployModel(net, meta.c, meta.mean, meta.std)`` and write the bundle atomically.
+def _versions_text() -> str:
+    return " and ".join(str(v) for v in READABLE_VERSIONS)
 
-    The caller's network is not modified (a CPU copy in eval mode is scripted).
-    ``meta.architecture`` is set from ``net.config()``; ``provenance["code_version"]`` is
-    added when absent. Returns the metadata as written. Raises :class:`BundleError` if the
-    metadata is inconsistent (e.g. likelihood tables that do not match the classes).
+
+def save_bundle(path: PathLike, net: TravNet, meta: BundleMeta) -> BundleMeta:
+    """Write the bundle of ``net`` (its state dict) and ``meta`` atomically, in format
+    :data:`FORMAT_VERSION`.
+
+    The caller's network is not modified (a CPU copy is saved). ``meta.architecture`` is set
+    from ``net.config()``; ``provenance["code_version"]`` is added when absent. Returns the
+    metadata as written. Raises :class:`BundleError` if the metadata is inconsistent (e.g.
+    likelihood tables that do not match the classes).
     """
-    net = copy.deepcopy(_unwrap(net)).cpu().eval()
-    route_grouped_pointwise_to_onednn(net)  # same outputs, faster single-thread CPU kernels
+    net = _unwrap(net)
     provenance = dict(meta.provenance)
     provenance.setdefault("code_version", code_version())
     meta = replace(meta, architecture=net.config(), provenance=provenance, format_version=FORMAT_VERSION)
     meta.validate()
-    model_buf = io.BytesIO()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)  # TorchScript is deprecated upstream, still supported
-        scripted = torch.jit.script(DeployModel(net, meta.c, meta.mean, meta.std))
-        torch.jit.save(scripted, model_buf)
-    model_bytes = model_buf.getvalue()
+    state = {k: v.detach().cpu().clone() for k, v in net.state_dict().items()}
+    weights_buf = io.BytesIO()
+    torch.save(state, weights_buf)
+    weights_bytes = weights_buf.getvalue()
+    member, sha_key = _PAYLOAD[FORMAT_VERSION]
     doc = meta.to_json_dict()
-    doc["model_sha256"] = hashlib.sha256(model_bytes).hexdigest()
+    doc[sha_key] = hashlib.sha256(weights_bytes).hexdigest()
     zip_buf = io.BytesIO()
     with zipfile.ZipFile(zip_buf, "w") as zf:
         zf.writestr(META_MEMBER, json.dumps(doc, indent=2, sort_keys=True) + "\n", compress_type=zipfile.ZIP_DEFLATED)
-        zf.writestr(MODEL_MEMBER, model_bytes, compress_type=zipfile.ZIP_STORED)
+        zf.writestr(member, weights_bytes, compress_type=zipfile.ZIP_STORED)
     write_bytes_atomic(path, zip_buf.getvalue())
     return meta
 
 
 def _read_members(path: PathLike) -> Tuple[Dict[str, Any], bytes]:
+    """``meta.json`` as a dict and the payload member of its format version, as bytes."""
     path = Path(path)
     if not path.exists():
         raise BundleError(f"model bundle {path} does not exist")
@@ -359,26 +385,33 @@ def _read_members(path: PathLike) -> Tuple[Dict[str, Any], bytes]:
     try:
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
-            for member in (META_MEMBER, MODEL_MEMBER):
-                if member not in names:
-                    raise BundleError(f"model bundle {path} lacks the member {member!r} (has {sorted(names)})")
-            meta_bytes = zf.read(META_MEMBER)
-            model_bytes = zf.read(MODEL_MEMBER)
+            if META_MEMBER not in names:
+                raise BundleError(f"model bundle {path} lacks the member {META_MEMBER!r} (has {sorted(names)})")
+            doc = _parse_json(path, zf.read(META_MEMBER))
+            version = doc.get("format_version")
+            if version not in _PAYLOAD:
+                raise BundleError(f"model bundle {path} has format version {version!r}; this code reads versions "
+                                  f"{_versions_text()} (a newer trav_nav wrote it?)")
+            member = _PAYLOAD[version][0]
+            if member not in names:
+                raise BundleError(f"model bundle {path} lacks the member {member!r} (has {sorted(names)})")
+            payload = zf.read(member)
     except (zipfile.BadZipFile, EOFError, zipfile.LargeZipFile, OSError) as e:
         raise BundleError(f"model bundle {path} is truncated or corrupt: {e}") from e
+    return doc, payload
+
+
+def _parse_json(path: PathLike, meta_bytes: bytes) -> Dict[str, Any]:
     try:
         doc = json.loads(meta_bytes.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise BundleError(f"model bundle {path}: {META_MEMBER} is not valid JSON: {e}") from e
     if not isinstance(doc, dict):
         raise BundleError(f"model bundle {path}: {META_MEMBER} is not a JSON object")
-    return doc, model_bytes
+    return doc
 
 
 def _parse_meta(path: PathLike, doc: Dict[str, Any]) -> BundleMeta:
-    version = doc.get("format_version")
-    if version != FORMAT_VERSION:
-        raise BundleError(f"model bundle {path} has format version {version!r}; this code reads version {FORMAT_VERSION}")
     try:
         meta = BundleMeta.from_json_dict(doc)
         meta.validate()
@@ -393,29 +426,86 @@ def read_meta(path: PathLike) -> BundleMeta:
     return _parse_meta(path, doc)
 
 
-def _load_script(path: PathLike, doc: Dict[str, Any], model_bytes: bytes, device: torch.device) -> torch.jit.ScriptModule:
-    digest = hashlib.sha256(model_bytes).hexdigest()
-    if doc.get("model_sha256") != digest:
-        raise BundleError(f"model bundle {path}: checksum mismatch: {MODEL_MEMBER} has sha256 {digest}, "
-                          f"{META_MEMBER} says {doc.get('model_sha256')!r}")
+def weights_sha256(path: PathLike) -> str:
+    """The checksum of the bundle's weights member as ``meta.json`` records it (the key of its
+    compiled packages, :func:`trav_nav.model.compiled.package_path`)."""
+    doc, _ = _read_members(path)
+    meta = _parse_meta(path, doc)
+    return str(doc.get(_PAYLOAD[meta.format_version][1]))
+
+
+def _state_dict(path: PathLike, doc: Dict[str, Any], meta: BundleMeta, payload: bytes) -> Dict[str, torch.Tensor]:
+    """The TravNet state dict of the payload (checksum checked): format 2 reads the weights
+    file with ``weights_only``, format 1 takes them from the TorchScript module."""
+    member, sha_key = _PAYLOAD[meta.format_version]
+    digest = hashlib.sha256(payload).hexdigest()
+    if doc.get(sha_key) != digest:
+        raise BundleError(f"model bundle {path}: checksum mismatch: {member} has sha256 {digest}, "
+                          f"{META_MEMBER} says {doc.get(sha_key)!r}")
+    if meta.format_version == 1:
+        return _legacy_state_dict(path, meta, payload)
+    try:
+        state = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises RuntimeError, UnpicklingError and others for a bad file
+        raise BundleError(f"model bundle {path}: {member} is not a loadable weights file: {e}") from e
+    if not (isinstance(state, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items())):
+        raise BundleError(f"model bundle {path}: {member} holds {type(state).__name__}, not a state dict of tensors")
+    return state
+
+
+def _legacy_state_dict(path: PathLike, meta: BundleMeta, payload: bytes) -> Dict[str, torch.Tensor]:
+    """Format 1: the weights of the TorchScript ``DeployModel`` in ``model.pt``."""
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", DeprecationWarning)
-            return torch.jit.load(io.BytesIO(model_bytes), map_location=device)
+            warnings.simplefilter("ignore", DeprecationWarning)  # format 1 only; TorchScript is deprecated upstream
+            module = torch.jit.load(io.BytesIO(payload), map_location="cpu")
     except Exception as e:  # torch raises RuntimeError and others for a bad archive
-        raise BundleError(f"model bundle {path}: {MODEL_MEMBER} is not a loadable TorchScript module: {e}") from e
+        raise BundleError(f"model bundle {path}: {LEGACY_MODEL_MEMBER} is not a loadable TorchScript module "
+                          f"(format 1): {e}") from e
+    module_c = getattr(module, "c", None)
+    if module_c is None or not math.isclose(float(module_c), meta.c, rel_tol=1e-9, abs_tol=1e-12):
+        raise BundleError(f"model bundle {path}: c in {META_MEMBER} ({meta.c}) differs from the module's ({module_c})")
+    net = getattr(module, "net", None)
+    if net is None:
+        raise BundleError(f"model bundle {path}: the TorchScript module has no submodule 'net' (not a trav_nav bundle)")
+    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+
+
+def _network(path: PathLike, meta: BundleMeta, state: Dict[str, torch.Tensor]) -> TravNet:
+    try:
+        net = TravNet(**meta.architecture)
+        net.load_state_dict(state)
+    except (TypeError, ValueError, RuntimeError, AttributeError) as e:
+        raise BundleError(f"model bundle {path}: weights do not match architecture {meta.architecture}: {e}") from e
+    return net.eval()
+
+
+def deploy_module(net: TravNet, meta: BundleMeta, optimize: bool = True) -> DeployModel:
+    """The inference module of a bundle's network: a copy in eval mode, gradients off, with
+    (``optimize``) batch norms folded into their convolutions and the 1x1 kernel choice of
+    :func:`~trav_nav.model.runtime.route_grouped_pointwise_to_onednn`. Outputs equal
+    ``DeployModel(net, ..., fast=False)``'s within float rounding."""
+    net = copy.deepcopy(_unwrap(net)).cpu().eval()
+    if optimize:
+        route_grouped_pointwise_to_onednn(net)
+        fold_batch_norms(net)
+    module = DeployModel(net, meta.c, meta.mean, meta.std, fast=True).eval()
+    for p in module.parameters():
+        p.requires_grad_(False)
+    return module
 
 
 def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", threads: Optional[int] = None,
-                optimize: bool = True, tune_memory: bool = True, warmup: int = 2, limit_blas: bool = True) -> ModelBundle:
+                optimize: bool = True, tune_memory: bool = True, warmup: int = 2, limit_blas: bool = True,
+                runtime: str = "eager", compiled_cache: Optional[PathLike] = None, compile_missing: bool = True) -> ModelBundle:
     """Load and check a bundle.
 
     Args:
-        path: the bundle file.
+        path: the bundle file (format 2, or 1: see the module docstring).
         device: torch device for inference ("cpu", "cuda", ...).
         threads: if given, ``torch.set_num_threads(threads)`` (process-wide).
-        optimize: freeze and optimise the TorchScript module for inference (BN folding etc.);
-            outputs equal the unoptimised module's within float tolerance.
+        optimize: fold batch norms and pick the faster 1x1 kernels (eager runtime); outputs
+            equal the unoptimised network's within float tolerance.
         tune_memory: keep freed heap memory for reuse (glibc ``mallopt``; process-wide), which
             avoids the first-touch page faults that dominate CPU inference (DESIGN.md).
         limit_blas: run numpy's BLAS on one thread (process-wide): its spinning workers otherwise
@@ -423,9 +513,20 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
             (:func:`trav_nav.model.runtime.limit_blas_threads`).
         warmup: forward passes on a blank image at load time; the first one also checks the
             output shapes against the metadata. At least one is always run.
+        runtime: "eager" (PyTorch, any machine), "aoti" (the network compiled ahead of time
+            for this machine, CPU only; :mod:`trav_nav.model.compiled`), or "auto": the
+            compiled package where the cache has a usable one for this bundle and machine (it
+            never compiles), else eager. ``ModelBundle.runtime`` says which one runs.
+        compiled_cache: folder of the compiled packages (runtimes "aoti", "auto"); None = the default
+            (:func:`trav_nav.model.compiled.default_cache_dir`).
+        compile_missing: runtime "aoti": compile the package when the cache lacks it (about a
+            minute on 2 cores, once per bundle, machine and torch version); False raises instead.
     Raises:
-        BundleError: the file is missing, truncated, corrupt or inconsistent (message says which).
+        BundleError: the file is missing, truncated, corrupt or inconsistent, or the runtime
+            cannot run it (message says which).
     """
+    if runtime not in RUNTIMES:
+        raise BundleError(f"unknown runtime {runtime!r}; choose one of {list(RUNTIMES)}")
     if tune_memory:
         tune_malloc()
     if limit_blas:
@@ -433,16 +534,23 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
     if threads is not None:
         torch.set_num_threads(int(threads))
     device = torch.device(device)
-    doc, model_bytes = _read_members(path)
+    doc, payload = _read_members(path)
     meta = _parse_meta(path, doc)
-    module = _load_script(path, doc, model_bytes, device)
-    module.eval()
-    module_c = getattr(module, "c", None)
-    if module_c is None or not math.isclose(float(module_c), meta.c, rel_tol=1e-9, abs_tol=1e-12):
-        raise BundleError(f"model bundle {path}: c in {META_MEMBER} ({meta.c}) differs from the module's ({module_c})")
-    if optimize:
-        module = optimize_module(module)
-    bundle = ModelBundle(module, meta, device, Path(path))
+    net = _network(path, meta, _state_dict(path, doc, meta, payload))
+    module = deploy_module(net, meta, optimize=optimize).to(device)
+    if runtime in ("aoti", "auto"):
+        from trav_nav.model import compiled
+
+        try:
+            module = compiled.aoti_module(path, module, meta, doc[_PAYLOAD[meta.format_version][1]], device,
+                                          cache_dir=compiled_cache, compile_missing=compile_missing and runtime == "aoti")
+            runtime = "aoti"
+        except BundleError as e:
+            if runtime == "aoti":
+                raise
+            LOG.info("runtime auto: eager (%s)", e)
+            runtime = "eager"
+    bundle = ModelBundle(module, meta, device, Path(path), runtime=runtime)
     w, h = meta.input_size
     blank = np.zeros((1, h, w, 3), dtype=np.uint8)
     for _ in range(max(1, warmup)):
@@ -459,15 +567,20 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
 def load_network(path: PathLike) -> Tuple[TravNet, BundleMeta]:
     """Rebuild the eager :class:`TravNet` (CPU, eval mode) and the metadata from a bundle,
     e.g. to fine-tune or to evaluate intermediate outputs."""
-    doc, model_bytes = _read_members(path)
+    doc, payload = _read_members(path)
     meta = _parse_meta(path, doc)
-    module = _load_script(path, doc, model_bytes, torch.device("cpu"))
-    try:
-        net = TravNet(**meta.architecture)
-        net.load_state_dict(module.net.state_dict())
-    except (TypeError, ValueError, RuntimeError, AttributeError) as e:
-        raise BundleError(f"model bundle {path}: weights do not match architecture {meta.architecture}: {e}") from e
-    return net.eval(), meta
+    return _network(path, meta, _state_dict(path, doc, meta, payload)), meta
+
+
+def upgrade_bundle(src: PathLike, dst: PathLike) -> BundleMeta:
+    """Rewrite the bundle ``src`` (any of :data:`READABLE_VERSIONS`) in format
+    :data:`FORMAT_VERSION` at ``dst`` (atomically; ``dst`` may be ``src``): the same weights and
+    metadata, ``provenance["upgraded_from_format"]`` added. Returns the metadata as written."""
+    net, meta = load_network(src)
+    provenance = dict(meta.provenance)
+    if meta.format_version != FORMAT_VERSION:
+        provenance.setdefault("upgraded_from_format", meta.format_version)
+    return save_bundle(dst, net, replace(meta, provenance=provenance))
 
 
 def init_bundle(path: PathLike, scale: float = 2.0, seed: int = 0, tem_kernel: int = 3,

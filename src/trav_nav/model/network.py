@@ -8,7 +8,7 @@ segmentation module, SSM) and the traversability estimation module (TEM).
 - TEM: one k x k conv (k = 3 as in the paper, 1 as in the authors' deployed model) from the
   32 channels of the detached, input-size-resized, concatenated 16-channel features before the
   main and auxiliary classifiers, to one traversability logit.
-- :class:`DeployModel`: what the bundle stores (TorchScript): raw RGB in, normalisation
+- :class:`DeployModel`: what the bundle's weights run as (eager, or compiled for the machine): raw RGB in, normalisation
   inside, class probabilities and calibrated traversability ``clamp(sigmoid(logit) / c, 0, 1)`` out.
 """
 
@@ -156,7 +156,7 @@ class TravNet(nn.Module):
 
 
 class DeployModel(nn.Module):
-    """The deployed network (scripted into the bundle).
+    """The deployed network (:func:`trav_nav.model.bundle.deploy_module` builds it from a bundle).
 
     ``forward(image)``: image (1 or B, 3, H, W) RGB, float32 in [0, 255] or uint8.
     Returns (class_probs (B, C, H, W) float32 = softmax of the fused logits,

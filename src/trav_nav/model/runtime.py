@@ -1,4 +1,5 @@
-"""CPU inference settings for the deployed network: heap tuning and TorchScript optimisation.
+"""CPU inference settings for the deployed network: heap tuning, BLAS threads, and the eager
+optimisations of the module (batch norms folded into their convolutions, 1x1 kernel choice).
 
 On the target machines a fresh PyTorch CPU forward spends most of its time in first-touch page
 faults of newly mapped buffers (DESIGN.md). glibc returns large freed blocks to the kernel
@@ -18,9 +19,10 @@ BLAS numpy loaded).
 import ctypes
 import ctypes.util
 import logging
-import warnings
 
 import torch
+from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 LOG = logging.getLogger(__name__)
 
@@ -85,7 +87,7 @@ def route_grouped_pointwise_to_onednn(module: torch.nn.Module) -> int:
     A 1x1 kernel never reads a neighbour, so dilation changes nothing in the result. It only
     changes the kernel PyTorch picks: with one thread, undilated 1x1 convolutions skip oneDNN
     and a grouped one runs group by group with copies (1.4-2.4x slower here). Apply it to a
-    copy that is then scripted for deployment; the state dict is unchanged.
+    copy that is then deployed; the state dict is unchanged.
     """
     n = 0
     for m in module.modules():
@@ -95,10 +97,25 @@ def route_grouped_pointwise_to_onednn(module: torch.nn.Module) -> int:
     return n
 
 
-def optimize_module(module: torch.jit.ScriptModule) -> torch.jit.ScriptModule:
-    """Freeze a scripted module in eval mode (folds batch norms into convs, inlines
-    attributes) for inference. Outputs equal the original's within float tolerance."""
-    module = module.eval()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        return torch.jit.freeze(module)
+def fold_batch_norms(module: nn.Module) -> int:
+    """Fold every batch norm that directly follows a convolution in an ``nn.Sequential`` into
+    that convolution (in place, for inference: the module must be in eval mode); returns how many.
+
+    The folded convolution computes ``bn(conv(x))`` with the running statistics in one kernel
+    (``torch.nn.utils.fusion.fuse_conv_bn_eval``); the batch norm becomes an ``nn.Identity``.
+    Outputs equal the unfolded module's within float rounding. The state dict changes (the
+    batch-norm entries are gone): fold a copy, never the network you save or train.
+    """
+    if module.training:
+        raise ValueError("fold_batch_norms needs a module in eval mode (it folds the running statistics)")
+    n = 0
+    for seq in module.modules():
+        if not isinstance(seq, nn.Sequential):
+            continue
+        for i in range(len(seq) - 1):
+            conv, bn = seq[i], seq[i + 1]
+            if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d) and bn.track_running_stats:
+                seq[i] = fuse_conv_bn_eval(conv, bn)
+                seq[i + 1] = nn.Identity()
+                n += 1
+    return n

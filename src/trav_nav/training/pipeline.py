@@ -368,7 +368,7 @@ def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
 
 
 def step_bundle(cfg: Config) -> Dict:
-    """Write the model bundle (TorchScript + c + likelihood tables + provenance + the training
+    """Write the model bundle (weights + c + likelihood tables + provenance + the training
     warnings of ``report.json``) and the training report. Distributed: rank 0 writes, the others wait."""
     ctx = start_step(cfg, "bundle")
     if ctx.is_main:
