@@ -5,6 +5,11 @@
 bundle: ""                    # model bundle file; "" = <trav_nav>/models/trav_nav_default.bundle (make model)
 device: cpu                   # torch device of the network: cpu or cuda
 threads: 2                    # torch CPU threads [-] (0 = torch's default)
+runtime: auto                 # network runtime: auto (the package `trav_nav bundle-compile` built for this machine
+                              # where the cache has one, else eager), eager (PyTorch), aoti (compiled; built at start
+                              # when missing, about a minute on 2 cores, once)
+nice: 0                       # CPU priority, -20 (highest) .. 19; 0 = as started. Sets the node's autogroup nice, which
+                              # weighs against the other nodes; < 0 needs CAP_SYS_NICE or a nice limit (limits.conf)
 map_frame: odom               # fixed frame the voxel map lives in (REP-105); tf camera -> map_frame must exist
 clouds_in_camera_frame: true  # publish clouds in the camera optical frame, so costmap_2d ray-traces from the
                               # camera; false = in map_frame (then set sensor_frame on the costmap sources)

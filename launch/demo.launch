@@ -16,6 +16,8 @@
   <arg name="camera_rate" default="5.0" doc="RGB-D rate [Hz]"/>
   <arg name="speed" default="0.1" doc="forward speed [m/s]"/>
   <arg name="device" default="cpu" doc="torch device for the network"/>
+  <arg name="runtime" default="" doc="network runtime: auto, eager or aoti (trav_nav bundle-compile); empty: config/perception.yaml's"/>
+  <arg name="threads" default="" doc="torch CPU threads of the network (0: torch's default); empty: config/perception.yaml's"/>
   <arg name="rviz" default="false" doc="start rviz with config/trav_nav.rviz"/>
 
   <include file="$(find trav_nav)/launch/sim.launch">
@@ -34,6 +36,8 @@
     <arg name="geometry_only" value="$(arg geometry_only)"/>
     <arg name="speed" value="$(arg speed)"/>
     <arg name="device" value="$(arg device)"/>
+    <arg name="runtime" value="$(arg runtime)"/>
+    <arg name="threads" value="$(arg threads)"/>
   </include>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz" args="-d $(find trav_nav)/config/trav_nav.rviz"/>

@@ -15,6 +15,8 @@
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline (all voxels are obstacles)"/>
   <arg name="speed" default="0.1" doc="forward speed [m/s]"/>
   <arg name="device" default="cpu" doc="torch device for the network"/>
+  <arg name="runtime" default="" doc="network runtime: auto, eager or aoti (trav_nav bundle-compile); empty: config/perception.yaml's"/>
+  <arg name="threads" default="" doc="torch CPU threads of the network (0: torch's default); empty: config/perception.yaml's"/>
   <arg name="safety_params" default="$(find trav_nav)/config/safety_controller.yaml" doc="safety controller parameters"/>
 
   <include file="$(find trav_nav)/launch/perception.launch">
@@ -27,6 +29,8 @@
     <arg name="map_frame" value="$(arg map_frame)"/>
     <arg name="geometry_only" value="$(arg geometry_only)"/>
     <arg name="device" value="$(arg device)"/>
+    <arg name="runtime" value="$(arg runtime)"/>
+    <arg name="threads" value="$(arg threads)"/>
   </include>
 
   <node pkg="trav_nav" type="safety_controller" name="safety_controller" output="screen">

@@ -17,6 +17,8 @@
   <arg name="base_frame" default="base_link" doc="robot base frame"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
   <arg name="device" default="cpu" doc="torch device for the network"/>
+  <arg name="runtime" default="" doc="network runtime: auto, eager or aoti (trav_nav bundle-compile); empty: config/perception.yaml's"/>
+  <arg name="threads" default="" doc="torch CPU threads of the network (0: torch's default); empty: config/perception.yaml's"/>
   <arg name="rviz" default="true" doc="start rviz with config/trav_nav.rviz"/>
   <arg name="optional_move_base" default="false" doc="true: idle with a warning where move_base is not installed"/>
 
@@ -30,6 +32,8 @@
     <arg name="map_frame" value="$(arg map_frame)"/>
     <arg name="geometry_only" value="$(arg geometry_only)"/>
     <arg name="device" value="$(arg device)"/>
+    <arg name="runtime" value="$(arg runtime)"/>
+    <arg name="threads" value="$(arg threads)"/>
   </include>
 
   <include file="$(find trav_nav)/launch/move_base.launch">

@@ -15,6 +15,8 @@
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline (all voxels are obstacles)"/>
   <arg name="threshold" default="" doc="P(traversable) above which a plant voxel is free; negative = the bundle's pixel threshold (paper: 0.75); empty: config/perception.yaml's"/>
   <arg name="device" default="cpu" doc="torch device: cpu or cuda"/>
+  <arg name="runtime" default="" doc="network runtime: auto, eager or aoti (trav_nav bundle-compile); empty: config/perception.yaml's"/>
+  <arg name="threads" default="" doc="torch CPU threads of the network (0: torch's default); empty: config/perception.yaml's"/>
   <arg name="params" default="$(find trav_nav)/config/perception.yaml" doc="parameter file"/>
   <arg name="node_name" default="perception_node" doc="node name"/>
   <arg name="output" default="screen" doc="node output: screen or log"/>
@@ -26,6 +28,8 @@
     <param name="voxel_map/geometry_only" value="$(arg geometry_only)"/>
     <param if="$(eval arg('threshold') != '')" name="threshold" value="$(arg threshold)"/>
     <param name="device" value="$(arg device)"/>
+    <param if="$(eval arg('runtime') != '')" name="runtime" value="$(arg runtime)"/>
+    <param if="$(eval arg('threads') != '')" name="threads" value="$(arg threads)" type="int"/>
     <remap from="rgb/image_raw" to="$(arg rgb)"/>
     <remap from="depth_registered/image_raw" to="$(arg depth)"/>
     <remap from="rgb/camera_info" to="$(arg camera_info)"/>

@@ -17,6 +17,8 @@
   <arg name="real_time_factor" default="1.0" doc="sim seconds per wall second"/>
   <arg name="camera_rate" default="5.0" doc="RGB-D rate [Hz]"/>
   <arg name="device" default="cpu" doc="torch device for the network"/>
+  <arg name="runtime" default="" doc="network runtime: auto, eager or aoti (trav_nav bundle-compile); empty: config/perception.yaml's"/>
+  <arg name="threads" default="" doc="torch CPU threads of the network (0: torch's default); empty: config/perception.yaml's"/>
   <arg name="filter_scan" default="true" doc="true: the laser source reads scan_filter's output"/>
   <arg name="rviz" default="false" doc="start rviz with config/trav_nav.rviz"/>
 
@@ -35,6 +37,8 @@
     <arg name="geometry_only" value="$(arg geometry_only)"/>
     <arg name="threshold" value="$(arg threshold)"/>
     <arg name="device" value="$(arg device)"/>
+    <arg name="runtime" value="$(arg runtime)"/>
+    <arg name="threads" value="$(arg threads)"/>
   </include>
 
   <include file="$(find trav_nav)/launch/move_base.launch">

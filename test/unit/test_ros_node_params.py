@@ -101,3 +101,9 @@ def test_readme_parameter_tables_list_exactly_the_keys():
     assert set(tables) == {"perception_node", "safety_controller", "scan_filter", "greenhouse_sim"}
     for node, documented in tables.items():
         assert documented == keys(NODES[node]), f"README table of {node}"
+
+
+def test_perception_runtime_must_be_a_known_one():
+    assert params_from_dict(PerceptionParams, {"runtime": "eager"})[0].runtime == "eager"
+    with pytest.raises(ValueError, match=r"~runtime must be one of \['auto', 'eager', 'aoti'\], got 'onnx'"):
+        params_from_dict(PerceptionParams, {"runtime": "onnx"})

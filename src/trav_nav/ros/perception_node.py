@@ -23,7 +23,8 @@ Publishes (every processed frame, also when empty; stamp = image stamp)
   processed and of received (synchronized) pairs, pairs dropped because a newer one replaced them
   before the worker was free (``dropped_replaced``; over a run, processed + dropped + skipped =
   received, but for the pair in flight),
-  stage times, image-stamp -> publish latency, voxel count, skipped frames by reason, map resets.
+  stage times, image-stamp -> publish latency, voxel count, skipped frames by reason, map resets,
+  the network runtime (``runtime``: eager or aoti; ``~runtime`` auto picks one at start).
 Parameters: :class:`PerceptionParams` (YAML with units: ``config/perception.yaml``).
 Bad input: no camera_info yet -> frames wait (warned once); tf missing / extrapolation -> frame
 skipped (throttled warning with the reason); stamp jumping back by more than
@@ -49,7 +50,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
 from trav_nav.base.camera import PinholeCamera
-from trav_nav.base.constants import DEFAULT_BUNDLE, DEFAULT_BUNDLE_NAME
+from trav_nav.base.constants import BUNDLE_RUNTIMES, DEFAULT_BUNDLE, DEFAULT_BUNDLE_NAME
+from trav_nav.base.priority import set_priority
 from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.ros.conversions import (
@@ -75,6 +77,14 @@ class PerceptionParams:
     bundle: str = ""  # model bundle file; "" = <trav_nav package>/models/trav_nav_default.bundle
     device: str = "cpu"  # torch device of the network ("cpu", "cuda")
     threads: int = 2  # torch CPU threads (0 = torch's default)
+    # Network runtime: auto = the AOTInductor package compiled for this machine where the cache
+    # has one (`trav_nav bundle-compile`), else eager PyTorch; eager; aoti = compiled, built at
+    # start when missing (about a minute on 2 cores, once).
+    runtime: str = "auto"
+    # CPU priority of the node (-20 highest .. 19 lowest; 0 = as started): its autogroup's nice,
+    # which is what weighs against the other nodes (trav_nav.base.priority); < 0 needs CAP_SYS_NICE
+    # or a nice limit in /etc/security/limits.conf, else a warning and the node runs at 0.
+    nice: int = 0
     map_frame: str = "odom"  # fixed frame the voxel map lives in (REP-105 odom)
     clouds_in_camera_frame: bool = True  # clouds in the camera optical frame (else map_frame)
     tf_timeout: float = 0.1  # wait for camera -> map_frame at the image stamp at most [s]
@@ -97,6 +107,12 @@ class PerceptionParams:
     def from_ros(cls, namespace: str = "~") -> "PerceptionParams":
         """Fill from the parameter server; unknown keys are reported, bad values raise ValueError."""
         return load_params(cls, NODE, namespace)
+
+    def __post_init__(self) -> None:
+        if self.runtime not in BUNDLE_RUNTIMES:
+            raise ValueError(f"~runtime must be one of {list(BUNDLE_RUNTIMES)}, got {self.runtime!r}")
+        if not -20 <= self.nice <= 19:
+            raise ValueError(f"~nice must be in -20..19, got {self.nice}")
 
     def map_config(self, bundle_threshold: float, num_classes: int, trav_bins: int) -> VoxelMapConfig:
         """``voxel_map`` with the threshold (a negative ``threshold`` takes the bundle's pixel
@@ -126,7 +142,8 @@ def load_model(params: PerceptionParams):
     try:
         from trav_nav.model.bundle import load_bundle
 
-        return load_bundle(path, device=params.device, threads=params.threads if params.threads > 0 else None)
+        return load_bundle(path, device=params.device, threads=params.threads if params.threads > 0 else None,
+                           runtime=params.runtime)
     except Exception as exc:  # BundleError, torch errors, a missing torch install: all fatal here
         hint = " (build it with `make model`, or set ~bundle)" if not path.exists() else ""
         raise BundleLoadFailed(f"cannot load the model bundle {path}: {exc}{hint}") from exc
@@ -206,12 +223,18 @@ class PerceptionNode:
     def __init__(self, params: Optional[PerceptionParams] = None):
         self.params = params or PerceptionParams.from_ros()
         p = self.params
+        if p.nice != 0:  # before the worker and torch's threads start: they inherit it
+            try:
+                rospy.loginfo("%s: %s", NODE, set_priority(p.nice))
+            except PermissionError as exc:
+                rospy.logwarn("%s: ~nice %d not applied, running at the priority it was started with: %s", NODE, p.nice, exc)
         bundle = load_model(p)
         meta = bundle.meta
         cfg = p.map_config(float(meta.threshold), int(meta.num_classes), int(np.asarray(meta.trav_likelihood).shape[1]))
         voxel_map = VoxelMap(cfg, meta.class_likelihood, meta.trav_likelihood)
         self.pipeline = PerceptionPipeline(bundle, voxel_map, p.clouds_in_camera_frame, p.time_jump_tolerance)
         self.input_size: Tuple[int, int] = tuple(bundle.input_size)
+        self.runtime = str(bundle.runtime)  # the network runtime that runs (``~runtime`` auto picks one)
         self.stats = _Stats()
         self._notes: Set[str] = set()
         self._camera_lock = threading.Lock()
@@ -241,8 +264,9 @@ class PerceptionNode:
         self.worker.start()
         self.diag_timer = rospy.Timer(rospy.Duration(p.diagnostics_period), self._on_diagnostics)
         rospy.loginfo(
-            "%s: bundle %s (%dx%d input, threshold %.2f), map in %s, clouds in %s, %s mode, standing-column safety net %s",
-            NODE, bundle.path, self.input_size[0], self.input_size[1], cfg.threshold, p.map_frame,
+            "%s: bundle %s (%dx%d input, threshold %.2f, %s runtime), map in %s, clouds in %s, %s mode, "
+            "standing-column safety net %s",
+            NODE, bundle.path, self.input_size[0], self.input_size[1], cfg.threshold, bundle.runtime, p.map_frame,
             "the camera frame" if p.clouds_in_camera_frame else p.map_frame, "geometry-only" if cfg.geometry_only else "semantic",
             f"on ({cfg.standing_min_height:g}-{cfg.standing_max_height:g} m)" if cfg.standing_net else "OFF",
         )
@@ -395,6 +419,7 @@ class PerceptionNode:
             ("obstacle_points", str(self.stats.obstacles)),
             ("clearing_points", str(self.stats.clearing)),
             ("map_resets", str(self.pipeline.num_resets)),
+            ("runtime", self.runtime),
         ]
         for name in ("convert", "tf_lookup") + STAGES + ("publish", "cycle"):
             if name in timings:
