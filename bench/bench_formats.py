@@ -1,14 +1,17 @@
-"""SSM + TEM per 480x256 frame on this CPU in other deployment formats than the bundle's TorchScript.
+"""SSM + TEM per 480x256 frame on this CPU in every deployment format considered for the bundle.
 
 All candidates run in one process, side by side, with the same 2 threads and the same weights
 (those of ``--bundle``), each wrapped to do what ``ModelBundle.predict`` does: take the
 (H, W, 3) uint8 RGB image, run the network, and build a Prediction (argmax labels, class
 probabilities, traversability). Candidates:
 
-  reference     load_bundle(bundle).predict(rgb): the frozen TorchScript module of the bundle
-  aoti          torch.export.export of DeployModel (fast TEM, 1x1 grouped convs dilated as in
-                the bundle), compiled with torch._inductor.aoti_compile_and_package (g++) and
-                loaded with torch._inductor.aoti_load_package
+  reference     load_bundle(bundle).predict(rgb): the eager runtime (PyTorch; batch norms
+                folded, 1x1 grouped convs dilated), what bundle format 2 runs by default
+  torchscript   the same module scripted and frozen (torch.jit), what format 1 bundles ran
+                until 2026-12-18 (TorchScript is deprecated in torch 2.13)
+  aoti          load_bundle(bundle, runtime="aoti").predict(rgb): torch.export of the same
+                module, compiled with AOTInductor (trav_nav.model.compiled; g++) into a
+                temporary cache
   ort           torch.onnx.export (dynamo exporter) of DeployModel; onnxruntime CPU session,
                 2 intra-op threads, intra-op spinning on (its default)
   ort-nospin    the same ONNX file and session, with session.intra_op.allow_spinning = 0
@@ -16,8 +19,9 @@ probabilities, traversability). Candidates:
                 hint, f32 inference precision
 
 The exported graphs take the (1, H, W, 3) uint8 image and permute it inside, as the bundle's
-module gets a channels-last view. The ONNX export uses the undilated network (the dilation is a
-PyTorch kernel-selection trick; it changes no result). A candidate whose package is missing or
+module gets a channels-last view. The ONNX export uses the unoptimised module (batch norms
+unfolded, 1x1 convs undilated: the dilation is a PyTorch kernel-selection trick; neither changes
+the result). A candidate whose package is missing or
 whose export / compile fails is skipped with a one-line reason.
 
 Every candidate's outputs for the same image are compared with the reference's (max abs
@@ -31,7 +35,6 @@ are printed, each also as a ratio to the reference's.
 """
 
 import argparse
-import copy
 import os
 import sys
 import tempfile
@@ -56,30 +59,14 @@ def _first_line(e: BaseException) -> str:
     return f"{type(e).__name__}: {text[0] if text else ''}"[:200]
 
 
-def _nhwc_model(bundle_file: str, dilate: bool):
-    """DeployModel of the bundle's weights taking (1, H, W, 3) uint8."""
-    import torch
-
+def _nhwc_model(bundle_file: str):
+    """The bundle's inference module (unoptimised: the exporter folds batch norms itself) taking
+    (1, H, W, 3) uint8, for the ONNX export."""
     from trav_nav.model import bundle as bundle_mod
-    from trav_nav.model.network import DeployModel
-    from trav_nav.model.runtime import route_grouped_pointwise_to_onednn
+    from trav_nav.model.compiled import NhwcModule
 
-    net, _ = bundle_mod.load_network(bundle_file)
-    meta = bundle_mod.read_meta(bundle_file)
-    net = copy.deepcopy(net).eval()
-    if dilate:
-        route_grouped_pointwise_to_onednn(net)
-    deploy = DeployModel(net, meta.c, meta.mean, meta.std, fast=True).eval()
-
-    class Nhwc(torch.nn.Module):
-        def __init__(self, inner: torch.nn.Module) -> None:
-            super().__init__()
-            self.inner = inner
-
-        def forward(self, image: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-            return self.inner(image.permute(0, 3, 1, 2))
-
-    return Nhwc(deploy).eval()
+    net, meta = bundle_mod.load_network(bundle_file)
+    return NhwcModule(bundle_mod.deploy_module(net, meta, optimize=False)).eval()
 
 
 def _finish(probs, trav) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -96,30 +83,32 @@ def _finish(probs, trav) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
 def build_reference(bundle_file: str, threads: int, tmp: str) -> Runner:
     from trav_nav.model.bundle import load_bundle
 
-    b = load_bundle(bundle_file, threads=threads)
+    return _bundle_runner(load_bundle(bundle_file, threads=threads))
 
+
+def _bundle_runner(bundle) -> Runner:
     def run(rgb: np.ndarray):
-        p = b.predict(rgb)
+        p = bundle.predict(rgb)
         return p.labels, p.class_probs, p.traversability
     return run
 
 
-def build_aoti(bundle_file: str, threads: int, tmp: str) -> Runner:
+def build_torchscript(bundle_file: str, threads: int, tmp: str) -> Runner:
     import torch
-    import torch._inductor
 
-    model = _nhwc_model(bundle_file, dilate=True)
-    example = torch.from_numpy(_image()[None].copy())
-    with torch.inference_mode():
-        ep = torch.export.export(model, (example,))
-    path = torch._inductor.aoti_compile_and_package(ep, package_path=os.path.join(tmp, "trav_nav.pt2"))
-    compiled = torch._inductor.aoti_load_package(path)
+    from trav_nav.model.bundle import load_bundle
 
-    def run(rgb: np.ndarray):
-        with torch.inference_mode():
-            probs, trav = compiled(torch.from_numpy(rgb)[None])
-        return _finish(probs, trav)
-    return run
+    b = load_bundle(bundle_file, threads=threads)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        b.module = torch.jit.freeze(torch.jit.script(b.module).eval())
+    return _bundle_runner(b)
+
+
+def build_aoti(bundle_file: str, threads: int, tmp: str) -> Runner:
+    from trav_nav.model.bundle import load_bundle
+
+    return _bundle_runner(load_bundle(bundle_file, threads=threads, runtime="aoti", compiled_cache=os.path.join(tmp, "aoti")))
 
 
 def _onnx_file(bundle_file: str, tmp: str) -> str:
@@ -129,7 +118,7 @@ def _onnx_file(bundle_file: str, tmp: str) -> str:
     import onnx  # noqa: F401  (the exporter needs it; fail here with a clear reason)
     import torch
 
-    model = _nhwc_model(bundle_file, dilate=False)
+    model = _nhwc_model(bundle_file)
     example = torch.from_numpy(_image()[None].copy())
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -182,6 +171,7 @@ def build_openvino(bundle_file: str, threads: int, tmp: str) -> Runner:
 
 CANDIDATES: Dict[str, Tuple[Optional[str], Callable[[str, int, str], Runner]]] = {
     "reference": (None, build_reference),
+    "torchscript": (None, build_torchscript),
     "aoti": (None, build_aoti),
     "ort": ("onnxruntime", build_ort),
     "ort-nospin": ("onnxruntime", build_ort_nospin),

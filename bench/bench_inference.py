@@ -6,19 +6,21 @@ that only the step's own settings apply. Steps:
 
   0 baseline     eager DeployModel, reference forward, NCHW float copy of the image, no_grad
   1 +malloc      glibc heap keeps freed memory (trav_nav.model.runtime.tune_malloc)
-  2 +freeze      TorchScript script + freeze (batch norms folded into convs)
+  2 +foldbn      batch norms folded into their convs (trav_nav.model.runtime.fold_batch_norms)
   3 +chlast      channels-last input: a zero-copy view of the (H, W, 3) uint8 image
   4 +infer       torch.inference_mode, preallocated resize buffer
   5 +fastTEM     TravNet.forward_deploy: TEM taps projected before upsampling
   6 +1x1dil      grouped 1x1 convs dilated (same result; oneDNN kernel also with 1 thread)
-  7 bundle       ModelBundle.predict of a bundle file (what the perception node runs)
+  7 bundle       ModelBundle.predict of a bundle file, eager runtime
+  8 aoti         the same, runtime "aoti": the network compiled with AOTInductor for this machine
+                 (compiled once per run into a temporary cache, shared by the rounds; what the
+                 perception node runs with runtime auto after `trav_nav bundle-compile`)
 
 Every step's outputs for the same image are compared with step 0's (max abs difference of
 class probabilities and traversability). Rounds alternate the steps so that a change in
 machine load hits them alike; the best round's median, the overall minimum and median, and
 the process CPU time per frame (all threads; spinning OpenMP threads count) are printed.
-The bundle is also timed with the other ``--threads`` counts (1 thread suffers less when
-other processes compete for the 2 cores).
+The bundle (both runtimes) is also timed with the other ``--threads`` counts.
 
     python bench/bench_inference.py                       # s = 2.0 and 1.0, random weights
     python bench/bench_inference.py --bundle models/x.tnb # weights (and s) of a bundle
@@ -37,7 +39,7 @@ from typing import Dict, List
 
 import numpy as np
 
-STEPS = ["baseline", "+malloc", "+freeze", "+chlast", "+infer", "+fastTEM", "+1x1dil", "bundle"]
+STEPS = ["baseline", "+malloc", "+foldbn", "+chlast", "+infer", "+fastTEM", "+1x1dil", "bundle", "aoti"]
 W, H = 480, 256
 
 
@@ -56,27 +58,27 @@ def child(args: argparse.Namespace) -> None:
 
     from trav_nav.model import bundle as bundle_mod
     from trav_nav.model.network import DeployModel
-    from trav_nav.model.runtime import optimize_module, route_grouped_pointwise_to_onednn, tune_malloc
+    from trav_nav.model.runtime import fold_batch_norms, route_grouped_pointwise_to_onednn, tune_malloc
 
     threads = args.threads[0] if isinstance(args.threads, list) else args.threads
     torch.set_num_threads(threads)
     if step >= 1:
         tune_malloc()
     rgb = _image()
-    if step == 7:
-        b = bundle_mod.load_bundle(args.bundle_file, threads=threads)
+    if step >= 7:
+        b = bundle_mod.load_bundle(args.bundle_file, threads=threads, runtime="aoti" if step == 8 else "eager",
+                                   compiled_cache=args.cache)
 
         def run() -> tuple:
             p = b.predict(rgb)
             return p.class_probs, p.traversability
     else:
-        net, _ = bundle_mod.load_network(args.bundle_file)
-        meta = bundle_mod.read_meta(args.bundle_file)
+        net, meta = bundle_mod.load_network(args.bundle_file)
         if step >= 6:
             route_grouped_pointwise_to_onednn(net)
-        model = DeployModel(net, meta.c, meta.mean, meta.std, fast=step >= 5).eval()
         if step >= 2:
-            model = optimize_module(torch.jit.script(model))
+            fold_batch_norms(net)
+        model = DeployModel(net, meta.c, meta.mean, meta.std, fast=step >= 5).eval()
         buf = np.empty((H, W, 3), np.uint8)
         grad_ctx = torch.inference_mode if step >= 4 else torch.no_grad
 
@@ -108,6 +110,7 @@ def _run_child(step: str, threads: int, args: argparse.Namespace, bundle_file: s
     src = str(Path(__file__).resolve().parents[1] / "src")
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
     cmd = [sys.executable, __file__, "--child", "--step", step, "--bundle-file", bundle_file, "--out", out,
+           "--cache", os.path.join(os.path.dirname(out), "aoti"),
            "--frames", str(args.frames), "--warmup", str(args.warmup), "--threads", str(threads)]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if res.returncode != 0:
@@ -117,7 +120,7 @@ def _run_child(step: str, threads: int, args: argparse.Namespace, bundle_file: s
 
 def bench_scale(args: argparse.Namespace, bundle_file: str, label: str, tmp: str) -> None:
     steps = STEPS if args.steps is None else args.steps
-    runs = [(s, args.threads[0]) for s in steps] + [("bundle", t) for t in args.threads[1:]]
+    runs = [(s, args.threads[0]) for s in steps] + [(s, t) for t in args.threads[1:] for s in ("bundle", "aoti") if s in steps]
     rounds: Dict[tuple, List[Dict[str, List[float]]]] = {r: [] for r in runs}
     load = " ".join(f"{v:.2f}" for v in os.getloadavg())
     for _ in range(args.rounds):
@@ -126,8 +129,9 @@ def bench_scale(args: argparse.Namespace, bundle_file: str, label: str, tmp: str
     ref = np.load(os.path.join(tmp, f"{steps[0]}-{args.threads[0]}.npz"))
     print(f"\n{label}: ms per {W}x{H} frame, {args.frames} frames x {args.rounds} rounds "
           f"(load average before: {load}, after: {' '.join(f'{v:.2f}' for v in os.getloadavg())})")
-    print(f"{'step':<10} {'threads':>7} {'best-round median':>18} {'min':>7} {'all median':>11} {'cpu ms':>7}"
-          f"   max|diff| vs {steps[0]} (probs, trav)")
+    print(f"{'step':<10} {'threads':>7} {'best-round median':>18} {'min':>7} {'all median':>11} {'cpu ms':>7} "
+          f"{'x ' + steps[0]:>11}   max|diff| vs {steps[0]} (probs, trav)")
+    first = min(np.median(r["times"]) for r in rounds[runs[0]]) * 1000
     for s, t in runs:
         rs = rounds[(s, t)]
         med = min(np.median(r["times"]) for r in rs) * 1000
@@ -137,7 +141,7 @@ def bench_scale(args: argparse.Namespace, bundle_file: str, label: str, tmp: str
         o = np.load(os.path.join(tmp, f"{s}-{t}.npz"))
         dp = float(np.abs(o["probs"] - ref["probs"]).max())
         dt = float(np.abs(o["trav"] - ref["trav"]).max())
-        print(f"{s:<10} {t:7d} {med:18.1f} {mn:7.1f} {allmed:11.1f} {cpu:7.1f}   {dp:.2e}, {dt:.2e}")
+        print(f"{s:<10} {t:7d} {med:18.1f} {mn:7.1f} {allmed:11.1f} {cpu:7.1f} {med / first:11.2f}   {dp:.2e}, {dt:.2e}")
 
 
 def main() -> int:
@@ -153,6 +157,7 @@ def main() -> int:
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--step", help=argparse.SUPPRESS)
     parser.add_argument("--bundle-file", help=argparse.SUPPRESS)
+    parser.add_argument("--cache", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:

@@ -148,7 +148,7 @@ def bench_map_update(frames: int, pred_size: Tuple[int, int], ground_max_height:
         print(f"  {k:18s} {stats(v)}")
 
 
-def bench_pipeline(frames: int) -> None:
+def bench_pipeline(frames: int, runtime: str = "eager") -> None:
     import torch
 
     from trav_nav.model.bundle import init_bundle, load_bundle
@@ -162,7 +162,7 @@ def bench_pipeline(frames: int) -> None:
         path = Path(tmp.name) / "init.bundle"
         init_bundle(path)
         what = "a FRESHLY INITIALISED bundle (models/trav_nav_default.bundle is missing; timing only)"
-    bundle = load_bundle(path)
+    bundle = load_bundle(path, runtime=runtime)
     meta = bundle.meta
     try:
         from trav_nav.ros.conversions import points_to_cloud
@@ -201,7 +201,8 @@ def bench_pipeline(frames: int) -> None:
             continue
         for k, v in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0)):
             times[k].append(v)
-    print(f"\n== whole pipeline at {meta.input_size[0]}x{meta.input_size[1]} network input, 640x480 RGB-D, {what}")
+    print(f"\n== whole pipeline at {meta.input_size[0]}x{meta.input_size[1]} network input, 640x480 RGB-D, {what}, "
+          f"{bundle.runtime} runtime")
     print(f"  torch threads {torch.get_num_threads()}, {len(m)} voxels at the end")
     for k, v in times.items():
         print(f"  {k:20s} {stats(v)}")
@@ -303,6 +304,8 @@ def main() -> int:
     p.add_argument("--frames", type=int, default=60, help="frames per timing run")
     p.add_argument("--drive-minutes", type=float, default=10.0, help="simulated minutes of the long drive (0: skip)")
     p.add_argument("--no-network", action="store_true", help="skip the whole-pipeline run with the bundle")
+    p.add_argument("--runtime", choices=("auto", "eager", "aoti"), default="eager",
+                   help="network runtime of the whole-pipeline run (default: %(default)s; aoti compiles when missing)")
     p.add_argument("--drive-source", choices=("sim", "synthetic"), default="sim", help="frames of the long drive")
     p.add_argument("--ground-max-height", type=float, default=VoxelMapConfig().ground_max_height,
                    help="map update runs: the ground-height check [m] (inf: off, the paper's fusion; default: %(default)s)")
@@ -313,7 +316,7 @@ def main() -> int:
     for net in (True, False):
         bench_map_update(args.frames, (480, 256), args.ground_max_height, standing_net=net)
     if not args.no_network:
-        bench_pipeline(args.frames)
+        bench_pipeline(args.frames, args.runtime)
     if args.drive_minutes > 0:
         bench_drive(args.drive_minutes, args.drive_source)
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}")

@@ -21,15 +21,23 @@ Configurations (``--configs``):
   it only keeps its costmaps up to date while the safety controller drives;
 * ``c``: ``a`` beside 2 busy-loop processes (one per core) started after the warm-up.
 
-The default run (``a`` for 20 s) keeps ``make bench`` short; without ``roslaunch`` or the package
-it prints why and exits 0. The README's run:
+``--runtime``, ``--threads`` and ``--perception-nice`` set the perception node's ``~runtime``,
+``~threads`` and ``~nice``; ``--busy-nice`` runs config c's busy loops at a lower priority (a
+plain ``nice`` of the robot's other work, which weighs nothing against a node in another
+autogroup: see trav_nav.base.priority); the perception node's resident memory is read at the start and the end of
+the measurement, and the runtime it runs from its start-up line.
 
-    source scripts/env.bash; python bench/bench_node_load.py --configs a,b,c --duration 120 --out out/bench_node_load
+The default run (``a`` for 20 s) keeps ``make bench`` short; without ``roslaunch`` or the package
+it prints why and exits 0. The README's runs:
+
+    source scripts/env.bash; python bench/bench_node_load.py --configs c --duration 120 --runtime aoti --tag _c_aoti
+    python bench/bench_node_load.py --configs b --duration 600 --runtime aoti --tag _b_aoti_600
 """
 
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import statistics
@@ -51,14 +59,23 @@ CLK_TCK = os.sysconf("SC_CLK_TCK")
 MAP_STAGES = ("projection", "binning", "bayes_update", "pruning", "clouds")  # after the network
 HELD = ("obstacle", "holdoff", "stale_cloud", "no_cloud", "no_tf")
 
-CONFIG_B_LAUNCH = """<launch>
-  <!-- written by bench/bench_node_load.py: sim_navigation.launch + the forward safety controller -->
-  <include file="$(find trav_nav)/launch/sim_navigation.launch"/>
-  <node pkg="trav_nav" type="safety_controller" name="safety_controller" output="screen">
-    <rosparam file="$(find trav_nav)/config/safety_controller.yaml" command="load"/>
-  </node>
+LAUNCH = """<launch>
+  <!-- written by bench/bench_node_load.py: {what} -->
+  <arg name="runtime" default=""/>
+  <arg name="threads" default=""/>
+  <include file="$(find trav_nav)/launch/{launch}">
+    <arg name="runtime" value="$(arg runtime)"/>
+    <arg name="threads" value="$(arg threads)"/>
+  </include>{extra}
 </launch>
 """
+SAFETY_NODE = """
+  <node pkg="trav_nav" type="safety_controller" name="safety_controller" output="screen">
+    <rosparam file="$(find trav_nav)/config/safety_controller.yaml" command="load"/>
+  </node>"""
+# after the include, so that it overrides config/perception.yaml's value that the node's <rosparam> loads
+NICE_PARAM = """
+  <param name="/perception_node/nice" value="{nice}" type="int"/>"""
 
 
 # ------------------------------------------------------------------ processes and CPU
@@ -130,16 +147,24 @@ def _pct(values, q):
     return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
 
 
-def run_one(config, duration, warmup_timeout, port, out_dir):
+def launch_file(config, perception_nice=0):
+    """The launch file of a configuration: demo.launch (a, c) or sim_navigation.launch plus the
+    forward safety controller (b), and the perception node's ~nice where it is not 0."""
+    extra = NICE_PARAM.format(nice=int(perception_nice)) if perception_nice else ""
+    if config == "b":
+        return LAUNCH.format(what="sim_navigation.launch + the forward safety controller", launch="sim_navigation.launch",
+                             extra=SAFETY_NODE + extra)
+    return LAUNCH.format(what="demo.launch", launch="demo.launch", extra=extra)
+
+
+def run_one(config, opts, port, out_dir):
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}")
     os.environ["ROS_MASTER_URI"] = env["ROS_MASTER_URI"]
-    if config == "b":
-        launch = out_dir / "config_b.launch"
-        launch.write_text(CONFIG_B_LAUNCH)
-        args = ["roslaunch", "-p", str(port), str(launch)]
-    else:
-        args = ["roslaunch", "-p", str(port), "trav_nav", "demo.launch"]
-    log = open(out_dir / f"roslaunch_{config}.log", "w")
+    launch = out_dir / f"config_{config}{opts.tag}.launch"
+    launch.write_text(launch_file(config, opts.perception_nice))
+    args = ["roslaunch", "-p", str(port), str(launch), f"runtime:={opts.runtime}", f"threads:={opts.threads}"]
+    opts.log_path = out_dir / f"roslaunch_{config}{opts.tag}.log"
+    log = open(opts.log_path, "w")
     launch_proc = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     busy = []
     try:
@@ -158,7 +183,7 @@ def run_one(config, duration, warmup_timeout, port, out_dir):
             if time.monotonic() - t0 > 60:
                 raise RuntimeError("no ROS master with /use_sim_time after 60 s")
             time.sleep(0.5)
-        return _measure(config, duration, warmup_timeout, launch_proc, busy)
+        return _measure(config, opts, launch_proc, busy)
     finally:
         for p in busy:
             p.kill()
@@ -175,7 +200,32 @@ def run_one(config, duration, warmup_timeout, port, out_dir):
         log.close()
 
 
-def _measure(config, duration, warmup_timeout, launch_proc, busy):
+def _rss_mib(root_pid, name):
+    """Resident memory [MiB] of the first child of ``root_pid`` named ``name`` (None if absent)."""
+    for pid, (ppid, _) in _proc_table().items():
+        if ppid == root_pid and _name(pid) == name:
+            try:
+                with open(f"/proc/{pid}/status") as f:
+                    for line in f:
+                        if line.startswith("VmRSS:"):
+                            return round(int(line.split()[1]) / 1024.0, 1)
+            except OSError:
+                return None
+    return None
+
+
+def _effective_runtime(log_path):
+    """The runtime the perception node says it runs (its start-up line in the roslaunch log)."""
+    try:
+        text = Path(log_path).read_text(errors="replace")
+    except OSError:
+        return None
+    m = re.search(r"threshold [0-9.]+, (\w+) runtime\)", text)
+    return m.group(1) if m else None
+
+
+def _measure(config, opts, launch_proc, busy):
+    duration, warmup_timeout = opts.duration, opts.warmup_timeout
     import rospy
     from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import String
@@ -221,11 +271,13 @@ def _measure(config, duration, warmup_timeout, launch_proc, busy):
     extra = {}
     if config == "c":
         for i in range(2):
-            p = subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            p = subprocess.Popen([sys.executable, "-c", f"import os; os.nice({opts.busy_nice})\nwhile True: pass"],
+                                 start_new_session=True)
             busy.append(p)
             extra[f"busy_loop_{i}"] = p.pid
     extra["bench (this script)"] = os.getpid()
     ticks0 = node_cpu_ticks(launch_proc.pid, extra)
+    rss0 = _rss_mib(launch_proc.pid, "perception_node")
     load0 = os.getloadavg()
     wall0, sim0 = time.monotonic(), rospy.get_rostime().to_sec()
     with lock:
@@ -235,6 +287,7 @@ def _measure(config, duration, warmup_timeout, launch_proc, busy):
         rec["on"] = False
     wall1, sim1 = time.monotonic(), rospy.get_rostime().to_sec()
     ticks1 = node_cpu_ticks(launch_proc.pid, extra)
+    rss1 = _rss_mib(launch_proc.pid, "perception_node")
     load1 = os.getloadavg()
     if launch_proc.poll() is not None:
         raise RuntimeError(f"roslaunch exited with {launch_proc.returncode} during the measurement")
@@ -270,12 +323,18 @@ def _measure(config, duration, warmup_timeout, launch_proc, busy):
     for prev, cur in zip(states, states[1:]):
         if prev == "driving" and cur in HELD:
             stops[cur] += 1
+    stale_events = sum(1 for prev, cur in zip(states, states[1:]) if cur == "stale_cloud" and prev != "stale_cloud")
     share = {s: round(100.0 * n / len(states), 1) for s, n in Counter(states).most_common()} if states else {}
     rate = diag_values("rate_hz")
     received = diag_values("received_hz")
     result = {
         "config": config,
         "description": CONFIGS[config],
+        "runtime": opts.runtime or "config/perception.yaml's",
+        "threads": opts.threads or "config/perception.yaml's",
+        "busy_nice": opts.busy_nice if config == "c" else None,
+        "perception_nice": opts.perception_nice,
+        "runtime_effective": _effective_runtime(opts.log_path),
         "date": time.strftime("%Y-%m-%d"),
         "wall_s": round(wall, 1),
         "sim_s": round(sim, 1),
@@ -293,6 +352,7 @@ def _measure(config, duration, warmup_timeout, launch_proc, busy):
             "latency_ms_mean": round(statistics.mean(diag_values("latency_ms")), 1) if diag_values("latency_ms") else None,
             "latency_max_ms": round(max(diag_values("latency_max_ms")), 1) if diag_values("latency_max_ms") else None,
             "times_ms_mean": times,
+            "rss_mib_start_end": [rss0, rss1],
         },
         "obstacle_cloud": {
             "count": len(rec["clouds"]),
@@ -309,6 +369,7 @@ def _measure(config, duration, warmup_timeout, launch_proc, busy):
             "stops": dict(stops),
             "stale_cloud_stops_per_wall_min": round(60.0 * stops["stale_cloud"] / wall, 2),
             "stale_cloud_stops_per_sim_min": round(60.0 * stops["stale_cloud"] / sim, 2) if sim > 0 else None,
+            "stale_cloud_events": stale_events,  # entries into stale_cloud from any state (also while stopped)
             "state_share_pct": share,
         },
         "cpu_pct_of_one_core": cpu,
@@ -326,17 +387,20 @@ def format_table(r):
         return "n/a" if t.get(key) is None else f"{t[key]:.1f}"
 
     lines = [
-        f"config {r['config']}: {r['description']}",
+        f"config {r['config']}: {r['description']}; runtime {r.get('runtime_effective')} (asked: {r.get('runtime')}), "
+        f"threads {r.get('threads')}, perception nice {r.get('perception_nice')}"
+        + (f", busy loops at nice {r['busy_nice']}" if r.get("busy_nice") is not None else ""),
         f"  {r['wall_s']:.0f} s wall = {r['sim_s']:.1f} s sim (factor {r['real_time_factor']:.2f}), "
         f"{r['cpu_count']} CPUs, load {r['loadavg_before'][0]:.2f} -> {r['loadavg_after'][0]:.2f}",
         f"  perception   rate {p['rate_hz_mean']} Hz of {p['received_hz_mean']} Hz received (camera 5 Hz sim), "
         f"dropped_replaced {p['dropped_replaced']}, skipped {p['skipped'] or 0}",
-        f"               network {ms('network')} ms, map {ms('map')} ms, "
+        f"               network {ms('network')} ms, map {ms('map')} ms, RSS {p.get('rss_mib_start_end')} MiB (start, end), "
         f"cycle {ms('cycle')} ms (means of the 1 s diagnostics); own latency {p['latency_ms_mean']} ms mean, {p['latency_max_ms']} ms max",
         f"  obstacle_cloud {c['count']} clouds: {c['hz_wall']:.2f} Hz wall, {c['hz_sim']:.2f} Hz sim; "
         f"stamp -> receipt (sim) p50 {lat['p50']:.0f} ms, p90 {lat['p90']:.0f} ms, max {lat['max']} ms",
         f"  safety       stops {s['stops'] or 0}; stale_cloud {s['stale_cloud_stops_per_wall_min']:.2f}/wall min, "
-        f"{s['stale_cloud_stops_per_sim_min']:.2f}/sim min; cycles {s['cycles']}, state share % {s['state_share_pct']}",
+        f"{s['stale_cloud_stops_per_sim_min']:.2f}/sim min; entries into stale_cloud from any state {s.get('stale_cloud_events')}; "
+        f"cycles {s['cycles']}, state share % {s['state_share_pct']}",
         "  CPU % of one core: " + ", ".join(f"{n} {v:.1f}" for n, v in r["cpu_pct_of_one_core"].items()),
         f"  stage times ms: {t}",
     ]
@@ -347,7 +411,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--configs", default="a", help="comma-separated subset of a,b,c (default a)")
     ap.add_argument("--duration", type=float, default=20.0, help="measured wall seconds per configuration (default 20)")
-    ap.add_argument("--warmup-timeout", type=float, default=120.0, help="wall seconds to wait for the first obstacle_cloud")
+    ap.add_argument("--warmup-timeout", type=float, default=180.0, help="wall seconds to wait for the first obstacle_cloud")
+    ap.add_argument("--runtime", default="", help="the perception node's ~runtime (auto, eager, aoti; default: the config's)")
+    ap.add_argument("--threads", default="", help="the perception node's ~threads (default: the config's)")
+    ap.add_argument("--busy-nice", type=int, default=0, help="nice value of config c's busy loops (default 0, as the nodes)")
+    ap.add_argument("--perception-nice", type=int, default=0, help="the perception node's ~nice (default 0: as started)")
+    ap.add_argument("--tag", default="", help="suffix of the output files, to keep several runs apart")
     ap.add_argument("--port", type=int, default=11511, help="private ROS master port")
     ap.add_argument("--out", default="out/bench_node_load", help="folder for the JSON and the roslaunch logs")
     ap.add_argument("--run-one", default=None, help=argparse.SUPPRESS)
@@ -355,8 +424,8 @@ def main(argv=None):
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.run_one:
-        result = run_one(args.run_one, args.duration, args.warmup_timeout, args.port, out_dir)
-        (out_dir / f"config_{args.run_one}.json").write_text(json.dumps(result, indent=2))
+        result = run_one(args.run_one, args, args.port, out_dir)
+        (out_dir / f"config_{args.run_one}{args.tag}.json").write_text(json.dumps(result, indent=2))
         return 0
     if shutil.which("roslaunch") is None:
         print("bench_node_load: skipped: no roslaunch on PATH (source the catkin workspace's setup.bash)")
@@ -371,16 +440,19 @@ def main(argv=None):
         if config not in CONFIGS:
             ap.error(f"unknown config {config!r}")
         cmd = [sys.executable, __file__, "--run-one", config, "--duration", str(args.duration),
-               "--warmup-timeout", str(args.warmup_timeout), "--port", str(args.port), "--out", str(out_dir)]
+               "--warmup-timeout", str(args.warmup_timeout), "--port", str(args.port), "--out", str(out_dir),
+               "--runtime", args.runtime, "--threads", str(args.threads), "--busy-nice", str(args.busy_nice),
+               "--perception-nice", str(args.perception_nice),
+               "--tag", args.tag]
         rc = subprocess.run(cmd).returncode
-        path = out_dir / f"config_{config}.json"
+        path = out_dir / f"config_{config}{args.tag}.json"
         if rc != 0 or not path.exists():
-            print(f"bench_node_load: config {config} failed (exit {rc}); see {out_dir}/roslaunch_{config}.log")
+            print(f"bench_node_load: config {config} failed (exit {rc}); see {out_dir}/roslaunch_{config}{args.tag}.log")
             continue
         result = json.loads(path.read_text())
         results.append(result)
         print(format_table(result), flush=True)
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    (out_dir / f"results{args.tag}.json").write_text(json.dumps(results, indent=2))
     return 0
 
 
