@@ -8,9 +8,9 @@ the other nodes and processes is its autogroup's nice (``/proc/<pid>/autogroup``
 autogroups are off, the per-thread nice values decide.
 
 :func:`set_priority` sets both: the autogroup's nice where the file exists and every existing
-thread's nice (threads started later inherit it). A higher priority (negative nice) needs
-CAP_SYS_NICE or an RLIMIT_NICE that allows it (``/etc/security/limits.conf``:
-``<user> - nice -10``); a lower one is always allowed.
+thread's nice (threads started later inherit it). A higher priority (a nice below the current
+one, e.g. any negative one) needs CAP_SYS_NICE or an RLIMIT_NICE that allows it
+(``/etc/security/limits.conf``: ``<user> - nice -10``); a lower one is always allowed.
 """
 
 import os
@@ -43,8 +43,8 @@ def set_priority(nice: int) -> str:
 
     Raises:
         ValueError: ``nice`` outside -20..19.
-        PermissionError: a negative ``nice`` without CAP_SYS_NICE or an RLIMIT_NICE that allows
-            it; the message says how to allow it. Nothing was changed.
+        PermissionError: a ``nice`` below the current one without CAP_SYS_NICE or an
+            RLIMIT_NICE that allows it; the message says how to allow it. Nothing was changed.
     """
     nice = int(nice)
     if not -20 <= nice <= 19:
@@ -62,7 +62,7 @@ def set_priority(nice: int) -> str:
             except OSError:
                 pass
         raise PermissionError(
-            f"cannot set nice {nice} ({e.strerror}): a negative nice needs CAP_SYS_NICE or a nice limit, "
+            f"cannot set nice {nice} ({e.strerror}): raising the priority needs CAP_SYS_NICE or a nice limit, "
             f"e.g. '<user> - nice {nice}' in /etc/security/limits.conf (then log in again)") from e
     where = "its autogroup and every thread" if before is not None else "every thread (autogroups are off)"
     return f"nice {nice} set on {where}"
