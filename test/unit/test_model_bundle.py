@@ -311,7 +311,7 @@ def test_format_1_checks_stay(tmp_path):
     with pytest.raises(BundleError, match="differs from the module"):
         load_bundle(bad)
     bad = _rewrite(LEGACY_V1, tmp_path / "ts.tnb", model_fn=lambda b: b"not torchscript", fix_sha=True, **kw)
-    with pytest.raises(BundleError, match=r"not a loadable TorchScript module \(format 1\)"):
+    with pytest.raises(BundleError, match=r"not a loadable TorchScript module \(format 1; .* `trav_nav bundle-upgrade` where it loads"):
         load_bundle(bad)
     bad = _rewrite(LEGACY_V1, tmp_path / "drop.tnb", drop="model.pt", **kw)
     with pytest.raises(BundleError, match="lacks the member 'model.pt'"):

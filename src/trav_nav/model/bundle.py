@@ -461,7 +461,8 @@ def _legacy_state_dict(path: PathLike, meta: BundleMeta, payload: bytes) -> Dict
             module = torch.jit.load(io.BytesIO(payload), map_location="cpu")
     except Exception as e:  # torch raises RuntimeError and others for a bad archive
         raise BundleError(f"model bundle {path}: {LEGACY_MODEL_MEMBER} is not a loadable TorchScript module "
-                          f"(format 1): {e}") from e
+                          f"(format 1; torch {torch.__version__} may be older than the torch that wrote it: rewrite it in "
+                          f"format {FORMAT_VERSION} with `trav_nav bundle-upgrade` where it loads): {e}") from e
     module_c = getattr(module, "c", None)
     if module_c is None or not math.isclose(float(module_c), meta.c, rel_tol=1e-9, abs_tol=1e-12):
         raise BundleError(f"model bundle {path}: c in {META_MEMBER} ({meta.c}) differs from the module's ({module_c})")
