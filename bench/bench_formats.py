@@ -83,10 +83,10 @@ def _finish(probs, trav) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
 def build_reference(bundle_file: str, threads: int, tmp: str) -> Runner:
     from trav_nav.model.bundle import load_bundle
 
-    return _bundle_runner(load_bundle(bundle_file, threads=threads))
+    return bundle_runner(load_bundle(bundle_file, threads=threads))
 
 
-def _bundle_runner(bundle) -> Runner:
+def bundle_runner(bundle) -> Runner:
     def run(rgb: np.ndarray):
         p = bundle.predict(rgb)
         return p.labels, p.class_probs, p.traversability
@@ -102,16 +102,17 @@ def build_torchscript(bundle_file: str, threads: int, tmp: str) -> Runner:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         b.module = torch.jit.freeze(torch.jit.script(b.module).eval())
-    return _bundle_runner(b)
+    return bundle_runner(b)
 
 
 def build_aoti(bundle_file: str, threads: int, tmp: str) -> Runner:
     from trav_nav.model.bundle import load_bundle
 
-    return _bundle_runner(load_bundle(bundle_file, threads=threads, runtime="aoti", compiled_cache=os.path.join(tmp, "aoti")))
+    return bundle_runner(load_bundle(bundle_file, threads=threads, runtime="aoti", compiled_cache=os.path.join(tmp, "aoti")))
 
 
-def _onnx_file(bundle_file: str, tmp: str) -> str:
+def onnx_file(bundle_file: str, tmp: str) -> str:
+    """The bundle's unoptimised inference module exported to ONNX (dynamo) in ``tmp`` (once)."""
     path = os.path.join(tmp, "trav_nav.onnx")
     if os.path.exists(path):
         return path
@@ -130,7 +131,7 @@ def _onnx_file(bundle_file: str, tmp: str) -> str:
 def _build_ort(bundle_file: str, threads: int, tmp: str, spin: bool) -> Runner:
     import onnxruntime as ort
 
-    path = _onnx_file(bundle_file, tmp)
+    path = onnx_file(bundle_file, tmp)
     so = ort.SessionOptions()
     so.intra_op_num_threads = threads
     so.inter_op_num_threads = 1
@@ -153,12 +154,12 @@ def build_ort_nospin(bundle_file: str, threads: int, tmp: str) -> Runner:
     return _build_ort(bundle_file, threads, tmp, spin=False)
 
 
-def build_openvino(bundle_file: str, threads: int, tmp: str) -> Runner:
+def openvino_runner(model, threads: int) -> Runner:
+    """An ``openvino.Model`` (e.g. read from the ONNX export, or quantized) on the CPU with
+    ``threads`` threads, latency hint, f32 inference precision."""
     import openvino as ov
 
-    path = _onnx_file(bundle_file, tmp)
-    core = ov.Core()
-    compiled = core.compile_model(core.read_model(path), "CPU", {
+    compiled = ov.Core().compile_model(model, "CPU", {
         "INFERENCE_NUM_THREADS": threads, "PERFORMANCE_HINT": "LATENCY", "INFERENCE_PRECISION_HINT": "f32"})
     req = compiled.create_infer_request()
     out_p, out_t = compiled.outputs[0], compiled.outputs[1]
@@ -167,6 +168,12 @@ def build_openvino(bundle_file: str, threads: int, tmp: str) -> Runner:
         res = req.infer({0: rgb[None]})
         return _finish(res[out_p], res[out_t])
     return run
+
+
+def build_openvino(bundle_file: str, threads: int, tmp: str) -> Runner:
+    import openvino as ov
+
+    return openvino_runner(ov.Core().read_model(onnx_file(bundle_file, tmp)), threads)
 
 
 CANDIDATES: Dict[str, Tuple[Optional[str], Callable[[str, int, str], Runner]]] = {

@@ -30,8 +30,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
-W, H = 480, 256
-PAPER_THRESHOLD = 0.75
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_inference import H, W  # noqa: E402  (the network input size of every inference bench)
+
+from trav_nav.base.classes import OTHER, PLANT  # noqa: E402
+from trav_nav.base.constants import DEFAULT_BUNDLE, PAPER_THRESHOLD  # noqa: E402
 
 
 def frames(seed, greenhouse, per_path=7, steps_between=5):
@@ -64,50 +68,26 @@ def main() -> int:
     import nncf
     import openvino as ov
     import torch
+    from bench_formats import bundle_runner, onnx_file, openvino_runner  # the same export and runners
 
-    from trav_nav.base.constants import DEFAULT_BUNDLE
-    from trav_nav.model.bundle import deploy_module, load_bundle, load_network
-    from trav_nav.model.compiled import NhwcModule
+    from trav_nav.model.bundle import load_bundle
 
     torch.set_num_threads(2)
     calib = [f[0] for f in frames(0, "A") + frames(0, "B")]
     held_out = frames(2, "A") + frames(2, "B")
     print(f"calibration: {len(calib)} frames of house 0 (A, B); evaluation: {len(held_out)} frames of house 2 (A, B)")
-    net, meta = load_network(DEFAULT_BUNDLE)
     with tempfile.TemporaryDirectory() as tmp:
-        onnx_path = os.path.join(tmp, "trav_nav.onnx")
         logging.disable(logging.WARNING)
-        torch.onnx.export(NhwcModule(deploy_module(net, meta, optimize=False)).eval(),
-                          (torch.from_numpy(calib[0][None].copy()),), onnx_path, input_names=["image"],
-                          output_names=["probs", "trav"], dynamo=True, external_data=False)
+        fp32 = ov.Core().read_model(onnx_file(str(DEFAULT_BUNDLE), tmp))
         logging.disable(logging.NOTSET)
-        core = ov.Core()
-        fp32 = core.read_model(onnx_path)
     t0 = time.perf_counter()
     int8 = nncf.quantize(fp32, nncf.Dataset([c[None] for c in calib]), subset_size=len(calib))
     print(f"nncf.quantize: {time.perf_counter() - t0:.0f} s")
-    settings = {"INFERENCE_NUM_THREADS": 2, "PERFORMANCE_HINT": "LATENCY", "INFERENCE_PRECISION_HINT": "f32"}
-
-    def ov_runner(model):
-        compiled = core.compile_model(model, "CPU", settings)
-        request = compiled.create_infer_request()
-
-        def run(rgb):
-            res = request.infer({0: rgb[None]})
-            return res[compiled.outputs[0]][0].copy(), res[compiled.outputs[1]][0, 0].copy()
-        return run
-
-    def bundle_runner(bundle):
-        def run(rgb):
-            p = bundle.predict(rgb)
-            return p.class_probs, p.traversability
-        return run
-
     runners = {
         "eager": bundle_runner(load_bundle(DEFAULT_BUNDLE, threads=2)),
         "aoti": bundle_runner(load_bundle(DEFAULT_BUNDLE, threads=2, runtime="aoti")),
-        "ov-fp32": ov_runner(fp32),
-        "ov-int8": ov_runner(int8),
+        "ov-fp32": openvino_runner(fp32, 2),
+        "ov-int8": openvino_runner(int8, 2),
     }
     reference = [runners["eager"](rgb) for rgb, _ in held_out]
     print(f"\n{'runtime':<8} {'max|dprob|':>10} {'max|dtrav|':>10} {'mean|dtrav|':>11} {'labels agree':>12} "
@@ -115,17 +95,16 @@ def main() -> int:
     for name, run in runners.items():
         dp, dt, mt, agree, plant_free = [], [], [], [], []
         correct = total = 0
-        for (rgb, cls), (p_ref, t_ref) in zip(held_out, reference):
-            p, t = run(rgb)
-            lab, lab_ref = p.argmax(0), p_ref.argmax(0)
+        for (rgb, cls), (lab_ref, p_ref, t_ref) in zip(held_out, reference):
+            lab, p, t = run(rgb)
             dp.append(float(np.abs(p - p_ref).max()))
             dt.append(float(np.abs(t - t_ref).max()))
             mt.append(float(np.abs(t - t_ref).mean()))
             agree.append(float((lab == lab_ref).mean()))
-            known = cls < 3
+            known = cls < OTHER  # plant, artificial, ground
             correct += int((lab[known] == cls[known]).sum())
             total += int(known.sum())
-            plant = lab == 0
+            plant = lab == PLANT
             plant_free.append(float((t[plant] > PAPER_THRESHOLD).mean()) if plant.any() else 0.0)
         print(f"{name:<8} {max(dp):10.2e} {max(dt):10.2e} {np.mean(mt):11.2e} {100 * np.mean(agree):11.2f}% "
               f"{100 * correct / total:9.2f}% {100 * np.mean(plant_free):11.2f}%")

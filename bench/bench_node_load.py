@@ -163,8 +163,8 @@ def run_one(config, opts, port, out_dir):
     launch = out_dir / f"config_{config}{opts.tag}.launch"
     launch.write_text(launch_file(config, opts.perception_nice))
     args = ["roslaunch", "-p", str(port), str(launch), f"runtime:={opts.runtime}", f"threads:={opts.threads}"]
-    opts.log_path = out_dir / f"roslaunch_{config}{opts.tag}.log"
-    log = open(opts.log_path, "w")
+    log_path = out_dir / f"roslaunch_{config}{opts.tag}.log"
+    log = open(log_path, "w")
     launch_proc = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     busy = []
     try:
@@ -183,7 +183,7 @@ def run_one(config, opts, port, out_dir):
             if time.monotonic() - t0 > 60:
                 raise RuntimeError("no ROS master with /use_sim_time after 60 s")
             time.sleep(0.5)
-        return _measure(config, opts, launch_proc, busy)
+        return _measure(config, opts, launch_proc, busy, log_path)
     finally:
         for p in busy:
             p.kill()
@@ -224,7 +224,7 @@ def _effective_runtime(log_path):
     return m.group(1) if m else None
 
 
-def _measure(config, opts, launch_proc, busy):
+def _measure(config, opts, launch_proc, busy, log_path):
     duration, warmup_timeout = opts.duration, opts.warmup_timeout
     import rospy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -334,7 +334,7 @@ def _measure(config, opts, launch_proc, busy):
         "threads": opts.threads or "config/perception.yaml's",
         "busy_nice": opts.busy_nice if config == "c" else None,
         "perception_nice": opts.perception_nice,
-        "runtime_effective": _effective_runtime(opts.log_path),
+        "runtime_effective": _effective_runtime(log_path),
         "date": time.strftime("%Y-%m-%d"),
         "wall_s": round(wall, 1),
         "sim_s": round(sim, 1),

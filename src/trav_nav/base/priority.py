@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import List, Optional
 
 AUTOGROUP = Path("/proc/self/autogroup")
+#: The nice values Linux accepts: highest and lowest priority.
+MIN_NICE, MAX_NICE = -20, 19
 
 
 def _threads() -> List[int]:
@@ -47,8 +49,8 @@ def set_priority(nice: int) -> str:
             RLIMIT_NICE that allows it; the message says how to allow it. Nothing was changed.
     """
     nice = int(nice)
-    if not -20 <= nice <= 19:
-        raise ValueError(f"nice must be in -20..19, got {nice}")
+    if not MIN_NICE <= nice <= MAX_NICE:
+        raise ValueError(f"nice must be in {MIN_NICE}..{MAX_NICE}, got {nice}")
     before = autogroup_nice()
     try:
         if before is not None:

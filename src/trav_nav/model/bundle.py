@@ -426,22 +426,26 @@ def read_meta(path: PathLike) -> BundleMeta:
     return _parse_meta(path, doc)
 
 
+def _recorded_digest(doc: Dict[str, Any], meta: BundleMeta) -> Any:
+    """The SHA-256 ``meta.json`` records for the payload member of its format version."""
+    return doc.get(_PAYLOAD[meta.format_version][1])
+
+
 def weights_sha256(path: PathLike) -> str:
     """The checksum of the bundle's weights member as ``meta.json`` records it (the key of its
     compiled packages, :func:`trav_nav.model.compiled.package_path`)."""
     doc, _ = _read_members(path)
-    meta = _parse_meta(path, doc)
-    return str(doc.get(_PAYLOAD[meta.format_version][1]))
+    return str(_recorded_digest(doc, _parse_meta(path, doc)))
 
 
 def _state_dict(path: PathLike, doc: Dict[str, Any], meta: BundleMeta, payload: bytes) -> Dict[str, torch.Tensor]:
     """The TravNet state dict of the payload (checksum checked): format 2 reads the weights
     file with ``weights_only``, format 1 takes them from the TorchScript module."""
-    member, sha_key = _PAYLOAD[meta.format_version]
+    member = _PAYLOAD[meta.format_version][0]
     digest = hashlib.sha256(payload).hexdigest()
-    if doc.get(sha_key) != digest:
+    if _recorded_digest(doc, meta) != digest:
         raise BundleError(f"model bundle {path}: checksum mismatch: {member} has sha256 {digest}, "
-                          f"{META_MEMBER} says {doc.get(sha_key)!r}")
+                          f"{META_MEMBER} says {_recorded_digest(doc, meta)!r}")
     if meta.format_version == 1:
         return _legacy_state_dict(path, meta, payload)
     try:
@@ -543,7 +547,7 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
         from trav_nav.model import compiled
 
         try:
-            module = compiled.aoti_module(path, module, meta, doc[_PAYLOAD[meta.format_version][1]], device,
+            module = compiled.aoti_module(path, module, meta, _recorded_digest(doc, meta), device,
                                           cache_dir=compiled_cache, compile_missing=compile_missing and runtime == "aoti")
             runtime = "aoti"
         except BundleError as e:

@@ -51,7 +51,7 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 
 from trav_nav.base.camera import PinholeCamera
 from trav_nav.base.constants import BUNDLE_RUNTIMES, DEFAULT_BUNDLE, DEFAULT_BUNDLE_NAME
-from trav_nav.base.priority import set_priority
+from trav_nav.base.priority import MAX_NICE, MIN_NICE, set_priority
 from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.ros.conversions import (
@@ -111,8 +111,8 @@ class PerceptionParams:
     def __post_init__(self) -> None:
         if self.runtime not in BUNDLE_RUNTIMES:
             raise ValueError(f"~runtime must be one of {list(BUNDLE_RUNTIMES)}, got {self.runtime!r}")
-        if not -20 <= self.nice <= 19:
-            raise ValueError(f"~nice must be in -20..19, got {self.nice}")
+        if not MIN_NICE <= self.nice <= MAX_NICE:
+            raise ValueError(f"~nice must be in {MIN_NICE}..{MAX_NICE}, got {self.nice}")
 
     def map_config(self, bundle_threshold: float, num_classes: int, trav_bins: int) -> VoxelMapConfig:
         """``voxel_map`` with the threshold (a negative ``threshold`` takes the bundle's pixel
