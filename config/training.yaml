@@ -89,9 +89,14 @@ tem:                             # the TEM on frozen SSM features and the masks 
   crop_height: 128
   unlabeled: plant               # unlabeled pixels of the PU loss, c and P(z_tau|tau): all (paper, every unmasked pixel) |
                                  # plant (only the unmasked pixels the SSM calls plant; the others are ignored)
+  negatives: none                # known negatives in the loss: none (paper) | standing (masks step: columns standing on
+                                 # the floor that the body never swept, mostly stems; target 0 on the counted pixels)
+  negative_weight: 1.0           # BCE weight of a known negative pixel (an unlabelled pixel weighs 1)
 
 calibration:                     # likelihood tables of the voxel map (`trav_nav calibrate`)
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
+  negative_share: 0.0            # share of the known negatives' histogram (masks step) in P(z_tau | tau=0); the rest is
+                                 # that of every counted unmasked pixel (0 = the paper's; see the README)
 
 bundle:                          # the model bundle (`trav_nav bundle`)
   path: ""                       # "" = the package's default bundle (trav_nav.base.constants.DEFAULT_BUNDLE_NAME)

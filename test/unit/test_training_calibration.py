@@ -5,13 +5,16 @@ import torch
 from trav_nav.base.classes import PLANT
 from trav_nav.base.constants import traversability_bins
 from trav_nav.model.network import TravNet
-from trav_nav.training.calibration import class_likelihood, traversability_likelihood
+from trav_nav.training.calibration import class_likelihood, mix_negative_likelihood, traversability_likelihood
 from trav_nav.training.distributed import DistContext
 from trav_nav.training.tem import (
     IGNORE,
+    NEGATIVE,
     TemConfig,
+    counted_weight,
     cyclical_lr,
     estimate_c,
+    known_negatives_only,
     pu_bce,
     split_blocks,
     tem_targets,
@@ -93,6 +96,94 @@ def test_pu_bce_leaves_ignored_pixels_out_of_value_and_gradient():
         pu_bce(logit, target, reduction="none")
 
 
+def test_pu_bce_weights_known_negatives():
+    logit = torch.tensor([[0.0, 0.0, 2.0, 5.0]], requires_grad=True)
+    target = torch.tensor([[1.0, 0.0, float(NEGATIVE), float(IGNORE)]])
+    softplus2 = float(np.log1p(np.exp(2.0)))  # BCE of logit 2 against target 0
+    total = 2 * np.log(2.0) + 3.0 * softplus2
+    loss = pu_bce(logit, target, negative_weight=3.0)
+    assert loss.item() == pytest.approx(total / 5.0)  # the mean over weights 1 + 1 + 3
+    assert counted_weight(target, 3.0) == 5.0 and counted_weight(target) == 3.0
+    assert pu_bce(logit, target, reduction="sum", negative_weight=3.0).item() == pytest.approx(total)
+    loss.backward()
+    sigmoid2 = 1.0 / (1.0 + np.exp(-2.0))
+    assert logit.grad[0, 2].item() == pytest.approx(3.0 * sigmoid2 / 5.0)
+    assert logit.grad[0, 3].item() == 0.0
+    # weight 1: a known negative is an unlabelled pixel
+    assert pu_bce(logit, target).item() == pytest.approx(pu_bce(logit, torch.tensor([[1.0, 0.0, 0.0, float(IGNORE)]])).item())
+    with pytest.raises(ValueError, match="tem.negative_weight"):
+        TemConfig(negative_weight=0.0)
+    with pytest.raises(ValueError, match="tem.negatives"):
+        TemConfig(negatives="stems")
+
+
+def test_tem_targets_mark_negatives_on_counted_unmasked_pixels_only():
+    net = _net_that_calls_plant_where_channel_0_is_positive()
+    feats = np.zeros((1, 32, 2, 3), dtype=np.float16)
+    feats[0, 0] = [[1, 1, -1], [-1, 1, 1]]
+    masks = np.array([[[1, 0, 0], [0, 0, 0]]], dtype=np.uint8)
+    negatives = np.array([[[1, 1, 1], [1, 0, 1]]], dtype=np.uint8)
+    plant = tem_targets(net, feats, masks, "plant", torch.device("cpu"), negatives)
+    # a mask pixel stays positive; off the SSM's plant the pixel stays ignored
+    assert plant.tolist() == [[[1, NEGATIVE, IGNORE], [IGNORE, 0, NEGATIVE]]]
+    every = tem_targets(net, feats, masks, "all", torch.device("cpu"), negatives)
+    assert every.tolist() == [[[1, NEGATIVE, NEGATIVE], [NEGATIVE, 0, NEGATIVE]]]
+    with pytest.raises(ValueError, match="negative masks"):
+        tem_targets(net, feats, masks, "all", torch.device("cpu"), negatives[:, :1])
+
+
+def test_mix_negative_likelihood_replaces_row_zero_by_the_mixture():
+    unl = np.array([[0.5, 0.3, 0.2], [0.1, 0.2, 0.7]])
+    neg = np.array([[0.9, 0.1, 0.0], [0.2, 0.2, 0.6]])
+    mixed = mix_negative_likelihood(unl, neg, 0.25)
+    np.testing.assert_allclose(mixed, [[0.6, 0.25, 0.15], [0.1, 0.2, 0.7]])
+    np.testing.assert_allclose(mix_negative_likelihood(unl, neg, 0.0), unl)
+    np.testing.assert_allclose(mix_negative_likelihood(unl, neg, 1.0)[0], neg[0])
+    with pytest.raises(ValueError, match="share"):
+        mix_negative_likelihood(unl, neg, 1.5)
+    with pytest.raises(ValueError, match="tables"):
+        mix_negative_likelihood(unl, neg[:, :2], 0.5)
+
+
+def test_known_negatives_only_leaves_the_masks_and_the_negatives():
+    targets = np.array([[[1, 0, NEGATIVE, IGNORE]]], dtype=np.uint8)
+    assert known_negatives_only(targets).tolist() == [[[1, IGNORE, NEGATIVE, IGNORE]]]
+    with pytest.raises(ValueError, match="calibration.negative_share: 0"):
+        known_negatives_only(np.array([[[1, 0]]], dtype=np.uint8))
+
+
+def test_known_negatives_move_the_tem_to_the_weighted_optimum(tmp_path):
+    # Three looks, one-hot features, so a 1x1 TEM can fit each look's score on its own: leaves,
+    # floor, and a stalk look shared by the path's leaf stalks (60 % of them labelled) and by
+    # stems beside the path (never labelled). The BCE optimum of a look is its weighted share of
+    # positives: for the stalk look pos / (stalks + stems) without negatives and
+    # pos / (stalks + w * stems) with the stems known negatives of weight w.
+    rng = np.random.default_rng(1)
+    n, h, w = 6, 8, 8
+    kind = rng.integers(0, 4, (n, h, w))  # 0 floor, 1 leaf, 2 stalk, 3 stem
+    feats = np.zeros((n, 32, h, w), dtype=np.float16)
+    feats[:, 1] = kind == 1
+    feats[:, 2] = (kind == 2) | (kind == 3)
+    feats[:, 3] = kind == 0
+    masks = (((kind == 1) | (kind == 2)) & (rng.random((n, h, w)) < 0.6)).astype(np.uint8)
+    weight = 3.0
+    cfg = TemConfig(epochs=300, batch_size=4, lr=0.05, lr_factor=1.0, patience=0, heldout_fraction=0.34, heldout_block=1,
+                    negative_weight=weight)
+    train, _ = split_blocks(n, cfg.heldout_fraction, cfg.heldout_block)
+    k, m = kind[train], masks[train]
+    pos, stalks, stems = int((m[k == 2] == 1).sum()), int((k == 2).sum()), int((k == 3).sum())
+    expected = {"none": pos / (stalks + stems), "standing": pos / (stalks + weight * stems)}
+    for name, targets in (("none", masks), ("standing", np.where(kind == 3, NEGATIVE, masks).astype(np.uint8))):
+        torch.manual_seed(0)
+        net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
+        summary = train_tem(net, feats, targets, cfg, tmp_path / name, DistContext(0, 1, torch.device("cpu")))
+        with torch.no_grad():
+            g = torch.sigmoid(net.forward_tem(torch.from_numpy(feats.astype(np.float32))))[:, 0].numpy()
+        assert g[kind == 3].mean() == pytest.approx(expected[name], abs=0.02)
+        assert summary["negative_pixel_fraction"] == pytest.approx((targets == NEGATIVE).mean())
+    assert expected["standing"] < expected["none"] - 0.1
+
+
 def _constant_tem(value: float) -> TravNet:
     net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
     with torch.no_grad():
@@ -130,7 +221,7 @@ def test_tem_targets_plant_ignores_pixels_the_ssm_does_not_call_plant():
     masks = np.array([[[1, 0, 1], [0, 0, 0]]], dtype=np.uint8)
     targets = tem_targets(net, feats, masks, "plant", torch.device("cpu"))
     assert targets.tolist() == [[[1, 0, IGNORE], [IGNORE, 0, IGNORE]]]
-    assert tem_targets(net, feats, masks, "all", torch.device("cpu")) is masks
+    np.testing.assert_array_equal(tem_targets(net, feats, masks, "all", torch.device("cpu")), masks)
     with pytest.raises(ValueError, match="unlabeled"):
         tem_targets(net, feats, masks, "leaves", torch.device("cpu"))
     with pytest.raises(ValueError, match="tem.unlabeled"):

@@ -73,3 +73,28 @@ def test_plant_only_unlabeled_set_runs_through_training_and_calibration(run):
     assert cal["tem_unlabeled"] == "plant"
     counted = cal["trav_counts"].sum()  # raw counts, without the prior
     assert counted == pytest.approx((1.0 - summary["ignored_pixel_fraction"]) * all_counts.sum())
+
+
+def test_known_negatives_run_through_training_and_calibration(run):
+    # The masks step wrote negative masks (the drive's walls and posts stand on the floor); with
+    # both switches on, the TEM's loss marks them and P(z_tau | tau = 0) counts only them.
+    cfg, _ = run
+    work = pipeline.work_dir(cfg)
+    report = json.loads((work / "report.json").read_text())
+    assert report["masks"]["standing_voxels"] > 0 and report["masks"]["negative_pixel_fraction"] > 0.0
+    assert "eval_negative_precision" in report["masks"]  # null here: none of the tiny drive's negatives is plant
+    cfg = apply_overrides(cfg, ["tem.unlabeled=all", "tem.negatives=standing", "tem.negative_weight=2", "tem.epochs=1",
+                                "calibration.negative_share=1"])
+    summary = pipeline.step_train_tem(cfg)
+    assert summary["negatives"] == "standing" and 0.0 < summary["negative_pixel_fraction"] < 1.0
+    cal = pipeline.step_calibrate(cfg)
+    assert cal["negative_share"] == 1.0 and cal["tem_negatives"] == "standing"
+    pixels = (summary["train_frames"] + summary["heldout_frames"]) * 64 * 96
+    counts, negative_counts = cal["trav_counts"], cal["trav_negative_counts"]
+    assert counts.sum() == pixels  # tem.unlabeled: all counts every pixel
+    assert negative_counts[0].sum() == pytest.approx(summary["negative_pixel_fraction"] * pixels)
+    assert negative_counts[1].sum() == counts[1].sum() == pytest.approx(summary["mask_pixel_fraction"] * pixels)
+    # share 1: P(z_tau | tau = 0) is the known negatives' histogram, tau = 1 that of the mask pixels
+    prior = cfg.calibration.prior
+    row0 = (negative_counts[0] + prior) / (negative_counts[0] + prior).sum()
+    np.testing.assert_allclose(cal["trav_likelihood"][0], row0)

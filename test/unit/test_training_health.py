@@ -65,6 +65,8 @@ def test_default_values_keep_a_margin_to_every_threshold():
     assert max(ssm) < 0.7 * health.MAX_CLASS_FRACTION and min(ssm) > 3 * health.MIN_CLASS_FRACTION
     assert r["masks"]["positive_pixel_fraction"] > 3 * health.MIN_MASK_POSITIVE_FRACTION
     assert r["train_tem"]["c"] > 4 * health.MIN_C
+    if r["train_tem"].get("negatives", "none") == "standing":
+        assert r["train_tem"]["negative_pixel_fraction"] > 3 * health.MIN_NEGATIVE_FRACTION
     assert trav_separation(np.asarray(r["calibration"]["trav_likelihood"])) > 2 * health.MIN_TRAV_SEPARATION
     assert np.diag(r["calibration"]["class_likelihood"]).min() > 1 / 3 + 2 * health.MIN_CLASS_DIAGONAL_ABOVE_CHANCE
 
@@ -101,6 +103,7 @@ WEAK = {
                       [("pseudo_labels", "class_absent")]),
     "few_mask_pixels": (_set("masks", positive_pixel_fraction=0.008), [("masks", "few_mask_pixels")]),
     "small_c": (_set("train_tem", c=0.0187), [("train_tem", "small_c")]),
+    "few_negatives": (_set("train_tem", negatives="standing", negative_pixel_fraction=0.0004), [("train_tem", "few_negatives")]),
     "tem_not_converged": (_tem_last_epoch_best, [("train_tem", "not_converged")]),
     "tem_not_converged_last_epoch": (_set("train_tem", best_epoch=120, last_epoch=120), [("train_tem", "not_converged")]),
     "ssm_not_converged": (_set("train_ssm", best_epoch=14), [("train_ssm", "not_converged")]),
@@ -125,6 +128,7 @@ def test_each_check_fires_on_its_weak_report_only(name):
     ("ground_absent", "0.40 %", "1.0 %"),
     ("few_mask_pixels", "0.80 %", "1.0 %"),
     ("small_c", "0.0187", "0.05"),
+    ("few_negatives", "0.04 %", "0.10 %"),
     ("tem_not_converged", "epoch 103 of 103", "--resume --set tem.epochs="),
     ("ssm_not_converged", "epoch 14 of 14", "--set ssm.fit.epochs="),
     ("trav_not_separated", "0.050", "0.15"),

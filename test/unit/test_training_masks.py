@@ -1,9 +1,23 @@
 import numpy as np
+import pytest
 
 from trav_nav.base.camera import PinholeCamera
+from trav_nav.base.classes import PLANT
 from trav_nav.base.geometry import R_BODY_OPTICAL, pack_voxel_keys, planar_transform, voxel_centres
-from trav_nav.data.recording import RecordedFrame, RecordingWriter
-from trav_nav.training.masks import MaskConfig, evaluate_masks, frame_mask, make_masks, read_mask, resample_poses, swept_voxels
+from trav_nav.data.recording import RecordedFrame, RecordingError, RecordingWriter
+from trav_nav.training.masks import (
+    NEGATIVE_DIR,
+    MaskConfig,
+    evaluate_masks,
+    evaluate_negatives,
+    frame_mask,
+    make_masks,
+    read_mask,
+    read_negative,
+    resample_poses,
+    standing_voxels,
+    swept_voxels,
+)
 
 
 def _grid_keys(lo, hi):
@@ -106,3 +120,83 @@ def test_frame_mask_depth_test_hides_occluded_voxels():
     near[:, :4] = 1.0  # an obstacle in front of the left half
     m = frame_mask(cam, near, T, traversed, cfg)
     assert not m[:, :4].any() and m[:, 4:].all()
+
+
+def _column(x, y, z_range):
+    return [(x, y, z) for z in z_range]
+
+
+def test_standing_voxels_follow_the_maps_safety_net_rule():
+    # 5 cm voxels: the default band 0.1-0.3 m is z cells 2..5 and the foot needs 20 points.
+    stem = _column(10, 0, range(0, 30))  # from the floor to 1.5 m, a foot of 30 points
+    leaf = _column(12, 0, range(6, 20))  # hangs from above: nothing in the band
+    footless = _column(14, 0, range(0, 10))  # fills the band, but only 5 foot points
+    gap = [k for k in _column(16, 0, range(0, 10)) if k[2] != 4]  # foot, one band cell empty
+    crossed = _column(18, 0, range(0, 30))  # stands; the body swept its cells 5..19
+    keys_idx = np.array(stem + leaf + footless + gap + crossed, dtype=np.int64)
+    order = np.argsort(pack_voxel_keys(keys_idx))
+    keys = pack_voxel_keys(keys_idx)[order]
+    foot = np.zeros(len(keys_idx), np.int64)
+    z = keys_idx[:, 2]
+    foot[(keys_idx[:, 0] == 10) & (z == 1)] = 30
+    foot[(keys_idx[:, 0] == 14) & (z == 1)] = 5
+    foot[(keys_idx[:, 0] == 16) & (z == 1)] = 25
+    foot[(keys_idx[:, 0] == 18) & (z == 1)] = 40
+    foot = foot[order]
+    traversed = np.sort(pack_voxel_keys(np.array(_column(18, 0, range(5, 20)), dtype=np.int64)))
+    got = standing_voxels(keys, foot, traversed, 0.05)
+    want = np.sort(pack_voxel_keys(np.array(stem + [k for k in crossed if not 5 <= k[2] < 20], dtype=np.int64)))
+    assert got.tolist() == want.tolist()
+    assert standing_voxels(keys[:0], foot[:0], traversed, 0.05).size == 0
+
+
+def _wall_recording(root):
+    """A camera at 0.3 m height drives along +x from 0 to 2.5 m through a wall of plant at x = 2 m,
+    traversable within |y| < 0.5; it sees the wall from 2 m to 1 m away (a nearer wall is out of view)."""
+    cam = PinholeCamera(80.0, 80.0, 63.5, 47.5, 128, 96)
+    T_base_cam = np.eye(4)
+    T_base_cam[:3, :3] = R_BODY_OPTICAL
+    T_base_cam[:3, 3] = (0.0, 0.0, 0.3)
+    u = np.arange(128)
+    with RecordingWriter(root, cam, T_base_cam, source="test") as w:
+        for i in range(26):
+            x = 0.1 * i
+            T_map_base = planar_transform(x, 0.0, 0.0)
+            d = 2.0 - x if x < 1.05 else 0.0
+            depth = np.full((96, 128), d, dtype=np.float32)
+            gt_trav = np.zeros((96, 128), np.uint8)
+            gt_trav[:, np.abs(-(u - cam.cx) / cam.fx * d) < 0.5] = 1
+            w.add(RecordedFrame(0.1 * i, np.zeros((96, 128, 3), np.uint8), depth, T_map_base @ T_base_cam, T_map_base),
+                  gt_class=np.full((96, 128), PLANT, np.uint8), gt_trav=gt_trav)
+    return cam
+
+
+def test_make_masks_writes_negatives_where_the_wall_stands_and_the_body_never_went(tmp_path):
+    _wall_recording(tmp_path / "rec")
+    cfg = MaskConfig(voxel_size=0.05, body_length=0.6, body_width=0.5, body_z_min=0.05, body_z_max=1.0)
+    result = make_masks(tmp_path / "rec", cfg, tmp_path / "masks", show=False)
+    assert result.num_standing_voxels > 0 and 0 < result.negative_fraction < 1
+    mask, negative = read_mask(tmp_path / "masks", 0), read_negative(tmp_path / "masks", 0)
+    u, v = np.meshgrid(np.arange(128), np.arange(96))
+    y = -(u - 63.5) / 80.0 * 2.0
+    z = 0.3 - (v - 47.5) / 80.0 * 2.0
+    assert not (mask & negative).any()
+    beside = (np.abs(y) > 0.35) & (np.abs(y) < 1.0)  # the wall beside the corridor, seen in every frame up to 1 m
+    assert negative[beside].all()  # stands: every pixel of it
+    assert not negative[np.abs(y) > 1.45].any()  # its ends, seen in the first frames only: too few foot points
+    swept = (np.abs(y) < 0.2) & (z > 0.1) & (z < 0.95)
+    assert mask[swept].all() and not negative[swept].any()
+    assert negative[(np.abs(y) < 0.2) & (z > 1.1)].all()  # above the body: the same column, never swept
+    ev = evaluate_negatives(tmp_path / "rec", tmp_path / "masks")
+    assert 0.5 < ev["coverage"] < 1.0 and ev["plant_share"] == 1.0  # the non-traversable pixels: |y| >= 0.5
+    assert 0.0 < ev["precision"] < 1.0 and 0.0 < ev["traversable_hit"] < 1.0
+
+
+def test_read_negative_names_the_remedy_for_old_mask_folders(tmp_path):
+    _corridor_recording(tmp_path / "rec", n=2)
+    make_masks(tmp_path / "rec", MaskConfig(voxel_size=0.05), tmp_path / "masks", show=False)
+    import shutil
+
+    shutil.rmtree(tmp_path / "masks" / NEGATIVE_DIR)
+    with pytest.raises(RecordingError, match="make-masks.*tem.negatives: none"):
+        read_negative(tmp_path / "masks", 0)

@@ -7,6 +7,11 @@
   (tau = 0) pixels, each row normalised; with ``tem.unlabeled: plant`` only over the pixels the
   SSM calls plant, the ones the TEM was trained on (``valid``).
 
+The tau = 0 row may mix in the histogram of known negatives (:func:`mix_negative_likelihood`,
+``calibration.negative_share``): the unmasked pixels are unlabelled, and most plant pixels beside
+the path are traversable leaves, so their histogram is a poor picture of what is not traversable;
+the known negatives of the masks step (plant standing on the floor) are a better one.
+
 Both add a small Laplace prior (``prior`` counts per cell) so that no likelihood is zero: a zero
 would make a voxel's posterior unrecoverable after one unlucky observation. Both accumulate
 over many images without keeping them (:class:`ClassLikelihoodAccumulator`,
@@ -69,6 +74,24 @@ class TraversabilityLikelihoodAccumulator:
         return table / table.sum(axis=1, keepdims=True)
 
 
+def mix_negative_likelihood(likelihood: np.ndarray, negative_likelihood: np.ndarray, share: float) -> np.ndarray:
+    """P(z_tau | tau) of ``likelihood`` (2, bins) with its tau = 0 row replaced by
+    ``share * negative_likelihood[0] + (1 - share) * likelihood[0]``; row tau = 1 is kept.
+
+    Both tables are normalised per row (:meth:`TraversabilityLikelihoodAccumulator.likelihood`);
+    so is the result. ``share`` in [0, 1]: 0 returns ``likelihood``, 1 the known negatives' row.
+    """
+    likelihood = np.asarray(likelihood, dtype=np.float64)
+    negative_likelihood = np.asarray(negative_likelihood, dtype=np.float64)
+    if likelihood.shape != negative_likelihood.shape or likelihood.ndim != 2 or likelihood.shape[0] != 2:
+        raise ValueError(f"need two (2, bins) tables of one shape, got {likelihood.shape} and {negative_likelihood.shape}")
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"share must be in [0, 1], got {share}")
+    out = likelihood.copy()
+    out[0] = share * negative_likelihood[0] + (1.0 - share) * likelihood[0]
+    return out
+
+
 def class_likelihood(labels: np.ndarray, predicted: np.ndarray, num_labels: int = 3, prior: float = 1.0) -> np.ndarray:
     """P(z_o | l) from label and prediction arrays of the same shape; see :class:`ClassLikelihoodAccumulator`."""
     acc = ClassLikelihoodAccumulator(num_labels)
@@ -87,5 +110,6 @@ __all__ = [
     "ClassLikelihoodAccumulator",
     "TraversabilityLikelihoodAccumulator",
     "class_likelihood",
+    "mix_negative_likelihood",
     "traversability_likelihood",
 ]

@@ -34,7 +34,7 @@ from ..base.constants import PAPER_THRESHOLD
 from ..base.io_utils import PathLike, write_text_atomic
 from .common import DERIVED, FitConfig
 from .masks import MaskConfig
-from .tem import UNLABELED_CHOICES, TemConfig
+from .tem import NEGATIVES_CHOICES, UNLABELED_CHOICES, TemConfig
 
 #: The shipped defaults (repository root / config / training.yaml).
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "training.yaml"
@@ -114,6 +114,9 @@ class CalibrationConfig:
     """The likelihood tables of the voxel map (``trav_nav calibrate``)."""
 
     prior: float = 1.0  #: Laplace prior (counts per cell) of both likelihood tables
+    #: share of the known negatives' histogram in P(z_tau | tau = 0); the rest is the histogram of
+    #: every counted unmasked pixel (0: that alone, as the paper)
+    negative_share: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -450,8 +453,13 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
     at_least("tem.crop_height", t.crop_height, 0)
     if t.unlabeled not in UNLABELED_CHOICES:
         p.append(f"tem.unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {t.unlabeled!r}")
+    if t.negatives not in NEGATIVES_CHOICES:
+        p.append(f"tem.negatives must be one of {', '.join(NEGATIVES_CHOICES)}, got {t.negatives!r}")
+    positive("tem.negative_weight", t.negative_weight)
 
     positive("calibration.prior", cfg.calibration.prior)
+    if not 0.0 <= cfg.calibration.negative_share <= 1.0:
+        p.append(f"calibration.negative_share must be in [0, 1], got {cfg.calibration.negative_share}")
     if not 0 <= cfg.bundle.threshold <= 1:
         p.append(f"bundle.threshold must be in [0, 1], got {cfg.bundle.threshold}")
 

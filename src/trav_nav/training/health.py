@@ -36,6 +36,9 @@ MIN_CLASS_FRACTION = 0.01
 MIN_MASK_POSITIVE_FRACTION = 0.01
 #: Least c (mean TEM sigmoid over held-out mask pixels); default 0.217.
 MIN_C = 0.05
+#: Least share of the traversal frames' pixels that are known negatives (``tem.negatives: standing``);
+#: default bundle: set below from its run.
+MIN_NEGATIVE_FRACTION = 0.001
 #: Least total-variation distance between the rows of P(z_tau | tau); default 0.348.
 MIN_TRAV_SEPARATION = 0.15
 #: Least margin of each diagonal entry of P(z_o | l) above chance (1 / classes), i.e. 0.533 for
@@ -180,6 +183,14 @@ def _check_tem(report: Mapping[str, Any]) -> List[TrainingWarning]:
         out.append(TrainingWarning("train_tem", "small_c", f"c = {c:.4f} (threshold {MIN_C}): the TEM scores the held-out mask "
                                    "pixels low, so clamp(sigmoid / c, 0, 1) magnifies its noise; get more mask pixels "
                                    "(see the masks' warnings) and check that the TEM converged."))
+    tem = _section(report, "train_tem")
+    negatives = _number(tem, "negative_pixel_fraction")
+    if tem.get("negatives") == "standing" and negatives is not None and negatives < MIN_NEGATIVE_FRACTION:
+        out.append(TrainingWarning("train_tem", "few_negatives", f"only {_pct(negatives)} of the traversal frames' pixels are "
+                                   f"known negatives (threshold {_pct(MIN_NEGATIVE_FRACTION)}): the traversal's map holds few "
+                                   "plant parts standing on the floor (their feet hidden by leaves, or no floor at the map "
+                                   "frame's z = 0?), so the TEM learns stems from the PU loss alone; check the map frame's "
+                                   "height, or record closer to the rows."))
     return out
 
 

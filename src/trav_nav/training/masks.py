@@ -11,15 +11,24 @@
    voxel they fall in is traversed. This is the projection of the traversed voxels into the
    frame with a depth test at voxel resolution: a traversed voxel hidden behind a nearer surface
    is not labelled, because the pixel sees that surface.
+4. Negative evidence (an addition to the paper): the voxels of the traversal's map that lie in a
+   column *standing* on the floor, by the perception map's own safety-net rule
+   (:func:`trav_nav.mapping.voxel_map.standing_columns` with :class:`VoxelMapConfig`'s band and
+   foot: stems, posts, pipes on their supports), and that the body never swept, are projected
+   into every frame the same way. Every traversed voxel lies in the path, so the masks alone
+   label no plant part beside it; the standing voxels give the TEM examples of what the robot
+   must not push through (``tem.negatives: standing``).
 
-Masks are uint8 PNGs (0/1) ``<out>/<frame>.png`` (default ``<recording>/trav_mask``). Against the
-simulator's ground truth (evaluation only), :func:`evaluate_masks` reports the fraction of
-ground-truth traversable pixels that the masks label (the paper saw 40-50 % of the traversable
-plant regions) and the masks' precision.
+Masks are uint8 PNGs (0/1) ``<out>/<frame>.png`` (default ``<recording>/trav_mask``), the negative
+masks likewise in ``<out>/standing/``. Against the simulator's ground truth (evaluation only),
+:func:`evaluate_masks` reports the fraction of ground-truth traversable pixels that the masks
+label (the paper saw 40-50 % of the traversable plant regions) and the masks' precision, and
+:func:`evaluate_negatives` the negative masks' precision and coverage of the non-traversable
+plant pixels.
 """
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple
 
@@ -28,13 +37,19 @@ import numpy as np
 from tqdm import tqdm
 
 from ..base.camera import PinholeCamera
+from ..base.classes import PLANT
 from ..base.geometry import make_transform, matrix_to_quaternion, transform_points, voxel_centres, voxel_keys
 from ..base.io_utils import PathLike, atomic_path, write_json_atomic
 from ..data.recording import Recording, RecordingError, read_tum
+from ..mapping.voxel_map import VoxelMapConfig, standing_columns
 
 log = logging.getLogger(__name__)
 
 MASK_DIR = "trav_mask"
+#: Sub-folder of a mask folder with the negative (standing) masks.
+NEGATIVE_DIR = "standing"
+#: The fields of :class:`VoxelMapConfig` that define a standing column (recorded in masks.json).
+STANDING_RULE_KEYS = ("standing_min_height", "standing_max_height", "standing_foot_height", "standing_foot_points")
 
 
 @dataclass(frozen=True)
@@ -132,9 +147,9 @@ def swept_voxels(map_keys: np.ndarray, T_map_base: np.ndarray, cfg: MaskConfig) 
     return keys[inside]
 
 
-def frame_keys(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarray, cfg: MaskConfig,
-               stride: int = 1) -> Tuple[np.ndarray, np.ndarray]:
-    """Voxel keys of a frame's valid depth pixels and their flat pixel indices (of the full image)."""
+def _frame_keys_z(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarray, cfg: MaskConfig,
+                  stride: int = 1) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`frame_keys` and the points' map-frame heights [m]."""
     if stride > 1:
         sub = depth[::stride, ::stride]
         cam = PinholeCamera(camera.fx / stride, camera.fy / stride, camera.cx / stride, camera.cy / stride, sub.shape[1], sub.shape[0])
@@ -143,31 +158,86 @@ def frame_keys(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarra
         idx = v * stride * depth.shape[1] + u * stride
     else:
         points, idx = camera.backproject(depth, max_range=cfg.max_range)
-    return voxel_keys(transform_points(T_map_camera, points), cfg.voxel_size), idx
+    points_map = transform_points(T_map_camera, points)
+    return voxel_keys(points_map, cfg.voxel_size), idx, points_map[:, 2]
 
 
-def build_voxel_map(recording, cfg: MaskConfig, show: bool = True) -> np.ndarray:
-    """Sorted unique int64 voxel keys of all depth observations of a recording."""
-    chunks = []
-    merged = np.zeros(0, dtype=np.int64)
+def frame_keys(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarray, cfg: MaskConfig,
+               stride: int = 1) -> Tuple[np.ndarray, np.ndarray]:
+    """Voxel keys of a frame's valid depth pixels and their flat pixel indices (of the full image)."""
+    keys, idx, _ = _frame_keys_z(camera, depth, T_map_camera, cfg, stride)
+    return keys, idx
+
+
+def build_voxel_map(recording, cfg: MaskConfig, show: bool = True,
+                    foot_band: Optional[Tuple[float, float]] = None) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Sorted unique int64 voxel keys of all depth observations of a recording, and with
+    ``foot_band`` = (z_min, z_max) [m] the number of points per voxel whose map-frame height lies
+    in ``[z_min, z_max)`` (int64, aligned with the keys; None without ``foot_band``)."""
+    chunks, foot_chunks = [], []
+    merged, merged_foot = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+
+    def merge(keys_list, foot_list, keys0, foot0):
+        keys = np.concatenate([keys0] + keys_list)
+        if foot_band is None:
+            return np.unique(keys), foot0
+        unique, inverse = np.unique(keys, return_inverse=True)
+        counts = np.bincount(inverse, weights=np.concatenate([foot0] + foot_list), minlength=unique.size)
+        return unique, counts.astype(np.int64)
+
     for i in tqdm(range(len(recording)), desc="voxel map", disable=not show, leave=False, mininterval=2.0):
-        keys, _ = frame_keys(recording.camera, recording.depth(i), recording.T_map_camera[i], cfg, cfg.map_pixel_stride)
-        chunks.append(np.unique(keys))
+        keys, _, z = _frame_keys_z(recording.camera, recording.depth(i), recording.T_map_camera[i], cfg, cfg.map_pixel_stride)
+        unique, inverse = np.unique(keys, return_inverse=True)
+        chunks.append(unique)
+        if foot_band is not None:
+            in_foot = (z >= foot_band[0]) & (z < foot_band[1])
+            foot_chunks.append(np.bincount(inverse, weights=in_foot, minlength=unique.size).astype(np.int64))
         if len(chunks) >= 32:
-            merged = np.unique(np.concatenate([merged] + chunks))
-            chunks = []
-    return np.unique(np.concatenate([merged] + chunks))
+            merged, merged_foot = merge(chunks, foot_chunks, merged, merged_foot)
+            chunks, foot_chunks = [], []
+    merged, merged_foot = merge(chunks, foot_chunks, merged, merged_foot)
+    return merged, (merged_foot if foot_band is not None else None)
+
+
+def standing_voxels(map_keys: np.ndarray, foot: np.ndarray, traversed: np.ndarray, voxel_size: float,
+                    net: Optional[VoxelMapConfig] = None) -> np.ndarray:
+    """Sorted keys of the map voxels in a standing column (the perception map's safety-net rule,
+    :func:`~trav_nav.mapping.voxel_map.standing_columns`, with ``net``'s band and foot; default
+    :class:`VoxelMapConfig`'s) that are not ``traversed`` (sorted keys).
+
+    Args:
+        map_keys: (K,) sorted unique voxel keys of the traversal's map, of side ``voxel_size`` [m].
+        foot: (K,) points per voxel in the foot band ``[standing_foot_height, standing_min_height)``.
+    """
+    net = replace(net or VoxelMapConfig(), voxel_size=voxel_size)
+    map_keys = np.asarray(map_keys, dtype=np.int64)
+    if map_keys.size == 0:
+        return map_keys.copy()
+    z_lo, z_hi = net.standing_cells()
+    stands = standing_columns(map_keys, z_lo, z_hi, foot=np.asarray(foot), min_foot=net.standing_foot_points)
+    stands &= ~np.isin(map_keys, traversed)
+    return map_keys[stands]
 
 
 def frame_mask(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarray, traversed: np.ndarray,
                cfg: MaskConfig) -> np.ndarray:
     """(H, W) uint8 0/1 mask: pixels whose observed surface lies in a traversed voxel (sorted keys)."""
+    return frame_masks(camera, depth, T_map_camera, (traversed,), cfg)[0]
+
+
+def frame_masks(camera: PinholeCamera, depth: np.ndarray, T_map_camera: np.ndarray, voxel_sets: Sequence[np.ndarray],
+                cfg: MaskConfig) -> Tuple[np.ndarray, ...]:
+    """One (H, W) uint8 0/1 mask per set of sorted voxel keys: pixels whose observed surface lies in
+    a voxel of the set (the frame is back-projected once)."""
     keys, idx = frame_keys(camera, depth, T_map_camera, cfg)
-    mask = np.zeros(camera.height * camera.width, dtype=np.uint8)
-    if traversed.size and keys.size:
-        pos = np.clip(np.searchsorted(traversed, keys), 0, traversed.size - 1)
-        mask[idx[traversed[pos] == keys]] = 1
-    return mask.reshape(camera.height, camera.width)
+    out = []
+    for voxels in voxel_sets:
+        mask = np.zeros(camera.height * camera.width, dtype=np.uint8)
+        if voxels.size and keys.size:
+            pos = np.clip(np.searchsorted(voxels, keys), 0, voxels.size - 1)
+            mask[idx[voxels[pos] == keys]] = 1
+        out.append(mask.reshape(camera.height, camera.width))
+    return tuple(out)
 
 
 class TrajectoryOverride:
@@ -220,6 +290,8 @@ class MaskResult:
     num_map_voxels: int
     num_traversed_voxels: int
     positive_fraction: float  #: mean fraction of mask pixels per frame
+    num_standing_voxels: int = 0
+    negative_fraction: float = 0.0  #: mean fraction of negative (standing) mask pixels per frame
 
 
 def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathLike] = None,
@@ -229,7 +301,8 @@ def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathL
     Args:
         recording_dir: a :mod:`trav_nav.data.recording` folder (a rosbag is converted to one by
             ``trav_nav bag-to-recording``).
-        out_dir: where ``<frame:06d>.png`` masks go; default ``<recording_dir>/trav_mask``.
+        out_dir: where ``<frame:06d>.png`` masks go (the negative masks into its ``standing/``);
+            default ``<recording_dir>/trav_mask``.
         trajectory: optional TUM file of base_link in the map frame replacing ``base_poses.txt``.
     """
     rec = Recording(recording_dir)
@@ -237,21 +310,28 @@ def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathL
     frames = source.frames if trajectory is not None else np.arange(len(rec))
     sweep_poses = source.trajectory if trajectory is not None else rec.T_map_base
     out = Path(out_dir) if out_dir is not None else Path(recording_dir) / MASK_DIR
-    map_keys = build_voxel_map(source, cfg, show)
+    net = VoxelMapConfig()
+    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=(net.standing_foot_height, net.standing_min_height))
     traversed = swept_voxels(map_keys, sweep_poses, cfg)
-    log.info("voxel map: %d voxels, %d traversed", map_keys.size, traversed.size)
-    fractions = []
+    standing = standing_voxels(map_keys, foot, traversed, cfg.voxel_size, net)
+    log.info("voxel map: %d voxels, %d traversed, %d standing", map_keys.size, traversed.size, standing.size)
+    fractions, negative_fractions = [], []
     for i in tqdm(range(len(source)), desc="masks", disable=not show, leave=False, mininterval=2.0):
-        mask = frame_mask(rec.camera, source.depth(i), source.T_map_camera[i], traversed, cfg)
+        mask, negative = frame_masks(rec.camera, source.depth(i), source.T_map_camera[i], (traversed, standing), cfg)
         fractions.append(float(mask.mean()))
-        with atomic_path(out / f"{int(frames[i]):06d}.png") as tmp:
-            if not cv2.imwrite(str(tmp), mask):
-                raise RecordingError(f"could not write mask {out}")
+        negative_fractions.append(float(negative.mean()))
+        for folder, image in ((out, mask), (out / NEGATIVE_DIR, negative)):
+            with atomic_path(folder / f"{int(frames[i]):06d}.png") as tmp:
+                if not cv2.imwrite(str(tmp), image):
+                    raise RecordingError(f"could not write mask {tmp}")
     write_json_atomic(out / "masks.json", {"config": asdict(cfg), "frames": [int(f) for f in frames],
                                            "num_map_voxels": int(map_keys.size), "num_traversed_voxels": int(traversed.size),
+                                           "num_standing_voxels": int(standing.size),
+                                           "standing_rule": {k: getattr(net, k) for k in STANDING_RULE_KEYS},
                                            "recording": str(Path(recording_dir).resolve()),
                                            "trajectory": None if trajectory is None else str(trajectory)})
-    return MaskResult(out, np.asarray(frames), int(map_keys.size), int(traversed.size), float(np.mean(fractions) if fractions else 0.0))
+    return MaskResult(out, np.asarray(frames), int(map_keys.size), int(traversed.size), float(np.mean(fractions) if fractions else 0.0),
+                      int(standing.size), float(np.mean(negative_fractions) if negative_fractions else 0.0))
 
 
 def read_mask(mask_dir: PathLike, frame: int) -> np.ndarray:
@@ -261,6 +341,15 @@ def read_mask(mask_dir: PathLike, frame: int) -> np.ndarray:
     if m is None:
         raise RecordingError(f"missing or unreadable mask {path}")
     return (m > 0).astype(np.uint8)
+
+
+def read_negative(mask_dir: PathLike, frame: int) -> np.ndarray:
+    """(H, W) uint8 0/1 negative (standing) mask of ``frame`` from ``<mask_dir>/standing``."""
+    folder = Path(mask_dir) / NEGATIVE_DIR
+    if not folder.is_dir():
+        raise RecordingError(f"{mask_dir} has no negative masks ({NEGATIVE_DIR}/): they are written by `trav_nav make-masks` "
+                             "since 2026-12-18; run it again, or train the TEM with tem.negatives: none")
+    return read_mask(folder, frame)
 
 
 def mask_frames(mask_dir: PathLike) -> Sequence[int]:
@@ -302,5 +391,38 @@ def evaluate_masks(recording_dir: PathLike, mask_dir: Optional[PathLike] = None)
     }
 
 
-__all__ = ["MaskConfig", "MaskResult", "body_contains", "build_voxel_map", "evaluate_masks", "frame_mask", "make_masks",
-           "mask_frames", "read_mask", "resample_poses", "swept_voxels"]
+def evaluate_negatives(recording_dir: PathLike, mask_dir: Optional[PathLike] = None) -> Dict:
+    """The negative (standing) masks against the simulator's ground truth (evaluation only).
+
+    Over all frames' pixels that the ground truth calls plant: ``precision`` = the share of the
+    negative ones that are not traversable, ``coverage`` = the share of the non-traversable ones
+    that are negative, ``traversable_hit`` = the share of the traversable ones that are negative;
+    ``plant_share`` = the share of all negative pixels that are plant.
+    """
+    rec = Recording(recording_dir)
+    if not rec.has_ground_truth:
+        raise RecordingError(f"{recording_dir} has no simulator ground truth (gt_class/, gt_trav/)")
+    mask_dir = Path(mask_dir) if mask_dir is not None else Path(recording_dir) / MASK_DIR
+    neg_plant_trav = neg_plant = neg_all = plant_trav = plant_non = 0
+    for f in mask_frames(mask_dir):
+        negative = read_negative(mask_dir, f).astype(bool)
+        cls, trav = rec.ground_truth(f)
+        plant = cls == PLANT
+        neg_all += int(negative.sum())
+        neg_plant += int((negative & plant).sum())
+        neg_plant_trav += int((negative & plant & trav).sum())
+        plant_trav += int((plant & trav).sum())
+        plant_non += int((plant & ~trav).sum())
+    nan = float("nan")
+    return {
+        "precision": 1.0 - neg_plant_trav / neg_plant if neg_plant else nan,
+        "coverage": (neg_plant - neg_plant_trav) / plant_non if plant_non else nan,
+        "traversable_hit": neg_plant_trav / plant_trav if plant_trav else nan,
+        "plant_share": neg_plant / neg_all if neg_all else nan,
+        "plant_pixels": neg_plant,
+    }
+
+
+__all__ = ["MaskConfig", "MaskResult", "NEGATIVE_DIR", "body_contains", "build_voxel_map", "evaluate_masks", "evaluate_negatives",
+           "frame_mask", "frame_masks", "make_masks", "mask_frames", "read_mask", "read_negative", "resample_poses",
+           "standing_voxels", "swept_voxels"]

@@ -38,18 +38,18 @@ import torch
 from ..base.classes import IGNORE_INDEX, NUM_SSM_CLASSES
 from ..base.constants import DEFAULT_BUNDLE_NAME
 from ..base.io_utils import write_json_atomic, write_text_atomic
-from .calibration import ClassLikelihoodAccumulator
+from .calibration import ClassLikelihoodAccumulator, mix_negative_likelihood
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import SegmentationArrays, seed_everything, set_threads
 from .config import TrainingConfig, config_dict, save_resolved
 from .distributed import DistContext, barrier, init_distributed
 from .health import TrainingWarning, check_report, warning_dicts
 from .images import load_source_arrays, load_target_images
-from .masks import evaluate_masks, make_masks, mask_frames
+from .masks import evaluate_masks, evaluate_negatives, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
 from .sources import MODEL_FILE, load_model_file, train_source_model
 from .ssm import train_ssm
-from .tem import cache_features, load_masks, split_blocks, tem_targets, train_tem, traversability_counts
+from .tem import cache_features, known_negatives_only, load_masks, split_blocks, tem_targets, train_tem, traversability_counts
 
 log = logging.getLogger(__name__)
 
@@ -256,6 +256,7 @@ def _make_masks(cfg: Config, out: Path) -> Dict:
     result = make_masks(recording, cfg.masks.mask_config(), out, trajectory)
     summary: Dict[str, Any] = {"recording": str(recording), "frames": int(len(result.frames)), "map_voxels": result.num_map_voxels,
                                "traversed_voxels": result.num_traversed_voxels, "positive_pixel_fraction": result.positive_fraction,
+                               "standing_voxels": result.num_standing_voxels, "negative_pixel_fraction": result.negative_fraction,
                                "seconds": time.time() - t0}
     from ..data.recording import Recording
 
@@ -264,25 +265,31 @@ def _make_masks(cfg: Config, out: Path) -> Dict:
         summary.update({f"eval_{k}": v for k, v in ev.items()})
         print(f"masks: {ev['frames']} frames, coverage of traversable plant pixels {100 * ev['coverage']:.1f} % "
               f"(paper: 40-50 %), precision {100 * ev['precision']:.1f} %")
+        neg = evaluate_negatives(recording, out)
+        summary.update({f"eval_negative_{k}": v for k, v in neg.items()})
+        print(f"negative masks: {100 * neg['coverage']:.1f} % of the non-traversable plant pixels, precision "
+              f"{100 * neg['precision']:.1f} %, {100 * neg['traversable_hit']:.2f} % of the traversable plant pixels")
     write_json_atomic(out / "report.json", _json(summary))
     print_warnings(update_report(cfg, "masks", summary), "masks")
     return summary
 
 
-def _tem_data(cfg: Config, net, ctx: DistContext) -> Tuple[np.ndarray, np.ndarray]:
-    """Cached TEM features and the masks of the traversal frames (features computed once)."""
+def _tem_data(cfg: Config, net, ctx: DistContext, negatives: bool = False) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
+    """Cached TEM features, the masks of the traversal frames and (``negatives``) their negative
+    masks, else None (features computed once)."""
     w, h = input_size(cfg)
     mask_dir = work_dir(cfg) / "masks"
     frames = mask_frames(mask_dir)
     if not frames:
         raise FileNotFoundError(f"no masks in {mask_dir}; run `trav_nav make-masks` first")
     masks = load_masks(mask_dir, frames, w, h)
+    negatives = load_masks(mask_dir, frames, w, h, negative=True) if negatives else None
     path = work_dir(cfg) / "tem" / "features.npy"
     meta_path = path.with_suffix(".json")
     ssm_path = work_dir(cfg) / "ssm" / MODEL_FILE
     key = {"frames": list(frames), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h]}
     if path.is_file() and meta_path.is_file() and json.loads(meta_path.read_text()) == key:
-        return np.load(str(path), mmap_mode="r"), masks
+        return np.load(str(path), mmap_mode="r"), masks, negatives
     if ctx.is_main:
         from ..data.recording import Recording
         from .images import resize_rgb
@@ -292,7 +299,7 @@ def _tem_data(cfg: Config, net, ctx: DistContext) -> Tuple[np.ndarray, np.ndarra
         cache_features(net, images, path, ctx.device)
         write_json_atomic(meta_path, key)
     barrier(ctx)
-    return np.load(str(path), mmap_mode="r"), masks
+    return np.load(str(path), mmap_mode="r"), masks, negatives
 
 
 def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
@@ -300,11 +307,12 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     ctx = start_step(cfg, "train-tem")
     net = load_model_file(work_dir(cfg) / "ssm" / MODEL_FILE, ctx.device)
     net.freeze_ssm()
-    features, masks = _tem_data(cfg, net, ctx)
+    features, masks, negatives = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing")
     tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
-    targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device)
+    targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives)
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
     summary["unlabeled"] = tem_cfg.unlabeled
+    summary["negatives"] = tem_cfg.negatives
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
@@ -331,13 +339,22 @@ def step_calibrate(cfg: Config) -> Dict:
     cls_acc = ClassLikelihoodAccumulator(NUM_SSM_CLASSES)
     pred = predict_classes(net, held.images, ctx.device, cfg.pseudo_labels.batch_size, desc="calibration")
     cls_acc.add(held.labels, pred)
-    features, masks = _tem_data(cfg, net, ctx)
+    share = cfg.calibration.negative_share
+    features, masks, negatives = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing" or share > 0)
     unlabeled = cfg.tem.unlabeled
-    targets = tem_targets(net, features, masks, unlabeled, ctx.device)
-    trav_acc = traversability_counts(net, features, targets, c, np.arange(len(features)), ctx.device)
+    targets = tem_targets(net, features, masks, unlabeled, ctx.device, negatives)
+    frames = np.arange(len(features))
+    trav_acc = traversability_counts(net, features, targets, c, frames, ctx.device)
+    trav_likelihood = trav_acc.likelihood(prior)
+    extra: Dict[str, Any] = {}
+    if share > 0:
+        neg_acc = traversability_counts(net, features, known_negatives_only(targets), c, frames, ctx.device)
+        trav_likelihood = mix_negative_likelihood(trav_likelihood, neg_acc.likelihood(prior), share)
+        extra["trav_negative_counts"] = neg_acc.counts
     ev = _ssm_accuracy(cfg, names, pred)
     summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
-               "trav_likelihood": trav_acc.likelihood(prior), "trav_counts": trav_acc.counts, "prior": prior, "tem_unlabeled": unlabeled,
+               "trav_likelihood": trav_likelihood, "trav_counts": trav_acc.counts, **extra, "prior": prior, "tem_unlabeled": unlabeled,
+               "tem_negatives": cfg.tem.negatives, "negative_share": share,
                "heldout_images": len(names), "mask_frames": int(len(features)),
                "pseudo_label_agreement_heldout": float(np.trace(cls_acc.counts) / max(cls_acc.counts.sum(), 1))}
     if ctx.is_main:
@@ -427,6 +444,14 @@ def write_training_report(cfg: Config, path: Path) -> None:
     if "eval_coverage" in m:
         lines.append(f"- Masks: {m['frames']} frames; coverage of traversable plant pixels {100 * m['eval_coverage']:.1f} % "
                      f"(paper: 40-50 %), precision {100 * m['eval_precision']:.1f} %.")
+    if "eval_negative_coverage" in m:
+        def pct(key: str, digits: int = 1) -> str:  # NaN (nothing to count) is written to JSON as null
+            v = m.get(key)
+            return "n/a" if v is None else f"{100 * v:.{digits}f} %"
+
+        lines.append(f"- Negative (standing) masks: {pct('eval_negative_coverage')} of the non-traversable plant pixels, "
+                     f"precision {pct('eval_negative_precision')}, {pct('eval_negative_traversable_hit', 2)} of "
+                     "the traversable plant pixels (evaluation only).")
     p = report.get("pseudo_labels", {})
     if p:
         lines.append(f"- Pseudo-labels ({p.get('mode')}): {100 * p.get('labelled_fraction', 0):.1f} % of pixels labelled"
@@ -442,6 +467,9 @@ def write_training_report(cfg: Config, path: Path) -> None:
         if "unlabeled" in t:
             lines.append(f"- TEM unlabelled set: {t['unlabeled']} ({100 * t.get('ignored_pixel_fraction', 0.0):.1f} % of the pixels "
                          "left out of the loss, c and P(z_tau | tau)).")
+        if "negatives" in t:
+            lines.append(f"- TEM known negatives: {t['negatives']} ({100 * t.get('negative_pixel_fraction', 0.0):.2f} % of the "
+                         f"pixels, weight {cfg.tem.negative_weight:g}).")
     cal = report.get("calibration", {})
     if "eval_ssm_accuracy_vs_gt_heldout" in cal:
         lines.append(f"- SSM pixel accuracy on held-out Greenhouse A views vs simulator GT: "

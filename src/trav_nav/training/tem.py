@@ -12,6 +12,14 @@ then trains on those features only:
   of c and of the calibration. The map asks the TEM about plant voxels only, and with ``all`` the
   easy negatives (floor, walls, sky) dominate the unlabeled set, so the classifier learns
   "plant in the path" against "not plant" more than leaves against stems (see the README);
+* negative evidence (``negatives``, an addition to the paper): with ``standing`` the pixels of
+  the negative masks (:mod:`~trav_nav.training.masks`: voxels of columns standing on the floor
+  that the body never swept, mostly stems) are known negatives, target 0 with weight
+  ``negative_weight``, where they are counted at all (with ``plant``, on SSM plant pixels).
+  Every mask pixel lies in the path, where PU learning assumes the labelled positives a random
+  sample of all of them; so nothing in the masks tells a stem beside the path from a leaf
+  beside it, and the negatives do. ``none`` is the paper's PU loss. The negatives change
+  neither c (mask pixels only) nor the calibration's split (they count as not traversable);
 * c = p(s = 1 | y = 1) ~ mean of sigmoid(logit) over the mask pixels of a held-out split
   (frames in blocks, so that near-duplicate neighbouring frames do not straddle the split);
   deployment uses clamp(sigmoid / c, 0, 1);
@@ -27,7 +35,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Sequence, Tuple
+from typing import Dict, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -42,13 +50,16 @@ from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
 from .common import DERIVED, predict_batches
 from .distributed import DistContext, average_gradients, barrier, broadcast_state, reduce_mean
-from .masks import read_mask
+from .masks import read_mask, read_negative
 
 log = logging.getLogger(__name__)
 
 #: Mask value of pixels left out of the TEM loss, of c and of P(z_tau | tau).
 IGNORE = 2
+#: Target value of known negatives (BCE target 0, weight ``negative_weight``).
+NEGATIVE = 3
 UNLABELED_CHOICES = ("all", "plant")
+NEGATIVES_CHOICES = ("none", "standing")
 
 
 @dataclass(frozen=True)
@@ -67,11 +78,17 @@ class TemConfig:
     crop_width: int = 240  #: random crops of the cached features [px]; 0 = whole frames
     crop_height: int = 128  #: [px]
     unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
+    negatives: str = "none"  #: known negatives: none (paper) | standing (the masks step's standing columns)
+    negative_weight: float = 1.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1)
     seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
     def __post_init__(self) -> None:
         if self.unlabeled not in UNLABELED_CHOICES:
             raise ValueError(f"tem.unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {self.unlabeled!r}")
+        if self.negatives not in NEGATIVES_CHOICES:
+            raise ValueError(f"tem.negatives must be one of {', '.join(NEGATIVES_CHOICES)}, got {self.negatives!r}")
+        if not (self.negative_weight > 0 and math.isfinite(self.negative_weight)):
+            raise ValueError(f"tem.negative_weight must be a positive number, got {self.negative_weight!r}")
 
 
 def cyclical_lr(epoch: float, base: float, factor: float, up: float, down: float) -> float:
@@ -147,18 +164,24 @@ def _tem_logits(net: TravNet, feats: np.ndarray, device: torch.device) -> torch.
     return net.forward_tem(_feature_tensor(feats, device))
 
 
-def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
-    """BCE-with-logits of targets 0/1; pixels with target :data:`IGNORE` add nothing.
+def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean", negative_weight: float = 1.0) -> torch.Tensor:
+    """BCE-with-logits of targets 1 (mask), 0 (unlabelled) and :data:`NEGATIVE` (a known
+    negative: target 0, weight ``negative_weight``); pixels with target :data:`IGNORE` add nothing.
 
-    ``mean`` divides by the number of counted pixels (an all-ignored batch gives 0 with a graph).
+    ``mean`` divides by the summed weights of the counted pixels (an all-ignored batch gives 0 with a graph).
     """
-    keep = (target != IGNORE).to(logit.dtype)
-    loss = F.binary_cross_entropy_with_logits(logit, target.clamp(0, 1), reduction="none") * keep
+    weight = torch.where(target == NEGATIVE, torch.full_like(logit, float(negative_weight)), (target != IGNORE).to(logit.dtype))
+    loss = F.binary_cross_entropy_with_logits(logit, (target == 1).to(logit.dtype), reduction="none") * weight
     if reduction == "sum":
         return loss.sum()
     if reduction == "mean":
-        return loss.sum() / keep.sum().clamp(min=1.0)
+        return loss.sum() / weight.sum().clamp(min=1.0)
     raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
+
+
+def counted_weight(target: torch.Tensor, negative_weight: float = 1.0) -> float:
+    """The summed loss weights of ``target``'s counted pixels (the divisor of :func:`pu_bce`'s mean)."""
+    return float((target != IGNORE).sum()) + (float(negative_weight) - 1.0) * float((target == NEGATIVE).sum())
 
 
 @torch.no_grad()
@@ -171,17 +194,38 @@ def ssm_plant_mask(net: TravNet, features: np.ndarray, device: torch.device, bat
     return out
 
 
-def tem_targets(net: TravNet, features: np.ndarray, masks: np.ndarray, unlabeled: str, device: torch.device) -> np.ndarray:
+def tem_targets(net: TravNet, features: np.ndarray, masks: np.ndarray, unlabeled: str, device: torch.device,
+                negatives: Optional[np.ndarray] = None) -> np.ndarray:
     """The TEM's (N, H, W) uint8 targets: the 0/1 masks, with :data:`IGNORE` outside the SSM's plant
-    pixels when ``unlabeled`` is ``plant``; the masks themselves for ``all``."""
-    if unlabeled == "all":
-        return masks
-    if unlabeled != "plant":
+    pixels when ``unlabeled`` is ``plant`` (the masks themselves for ``all``), and with
+    ``negatives`` ((N, H, W) 0/1 or None) :data:`NEGATIVE` on its counted pixels that are not in
+    the mask."""
+    if unlabeled not in UNLABELED_CHOICES:
         raise ValueError(f"unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {unlabeled!r}")
-    plant = ssm_plant_mask(net, features, device)
-    log.info("TEM: %.1f %% of the pixels are SSM plant, %.1f %% of the mask pixels", 100 * plant.mean(),
-             100 * plant[masks.astype(bool)].mean() if masks.any() else 0.0)
-    return np.where(plant, masks, IGNORE).astype(np.uint8)
+    targets = np.asarray(masks, dtype=np.uint8).copy()
+    if unlabeled == "plant":
+        plant = ssm_plant_mask(net, features, device)
+        log.info("TEM: %.1f %% of the pixels are SSM plant, %.1f %% of the mask pixels", 100 * plant.mean(),
+                 100 * plant[masks.astype(bool)].mean() if masks.any() else 0.0)
+        targets[~plant] = IGNORE
+    if negatives is not None:
+        if negatives.shape != masks.shape:
+            raise ValueError(f"negative masks are {negatives.shape}, the masks {masks.shape}")
+        known = negatives.astype(bool) & (targets == 0)
+        targets[known] = NEGATIVE
+        counted = targets != IGNORE
+        log.info("TEM: %.2f %% of the counted pixels are known negatives", 100 * known.sum() / max(int(counted.sum()), 1))
+    return targets
+
+
+def known_negatives_only(targets: np.ndarray) -> np.ndarray:
+    """``targets`` with the unlabelled pixels (0) set to :data:`IGNORE`: mask pixels and known
+    negatives remain, for the known negatives' histogram of P(z_tau | tau = 0)
+    (``calibration.negative_share``)."""
+    if not (targets == NEGATIVE).any():
+        raise ValueError("calibration.negative_share > 0 needs known negatives, and the negative masks mark none of the "
+                         "counted pixels; set calibration.negative_share: 0")
+    return np.where(targets == 0, IGNORE, targets).astype(np.uint8)
 
 
 @torch.no_grad()
@@ -190,8 +234,8 @@ def heldout_loss(net: TravNet, features: np.ndarray, masks: np.ndarray, index: n
     for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
         logit = _tem_logits(net, features[np.sort(b)], ctx.device)
         y = torch.from_numpy(masks[np.sort(b)].astype(np.float32)).to(ctx.device)[:, None]
-        total += float(pu_bce(logit, y, reduction="sum"))
-        count += int((y != IGNORE).sum())
+        total += float(pu_bce(logit, y, reduction="sum", negative_weight=cfg.negative_weight))
+        count += counted_weight(y, cfg.negative_weight)
     return reduce_mean(total / max(count, 1), count, ctx)
 
 
@@ -213,7 +257,7 @@ def estimate_c(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.
 def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemConfig, ckpt_dir: Path, ctx: DistContext,
               resume: bool = False) -> Dict:
     """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8
-    0/1 or :data:`IGNORE` (see :func:`tem_targets`).
+    0/1, :data:`IGNORE` or :data:`NEGATIVE` (see :func:`tem_targets`).
 
     At the end ``net`` holds the best TEM. Returns a summary with the history, the best epoch and
     its held-out loss, ``epochs_run`` (by this call) and ``last_epoch`` (the last epoch trained,
@@ -271,9 +315,9 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
                 f, m = _crop(features, masks, b, mine, cfg.crop_width, cfg.crop_height)
                 logit = _tem_logits(net, f, ctx.device)
                 y = torch.from_numpy(m.astype(np.float32)).to(ctx.device)[:, None]
-                loss = pu_bce(logit, y)
+                loss = pu_bce(logit, y, negative_weight=cfg.negative_weight)
                 loss.backward()
-                counted = int((y != IGNORE).sum())
+                counted = counted_weight(y, cfg.negative_weight)
                 total += float(loss.detach()) * len(b)
                 count += len(b)
             average_gradients(tem_params, counted, ctx)
@@ -306,6 +350,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
             "last_epoch": start + epochs_run, "c": c, "seconds": time.time() - t0,
             "train_frames": int(len(train_idx)), "heldout_frames": int(len(held_idx)),
             "mask_pixel_fraction": float((masks == 1).mean()) if masks.size else 0.0,
+            "negative_pixel_fraction": float((masks == NEGATIVE).mean()) if masks.size else 0.0,
             "ignored_pixel_fraction": float((masks == IGNORE).mean()) if masks.size else 0.0}
 
 
@@ -323,10 +368,11 @@ def traversability_counts(net: TravNet, features: np.ndarray, masks: np.ndarray,
     return acc
 
 
-def load_masks(mask_dir: Path, frames: Sequence[int], width: int, height: int) -> np.ndarray:
-    """(N, H, W) uint8 0/1 masks of ``frames`` resized (nearest) to width x height."""
+def load_masks(mask_dir: Path, frames: Sequence[int], width: int, height: int, negative: bool = False) -> np.ndarray:
+    """(N, H, W) uint8 0/1 masks of ``frames`` (``negative``: the negative masks) resized (nearest) to width x height."""
     out = np.empty((len(frames), height, width), dtype=np.uint8)
+    read = read_negative if negative else read_mask
     for j, f in enumerate(frames):
-        m = read_mask(mask_dir, int(f))
+        m = read(mask_dir, int(f))
         out[j] = m if m.shape == (height, width) else cv2.resize(m, (width, height), interpolation=cv2.INTER_NEAREST)
     return out
