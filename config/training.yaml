@@ -91,7 +91,7 @@ tem:                             # the TEM on frozen SSM features and the masks 
                                  # plant (only the unmasked pixels the SSM calls plant; the others are ignored)
   negatives: none                # known negatives in the loss: none (paper) | standing (masks step: columns standing on
                                  # the floor that the body never swept, mostly stems; target 0 on the counted pixels)
-  negative_weight: 1.0           # BCE weight of a known negative pixel (an unlabelled pixel weighs 1)
+  negative_weight: 20.0          # BCE weight of a known negative pixel (an unlabelled pixel weighs 1; 1 = the loss of none)
 
 calibration:                     # likelihood tables of the voxel map (`trav_nav calibrate`)
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables

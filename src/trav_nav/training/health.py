@@ -37,7 +37,7 @@ MIN_MASK_POSITIVE_FRACTION = 0.01
 #: Least c (mean TEM sigmoid over held-out mask pixels); default 0.217.
 MIN_C = 0.05
 #: Least share of the traversal frames' pixels that are known negatives (``tem.negatives: standing``);
-#: default bundle: set below from its run.
+#: 0.052 on the default drive (SSM plant pixels only, ``tem.unlabeled: plant``).
 MIN_NEGATIVE_FRACTION = 0.001
 #: Least total-variation distance between the rows of P(z_tau | tau); default 0.348.
 MIN_TRAV_SEPARATION = 0.15

@@ -18,8 +18,9 @@ then trains on those features only:
   ``negative_weight``, where they are counted at all (with ``plant``, on SSM plant pixels).
   Every mask pixel lies in the path, where PU learning assumes the labelled positives a random
   sample of all of them; so nothing in the masks tells a stem beside the path from a leaf
-  beside it, and the negatives do. ``none`` is the paper's PU loss. The negatives change
-  neither c (mask pixels only) nor the calibration's split (they count as not traversable);
+  beside it. A known negative was an unlabelled pixel (target 0) already: weight 1 is the loss
+  of ``none``, the paper's; the weight is what adds the evidence. The negatives change neither
+  c (mask pixels only) nor the calibration's split (they count as not traversable);
 * c = p(s = 1 | y = 1) ~ mean of sigmoid(logit) over the mask pixels of a held-out split
   (frames in blocks, so that near-duplicate neighbouring frames do not straddle the split);
   deployment uses clamp(sigmoid / c, 0, 1);
@@ -79,7 +80,7 @@ class TemConfig:
     crop_height: int = 128  #: [px]
     unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
     negatives: str = "none"  #: known negatives: none (paper) | standing (the masks step's standing columns)
-    negative_weight: float = 1.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1)
+    negative_weight: float = 20.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1; 1 = the loss of none)
     seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
     def __post_init__(self) -> None:
