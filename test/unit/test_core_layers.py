@@ -3,7 +3,7 @@
 Every ``import`` and ``from ... import`` counts, relative ones and those inside functions alike
 (a lazy import is still a dependency). The layers, lowest first:
 
-- ``base``: camera, geometry, classes, parts, io_utils, constants
+- ``base``: camera, geometry, classes, parts, io_utils, constants, priority, standing
 - ``model``, ``mapping``, ``control``, ``sim``, ``data``: each on ``base`` only
 - ``training``: recordings and images -> bundle (no simulator, no command line)
 - ``datagen``: the simulator's data on disk (training sets, traversals, contact sheet); it may

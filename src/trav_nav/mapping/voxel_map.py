@@ -65,7 +65,16 @@ import numpy as np
 from trav_nav.base.camera import PinholeCamera
 from trav_nav.base.classes import CLASS_COLOURS, GROUND, PLANT, SSM_CLASSES, TRAVERSABLE_PLANT_COLOUR
 from trav_nav.base.constants import TRAV_BINS, traversability_bins
-from trav_nav.base.geometry import pack_voxel_keys, unpack_voxel_keys, voxel_column_keys
+from trav_nav.base.geometry import pack_voxel_keys, unpack_voxel_keys
+from trav_nav.base.standing import (
+    STANDING_FOOT_HEIGHT,
+    STANDING_FOOT_POINTS,
+    STANDING_MAX_HEIGHT,
+    STANDING_MIN_HEIGHT,
+    column_index,
+    standing_cells,
+    standing_columns,
+)
 from trav_nav.mapping.projection import DepthProjector, Observation
 
 #: Per-frame voxel boxes up to this many cells are binned with a dense bincount; larger ones sort.
@@ -128,10 +137,10 @@ class VoxelMapConfig:
     depth_resize: str = "nearest"
     ground_max_height: float = 0.2
     standing_net: bool = True
-    standing_min_height: float = 0.1
-    standing_max_height: float = 0.3
-    standing_foot_height: float = 0.04
-    standing_foot_points: int = 20
+    standing_min_height: float = STANDING_MIN_HEIGHT
+    standing_max_height: float = STANDING_MAX_HEIGHT
+    standing_foot_height: float = STANDING_FOOT_HEIGHT
+    standing_foot_points: int = STANDING_FOOT_POINTS
     standing_roof_height: float = 0.6
     standing_roof_rings: int = 4
 
@@ -168,9 +177,7 @@ class VoxelMapConfig:
 
     def standing_cells(self) -> Tuple[int, int]:
         """The voxel z indices ``[lo, hi)`` of the standing band (at least one cell)."""
-        lo = int(math.floor(self.standing_min_height / self.voxel_size + 1e-9))
-        hi = max(lo + 1, int(math.ceil(self.standing_max_height / self.voxel_size - 1e-9)))
-        return lo, hi
+        return standing_cells(self.voxel_size, self.standing_min_height, self.standing_max_height)
 
 
 @dataclass
@@ -259,47 +266,6 @@ def _log_normalise(log_p: np.ndarray) -> np.ndarray:
     return log_p - (m + np.log(np.exp(log_p - m).sum(axis=1, keepdims=True)))
 
 
-def _columns(keys: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """For (M,) sorted non-empty voxel keys: (M,) bool first voxel of its (x, y) column (the
-    lowest), and (M,) int64 column index 0..K-1."""
-    column = voxel_column_keys(keys)
-    first = np.empty(keys.shape[0], dtype=bool)
-    first[0] = True
-    np.not_equal(column[1:], column[:-1], out=first[1:])
-    return first, np.cumsum(first) - 1
-
-
-def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.ndarray] = None, min_foot: int = 1,
-                     sticky: Optional[np.ndarray] = None) -> np.ndarray:
-    """Which voxels lie in a standing column: one with a voxel in every z cell of ``[z_lo, z_hi)``
-    and (with ``foot``) at least ``min_foot`` foot points, or (with ``sticky``) one that holds a
-    voxel already marked standing.
-
-    Args:
-        keys: (M,) int64 sorted unique voxel keys (:func:`trav_nav.base.geometry.pack_voxel_keys`:
-            the voxels of one (x, y) column are adjacent, ordered by z).
-        z_lo, z_hi: the band of voxel z indices.
-        foot: (M,) foot points per voxel (summed over the column), or None: no foot needed.
-        min_foot: foot points a column needs.
-        sticky: (M,) bool voxels known to stand, or None.
-    Returns:
-        (M,) bool.
-    """
-    keys = np.asarray(keys, dtype=np.int64)
-    if keys.size == 0:
-        return np.zeros(0, dtype=bool)
-    _, column_id = _columns(keys)
-    num_columns = int(column_id[-1]) + 1
-    z = unpack_voxel_keys(keys)[:, 2]
-    in_band = (z >= z_lo) & (z < z_hi)
-    stands = np.bincount(column_id[in_band], minlength=num_columns) == z_hi - z_lo
-    if foot is not None:
-        stands &= np.bincount(column_id, weights=foot, minlength=num_columns) >= min_foot
-    if sticky is not None:
-        stands |= np.bincount(column_id, weights=sticky, minlength=num_columns) > 0
-    return stands[column_id]
-
-
 #: The 8 horizontal neighbours of a voxel (dx, dy, 0).
 _RING = np.array([[dx, dy, 0] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], dtype=np.int64)
 
@@ -326,7 +292,7 @@ def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top:
     out = np.asarray(standing, dtype=bool).copy()
     if keys.size == 0 or rings < 1 or not out.any():
         return out
-    first, _ = _columns(keys)
+    first, _ = column_index(keys)
     top = np.empty(keys.shape[0], dtype=bool)  # keys sorted: a column's last voxel is its highest
     top[-1] = True
     top[:-1] = first[1:]

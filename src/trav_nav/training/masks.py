@@ -13,8 +13,8 @@
    is not labelled, because the pixel sees that surface.
 4. Negative evidence (an addition to the paper): the voxels of the traversal's map that lie in a
    column *standing* on the floor, by the perception map's own safety-net rule
-   (:func:`trav_nav.mapping.voxel_map.standing_columns` with :class:`VoxelMapConfig`'s band and
-   foot: stems, posts, pipes on their supports), and that the body never swept, are projected
+   (:mod:`trav_nav.base.standing`, with its default band and foot: stems, posts, pipes on their
+   supports), and that the body never swept, are projected
    into every frame the same way. Every traversed voxel lies in the path, so the masks alone
    label no plant part beside it; the standing voxels give the TEM examples of what the robot
    must not push through (``tem.negatives: standing``).
@@ -28,7 +28,7 @@ plant pixels.
 """
 
 import logging
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple
 
@@ -40,16 +40,24 @@ from ..base.camera import PinholeCamera
 from ..base.classes import PLANT
 from ..base.geometry import make_transform, matrix_to_quaternion, transform_points, voxel_centres, voxel_keys
 from ..base.io_utils import PathLike, atomic_path, write_json_atomic
+from ..base.standing import (
+    STANDING_FOOT_HEIGHT,
+    STANDING_FOOT_POINTS,
+    STANDING_MAX_HEIGHT,
+    STANDING_MIN_HEIGHT,
+    standing_cells,
+    standing_columns,
+)
 from ..data.recording import Recording, RecordingError, read_tum
-from ..mapping.voxel_map import VoxelMapConfig, standing_columns
 
 log = logging.getLogger(__name__)
 
 MASK_DIR = "trav_mask"
 #: Sub-folder of a mask folder with the negative (standing) masks.
 NEGATIVE_DIR = "standing"
-#: The fields of :class:`VoxelMapConfig` that define a standing column (recorded in masks.json).
-STANDING_RULE_KEYS = ("standing_min_height", "standing_max_height", "standing_foot_height", "standing_foot_points")
+#: The standing rule of the negative masks (:mod:`trav_nav.base.standing`'s defaults; recorded in masks.json).
+STANDING_RULE = {"standing_min_height": STANDING_MIN_HEIGHT, "standing_max_height": STANDING_MAX_HEIGHT,
+                 "standing_foot_height": STANDING_FOOT_HEIGHT, "standing_foot_points": STANDING_FOOT_POINTS}
 
 
 @dataclass(frozen=True)
@@ -199,22 +207,20 @@ def build_voxel_map(recording, cfg: MaskConfig, show: bool = True,
     return merged, (merged_foot if foot_band is not None else None)
 
 
-def standing_voxels(map_keys: np.ndarray, foot: np.ndarray, traversed: np.ndarray, voxel_size: float,
-                    net: Optional[VoxelMapConfig] = None) -> np.ndarray:
-    """Sorted keys of the map voxels in a standing column (the perception map's safety-net rule,
-    :func:`~trav_nav.mapping.voxel_map.standing_columns`, with ``net``'s band and foot; default
-    :class:`VoxelMapConfig`'s) that are not ``traversed`` (sorted keys).
+def standing_voxels(map_keys: np.ndarray, foot: np.ndarray, traversed: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Sorted keys of the map voxels in a standing column (the perception map's safety-net rule
+    with its default band and foot, :func:`~trav_nav.base.standing.standing_columns`) that are not
+    ``traversed`` (sorted keys).
 
     Args:
         map_keys: (K,) sorted unique voxel keys of the traversal's map, of side ``voxel_size`` [m].
-        foot: (K,) points per voxel in the foot band ``[standing_foot_height, standing_min_height)``.
+        foot: (K,) points per voxel in the foot band ``[STANDING_FOOT_HEIGHT, STANDING_MIN_HEIGHT)``.
     """
-    net = replace(net or VoxelMapConfig(), voxel_size=voxel_size)
     map_keys = np.asarray(map_keys, dtype=np.int64)
     if map_keys.size == 0:
         return map_keys.copy()
-    z_lo, z_hi = net.standing_cells()
-    stands = standing_columns(map_keys, z_lo, z_hi, foot=np.asarray(foot), min_foot=net.standing_foot_points)
+    z_lo, z_hi = standing_cells(voxel_size)
+    stands = standing_columns(map_keys, z_lo, z_hi, foot=np.asarray(foot), min_foot=STANDING_FOOT_POINTS)
     stands &= ~np.isin(map_keys, traversed)
     return map_keys[stands]
 
@@ -310,10 +316,9 @@ def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathL
     frames = source.frames if trajectory is not None else np.arange(len(rec))
     sweep_poses = source.trajectory if trajectory is not None else rec.T_map_base
     out = Path(out_dir) if out_dir is not None else Path(recording_dir) / MASK_DIR
-    net = VoxelMapConfig()
-    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=(net.standing_foot_height, net.standing_min_height))
+    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=(STANDING_FOOT_HEIGHT, STANDING_MIN_HEIGHT))
     traversed = swept_voxels(map_keys, sweep_poses, cfg)
-    standing = standing_voxels(map_keys, foot, traversed, cfg.voxel_size, net)
+    standing = standing_voxels(map_keys, foot, traversed, cfg.voxel_size)
     log.info("voxel map: %d voxels, %d traversed, %d standing", map_keys.size, traversed.size, standing.size)
     fractions, negative_fractions = [], []
     for i in tqdm(range(len(source)), desc="masks", disable=not show, leave=False, mininterval=2.0):
@@ -327,7 +332,7 @@ def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathL
     write_json_atomic(out / "masks.json", {"config": asdict(cfg), "frames": [int(f) for f in frames],
                                            "num_map_voxels": int(map_keys.size), "num_traversed_voxels": int(traversed.size),
                                            "num_standing_voxels": int(standing.size),
-                                           "standing_rule": {k: getattr(net, k) for k in STANDING_RULE_KEYS},
+                                           "standing_rule": STANDING_RULE,
                                            "recording": str(Path(recording_dir).resolve()),
                                            "trajectory": None if trajectory is None else str(trajectory)})
     return MaskResult(out, np.asarray(frames), int(map_keys.size), int(traversed.size), float(np.mean(fractions) if fractions else 0.0),
