@@ -17,7 +17,7 @@ Layout of ``work_dir``::
     source_models/<domain>/     model.pt + checkpoints/
     pseudo_labels/              <frame>.png, split.json, stats.json
     ssm/                        model.pt + checkpoints/
-    masks/                      <frame>.png, masks.json, report.json
+    masks/                      <frame>.png, masks.json, report.json; standing/<frame>.png (negative masks)
     tem/                        features.npy (cache), model.pt + checkpoints/
     calibration.json            c, P(z_o | l), P(z_tau | tau)
     report.json                 summaries of all steps, ``warnings`` about weak steps
