@@ -171,7 +171,7 @@ def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean", n
 
     ``mean`` divides by the summed weights of the counted pixels (an all-ignored batch gives 0 with a graph).
     """
-    weight = torch.where(target == NEGATIVE, torch.full_like(logit, float(negative_weight)), (target != IGNORE).to(logit.dtype))
+    weight = _pixel_weights(target, negative_weight, logit.dtype)
     loss = F.binary_cross_entropy_with_logits(logit, (target == 1).to(logit.dtype), reduction="none") * weight
     if reduction == "sum":
         return loss.sum()
@@ -180,9 +180,15 @@ def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean", n
     raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
 
 
+def _pixel_weights(target: torch.Tensor, negative_weight: float, dtype: torch.dtype) -> torch.Tensor:
+    """Per-pixel loss weights: 0 for :data:`IGNORE`, ``negative_weight`` for :data:`NEGATIVE`, else 1."""
+    counted = (target != IGNORE).to(dtype)
+    return torch.where(target == NEGATIVE, torch.full_like(counted, float(negative_weight)), counted)
+
+
 def counted_weight(target: torch.Tensor, negative_weight: float = 1.0) -> float:
     """The summed loss weights of ``target``'s counted pixels (the divisor of :func:`pu_bce`'s mean)."""
-    return float((target != IGNORE).sum()) + (float(negative_weight) - 1.0) * float((target == NEGATIVE).sum())
+    return float(_pixel_weights(target, negative_weight, torch.float64).sum())
 
 
 @torch.no_grad()
