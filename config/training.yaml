@@ -23,6 +23,16 @@ simulate:                        # stand-in data from the simulator (`trav_nav s
   traversal_rate: 2.0            # camera rate of the recorded traversal of Greenhouse B [Hz]
   traversal_max_time: 0.0        # stop the traversal after this much sim time [s] (0 = the whole traversal)
 
+drive:                           # a robot's own drive as the training data (`trav_nav build-model --bag`)
+  bag: ""                        # rosbag of the drive: its frames are the target images and the traversal ("" = simulate)
+  rgb_topic: /camera/rgb/image_raw
+  depth_topic: /camera/depth_registered/image_raw   # registered to the RGB camera (16UC1 mm or 32FC1 m)
+  camera_info_topic: /camera/rgb/camera_info
+  map_frame: odom                # fixed frame of the trajectory (odom, or map)
+  base_frame: base_link
+  max_dt: 0.03                   # most RGB / depth stamp difference of a pair [s]
+  every: 1                       # keep every n-th RGB-D pair
+
 sources:                         # labelled source datasets, one model each (`trav_nav train-sources`)
   domains: [camvid, cityscapes, freiburg_forest]
   roots: {}                      # domain -> dataset folder; default <work_dir>/data/sources/<domain>
@@ -44,6 +54,7 @@ sources:                         # labelled source datasets, one model each (`tr
 
 pseudo_labels:                   # the source models' vote on the target images (`trav_nav pseudo-label`)
   target: ""                     # target images: a recording folder or an image folder; default <work_dir>/data/greenhouse_A
+                                 # (with drive.bag: <work_dir>/data/drive, the bag's frames)
   mode: majority                 # majority | unanimous (disagreement -> ignored)
   heldout_fraction: 0.15         # images kept out of SSM training for P(z_o | l)
   batch_size: 4
@@ -63,7 +74,7 @@ ssm:                             # the SSM on the pseudo-labelled target images 
     class_weight_max: 2.0        # cap of the ENet class weights: keeps a rare pseudo-label class from dominating the loss
 
 masks:                           # traversability masks of the recorded traversal (`trav_nav make-masks`)
-  recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B
+  recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B (drive.bag: data/drive)
   trajectory: ""                 # optional TUM file of base_link (e.g. RTAB-Map) replacing base_poses.txt
   voxel_size: 0.05               # [m]
   body_length: 0.60              # [m] robot body box along base_link x

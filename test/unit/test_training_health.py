@@ -263,8 +263,9 @@ def test_training_report_lists_the_warnings(tmp_path, weak):
     write_training_report(TrainingConfig(work_dir=str(tmp_path)), out)
     md = out.with_suffix(".md").read_text()
     compact = json.loads(out.read_text())
-    assert "## Warnings" in md and "## Steps" in md
-    assert md.index("## Warnings") < md.index("## Steps") < md.index("- Masks:")
+    without, against = "## Measured without ground truth", "## Against the simulator's ground truth (evaluation only)"
+    assert md.index("## Warnings") < md.index(without) < md.index("- Masks: 295 frames") < md.index(against)
+    assert md.index(against) < md.index("- Masks: coverage of traversable plant pixels")
     warnings = check_report(report)
     assert compact["warnings"] == health.warning_dicts(warnings)
     if weak:

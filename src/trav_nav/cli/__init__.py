@@ -29,7 +29,7 @@ SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "bundle": ("trav_nav.cli.bundle", "write the model bundle from the trained network and calibration"),
     "bundle-compile": ("trav_nav.cli.bundle_compile", "compile a model bundle for this machine (AOTInductor) and time it"),
     "bundle-upgrade": ("trav_nav.cli.bundle_upgrade", "rewrite a model bundle of an older format (1: TorchScript) in the current one"),
-    "build-model": ("trav_nav.cli.build_model", "the whole training pipeline from nothing (make model)"),
+    "build-model": ("trav_nav.cli.build_model", "the whole training pipeline from nothing (make model), or from a robot's drive (--bag)"),
     "bag-to-recording": ("trav_nav.cli.bag_to_recording", "convert a robot's rosbag (RGB, depth, camera_info, tf) to a recording folder"),
     "record": ("trav_nav.cli.record", "drive the simulated robot through every path once; write a recording folder and/or a rosbag"),
     "sim-sheet": ("trav_nav.cli.sim_sheet", "contact sheet (RGB, depth, class, traversability) of the simulated scenes"),

@@ -24,7 +24,7 @@ def add_config_arguments(parser) -> None:
 
 def config_from_args(args) -> TrainingConfig:
     """Defaults <- ``--config`` <- ``--set`` overrides <- ``--work-dir`` / ``--device`` (and the
-    ``--recording`` / ``--trajectory`` of make-masks)."""
+    ``--recording`` / ``--trajectory`` of make-masks, the ``--bag`` / ``--trajectory`` of build-model)."""
     cfg = load_config(args.config, list(args.overrides))
     flags: Dict[str, Any] = {}
     if getattr(args, "work_dir", None):
@@ -34,7 +34,20 @@ def config_from_args(args) -> TrainingConfig:
     masks = {k: getattr(args, k) for k in ("recording", "trajectory") if getattr(args, k, None)}
     if masks:
         flags["masks"] = masks
+    if getattr(args, "bag", None):
+        flags["drive"] = {"bag": args.bag}
     return update_config(cfg, flags)
+
+
+def _convert_bag(cfg: TrainingConfig) -> Dict:
+    """The convert-bag step of ``build-model --bag``; a bag that cannot be read ends the command
+    with its message (exit status 1) rather than a traceback."""
+    from ..ros.bag_recording import step_convert_bag
+
+    try:
+        return step_convert_bag(cfg)
+    except (ImportError, OSError, ValueError) as exc:
+        raise SystemExit(f"trav_nav build-model: {exc}") from exc
 
 
 def make(step: str) -> Tuple[Callable, Callable]:
@@ -49,10 +62,15 @@ def make(step: str) -> Tuple[Callable, Callable]:
             parser.add_argument("--recording", default=None, help="recording folder of the traversal (config: masks.recording)")
             parser.add_argument("--trajectory", default=None, help="TUM file of base_link in the map frame (e.g. from RTAB-Map)")
         if step == "build-model":
-            parser.add_argument("--skip-simulate", action="store_true", help="use the data already in <work_dir>/data")
+            parser.add_argument("--bag", default=None, help="train from a robot's drive: the rosbag (RGB, registered depth, "
+                                "camera_info, tf) whose frames are the target images and the traversal (config: drive.*)")
+            parser.add_argument("--trajectory", default=None, help="with --bag: TUM file of base_link in the map frame "
+                                "(e.g. RTAB-Map's) in place of the bag's tf")
+            parser.add_argument("--skip-simulate", action="store_true", help="use the data already in <work_dir>/data "
+                                "(with --bag: the source datasets; the bag is still converted)")
 
     def run(args) -> int:
-        from ..datagen.simdata import step_simulate
+        from ..datagen.simdata import step_simulate, step_source_stand_ins
         from ..training import pipeline
 
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -63,7 +81,12 @@ def make(step: str) -> Tuple[Callable, Callable]:
             print(f"trav_nav {step}: {exc}")
             return 2
         if step == "build-model":
-            before = {} if args.skip_simulate else {"simulate-data": step_simulate}
+            if cfg.drive.bag:
+                before = {"convert-bag": _convert_bag}
+                if not args.skip_simulate:
+                    before["source-stand-ins"] = step_source_stand_ins
+            else:
+                before = {} if args.skip_simulate else {"simulate-data": step_simulate}
             times = pipeline.build_model(cfg, resume=args.resume, before=before)
             print(f"build-model: {sum(times.values()):.0f} s in total; bundle {pipeline.bundle_path(cfg)}")
             return 0

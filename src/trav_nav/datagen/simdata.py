@@ -8,12 +8,15 @@
   (a recording folder; its ground truth is stored apart and used only to evaluate);
 - ``greenhouse_B/``: the recorded traversal of Greenhouse B (:mod:`trav_nav.datagen.record`), from which the
   traversability masks are built.
+
+A run on a robot's own drive (``build-model --bag``) needs only the source stand-ins of the
+domains that ``sources.roots`` leaves unset (:func:`step_source_stand_ins`).
 """
 
 import json
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Dict
+from typing import TYPE_CHECKING, Dict, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -112,6 +115,23 @@ def _mark(path: Path, key: Dict) -> None:
     write_json_atomic(path / ".simulated.json", key)
 
 
+def simulate_sources(cfg: "TrainingConfig", data_dir: Path, domains: Sequence[str]) -> Dict:
+    """The source-domain stand-ins of ``domains`` into ``data_dir/sources/<domain>`` (kept when
+    complete with the same settings); returns ``{"source_<domain>": images}``."""
+    sc = cfg.simulate
+    w, h = cfg.input_width, cfg.input_height
+    summary: Dict = {}
+    for domain in domains:
+        k = cfg.sources.domains.index(domain)  # the seed follows the domain's place in sources.domains
+        root = data_dir / "sources" / domain
+        key = {"domain": domain, "n": sc.source_frames, "seed": sc.source_seed + k, "size": [w, h]}
+        if not _done(root, key):
+            export_source_domain(domain, root, key["n"], key["seed"], w, h)
+            _mark(root, key)
+        summary[f"source_{domain}"] = key["n"]
+    return summary
+
+
 def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
     """All simulator data of the pipeline into ``data_dir`` (see the module docstring).
 
@@ -119,15 +139,7 @@ def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
     kept, so that a rerun after an interruption does not render everything again.
     """
     sc = cfg.simulate
-    w, h = cfg.input_width, cfg.input_height
-    summary: Dict = {}
-    for k, domain in enumerate(cfg.sources.domains):
-        root = data_dir / "sources" / domain
-        key = {"domain": domain, "n": sc.source_frames, "seed": sc.source_seed + k, "size": [w, h]}
-        if not _done(root, key):
-            export_source_domain(domain, root, key["n"], key["seed"], w, h)
-            _mark(root, key)
-        summary[f"source_{domain}"] = key["n"]
+    summary = simulate_sources(cfg, data_dir, cfg.sources.domains)
     cw, ch = sc.camera_width, sc.camera_height
     seed = sc.greenhouse_seed
     key = {"n": sc.target_frames, "seed": seed, "size": [cw, ch]}
@@ -141,6 +153,28 @@ def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
         record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, rate, max_time)
         _mark(data_dir / "greenhouse_B", key)
     summary["greenhouse_B"] = json.loads((data_dir / "greenhouse_B" / "meta.json").read_text())["num_frames"]
+    return summary
+
+
+def step_source_stand_ins(cfg: "TrainingConfig") -> Dict:
+    """The pipeline step ``source-stand-ins`` of a drive's bag (``build-model --bag``): the
+    simulator's stand-ins for the source domains that ``sources.roots`` leaves unset, so that a
+    run needs nothing but the bag; the step's summary names every domain's data, ``stand-in`` or
+    its folder (a training warning says when a drive's bundle learnt from stand-ins). Distributed:
+    rank 0 exports, the others wait."""
+    from ..training.distributed import barrier
+    from ..training.pipeline import print_warnings, start_step, update_report, work_dir
+
+    ctx = start_step(cfg, "source-stand-ins")
+    missing = [d for d in cfg.sources.domains if not cfg.sources.roots.get(d)]
+    summary: Dict = {d: ("stand-in" if d in missing else cfg.sources.roots[d]) for d in cfg.sources.domains}
+    if ctx.is_main:
+        if missing:
+            print(f"source-stand-ins: sources.roots has no folder for {', '.join(missing)}: their source models learn from the "
+                  "simulator's stand-ins (point sources.roots.<domain> at the real dataset for a real greenhouse)", flush=True)
+        simulate_sources(cfg, work_dir(cfg) / "data", missing)
+        print_warnings(update_report(cfg, "source_data", summary), "source_data")
+    barrier(ctx)
     return summary
 
 

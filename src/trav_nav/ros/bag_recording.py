@@ -9,16 +9,26 @@ traversability masks (``trav_nav bag-to-recording --bag run.bag --out rec/``).
   Frames whose transforms cannot be looked up are skipped (counted in the summary).
 - A TUM trajectory (e.g. RTAB-Map's optimised poses) can replace the tf trajectory later:
   ``trav_nav make-masks --trajectory poses.txt``.
+
+:func:`step_convert_bag` is the first step of ``trav_nav build-model --bag`` (the config's
+``drive`` section): the bag becomes ``<work_dir>/data/drive``, converted once per bag and settings.
 """
 
+import json
 import logging
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, Optional
+from typing import TYPE_CHECKING, Dict, Optional
 
 import numpy as np
+from tqdm import tqdm
 
-from ..data.recording import RecordedFrame, RecordingWriter
+from ..base.io_utils import write_json_atomic
+from ..data.recording import RecordedFrame, Recording, RecordingWriter
+
+if TYPE_CHECKING:
+    from ..training.config import TrainingConfig
 
 log = logging.getLogger(__name__)
 
@@ -45,17 +55,25 @@ def _as_transform_stamped(t):
 
 
 def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame: str = "odom", base_frame: str = "base_link",
-                max_dt: float = 0.03, every: int = 1) -> Dict:
-    """Write the frames of ``bag_path`` into a recording folder ``out_dir``. Returns a summary dict."""
-    import rosbag
-    import rospy
-    import tf2_py
+                max_dt: float = 0.03, every: int = 1, show: bool = True) -> Dict:
+    """Write the frames of ``bag_path`` into a recording folder ``out_dir``. Returns a summary dict
+    (``show``: a progress bar over the bag's RGB and depth messages)."""
+    try:
+        import rosbag
+        import rospy
+        import tf2_py
+    except ImportError as exc:
+        raise ImportError(f"reading a rosbag needs ROS 1's rosbag, rospy and tf2_py ({exc}): install ROS Noetic (or "
+                          "Debian's python3-rosbag) and source scripts/env.bash") from exc
 
     from .conversions import camera_info_to_camera, depth_to_metres, image_to_rgb
     from .tf_utils import TF_ERRORS, transform_to_matrix
 
     topics = topics or BagTopics()
-    bag = rosbag.Bag(str(bag_path))
+    try:
+        bag = rosbag.Bag(str(bag_path))
+    except rosbag.ROSBagException as exc:  # not a bag, truncated, or an unindexed (interrupted) recording
+        raise ValueError(f"{bag_path}: not a readable rosbag ({exc}); an interrupted recording needs `rosbag reindex`") from exc
     try:
         info = bag.get_type_and_topic_info().topics
         for name in (topics.rgb, topics.depth, topics.camera_info):
@@ -76,7 +94,10 @@ def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame
         writer = None
         pending = {"rgb": None, "depth": None}
         pairs = skipped_tf = skipped_size = 0
-        for topic, msg, _ in bag.read_messages(topics=[topics.rgb, topics.depth]):
+        images = bag.get_message_count(topic_filters=[topics.rgb, topics.depth])
+        messages = bag.read_messages(topics=[topics.rgb, topics.depth])
+        for topic, msg, _ in tqdm(messages, total=images, desc=f"convert {Path(bag_path).name}", unit="msg", disable=not show,
+                                  leave=False, mininterval=2.0):
             pending["rgb" if topic == topics.rgb else "depth"] = msg
             rgb_msg, depth_msg = pending["rgb"], pending["depth"]
             if rgb_msg is None or depth_msg is None:
@@ -115,3 +136,63 @@ def convert_bag(bag_path, out_dir, topics: Optional[BagTopics] = None, map_frame
         return summary
     finally:
         bag.close()
+
+
+#: The marker of a finished conversion in ``<work_dir>/data/drive``: the bag and settings it came from.
+CONVERTED_MARKER = ".converted.json"
+
+
+def drive_summary(recording: Recording) -> Dict:
+    """What a drive's recording holds, measured without ground truth: frames, duration [s] and the
+    length [m] of the base's path (sum of the steps between frames)."""
+    stamps = np.asarray(recording.stamps, dtype=np.float64)
+    xyz = np.asarray(recording.T_map_base)[:, :3, 3]
+    steps = np.linalg.norm(np.diff(xyz, axis=0), axis=1) if len(xyz) > 1 else np.zeros(0)
+    return {"frames": len(recording), "duration_s": float(stamps[-1] - stamps[0]) if stamps.size > 1 else 0.0,
+            "path_length_m": float(steps.sum()), "camera": [recording.camera.width, recording.camera.height]}
+
+
+def step_convert_bag(cfg: "TrainingConfig") -> Dict:
+    """The pipeline step ``convert-bag``: the drive's bag (``drive.bag``) into the recording
+    ``<work_dir>/data/drive`` that the pseudo-labels and the masks read (see
+    :func:`trav_nav.training.pipeline.drive_dir`).
+
+    The conversion goes to a sibling folder that replaces ``data/drive`` only once complete, with a
+    marker of the bag (path, size, modification time) and the ``drive`` settings: a rerun with the
+    same ones keeps it; any change converts again. Distributed: rank 0 converts, the others wait.
+    """
+    from ..training.config import config_dict
+    from ..training.distributed import barrier
+    from ..training.pipeline import drive_dir, print_warnings, start_step, update_report
+
+    if not cfg.drive.bag:
+        raise ValueError("convert-bag needs drive.bag (trav_nav build-model --bag DRIVE.bag)")
+    ctx = start_step(cfg, "convert-bag")
+    out = drive_dir(cfg)
+    summary: Dict = {}
+    if ctx.is_main:
+        bag = Path(cfg.drive.bag).resolve()
+        stat = bag.stat()
+        key = {"bag": str(bag), "bytes": stat.st_size, "mtime_ns": stat.st_mtime_ns, "settings": config_dict(cfg.drive)}
+        marker = out / CONVERTED_MARKER
+        done = json.loads(marker.read_text()) if marker.is_file() else None
+        if done is not None and done.get("key") == key:
+            conversion = done["conversion"]
+            print(f"convert-bag: {out} already holds {bag.name} ({conversion['frames']} frames)", flush=True)
+        else:
+            d = cfg.drive
+            partial = out.with_name(out.name + ".partial")
+            shutil.rmtree(partial, ignore_errors=True)
+            conversion = convert_bag(bag, partial, BagTopics(rgb=d.rgb_topic, depth=d.depth_topic, camera_info=d.camera_info_topic),
+                                     d.map_frame, d.base_frame, d.max_dt, d.every)
+            write_json_atomic(partial / CONVERTED_MARKER, {"key": key, "conversion": conversion})
+            shutil.rmtree(out, ignore_errors=True)
+            partial.rename(out)
+        summary = {"bag": str(bag), "map_frame": cfg.drive.map_frame, "base_frame": cfg.drive.base_frame, **conversion,
+                   **drive_summary(Recording(out))}
+        print(f"convert-bag: {summary['frames']} frames, {summary['duration_s']:.1f} s, {summary['path_length_m']:.2f} m driven "
+              f"(skipped: {conversion['skipped_no_tf']} without tf, {conversion['skipped_size_mismatch']} of another size)",
+              flush=True)
+        print_warnings(update_report(cfg, "drive", summary), "drive")
+    barrier(ctx)
+    return summary

@@ -63,6 +63,21 @@ class SimulateConfig:
 
 
 @dataclass(frozen=True)
+class DriveConfig:
+    """A robot's own drive as the training data (``trav_nav build-model --bag``): one rosbag whose
+    frames are both the unlabelled target images and the traversal of the masks."""
+
+    bag: str = ""  #: rosbag of the drive; "" = the simulator's data (``simulate``)
+    rgb_topic: str = "/camera/rgb/image_raw"
+    depth_topic: str = "/camera/depth_registered/image_raw"  #: registered to the RGB camera (16UC1 mm or 32FC1 m)
+    camera_info_topic: str = "/camera/rgb/camera_info"
+    map_frame: str = "odom"  #: fixed frame of the trajectory (odom, or map)
+    base_frame: str = "base_link"
+    max_dt: float = 0.03  #: most RGB / depth stamp difference of a pair [s]
+    every: int = 1  #: keep every n-th RGB-D pair
+
+
+@dataclass(frozen=True)
 class SourcesConfig:
     """The labelled source datasets and their models (``trav_nav train-sources``)."""
 
@@ -81,7 +96,7 @@ class SourcesConfig:
 class PseudoLabelsConfig:
     """The vote of the source models on the target images (``trav_nav pseudo-label``)."""
 
-    target: str = ""  #: recording or image folder of the target images; default <work_dir>/data/greenhouse_A
+    target: str = ""  #: recording or image folder of the target images; default <work_dir>/data/greenhouse_A (drive.bag: data/drive)
     mode: str = "majority"  #: majority | unanimous (:data:`trav_nav.training.pseudo_labels.VOTE_MODES`)
     heldout_fraction: float = 0.15  #: images kept out of SSM training for P(z_o | l)
     batch_size: int = 4  #: inference batch
@@ -101,7 +116,7 @@ class SsmConfig:
 class MasksConfig(MaskConfig):
     """The traversability masks (``trav_nav make-masks``): their inputs and :class:`MaskConfig`."""
 
-    recording: str = ""  #: recording folder of the traversal; default <work_dir>/data/greenhouse_B
+    recording: str = ""  #: recording folder of the traversal; default <work_dir>/data/greenhouse_B (drive.bag: data/drive)
     trajectory: str = ""  #: TUM file of base_link replacing the recording's base_poses.txt; "" = none
 
     def mask_config(self) -> MaskConfig:
@@ -141,6 +156,7 @@ class TrainingConfig:
     scale: float = 2.0  #: ESPNetv2 width scale s
     tem_kernel: int = 3  #: TEM conv kernel: 3 (paper) | 1
     simulate: SimulateConfig = field(default_factory=SimulateConfig)
+    drive: DriveConfig = field(default_factory=DriveConfig)
     sources: SourcesConfig = field(default_factory=SourcesConfig)
     pseudo_labels: PseudoLabelsConfig = field(default_factory=PseudoLabelsConfig)
     ssm: SsmConfig = field(default_factory=SsmConfig)
@@ -351,7 +367,8 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
     formats and ``ssm.init_from`` are known, and that the folders and files the config names
     exist (``sources.roots``, ``pseudo_labels.target``, ``masks.recording``, ``masks.trajectory``).
     ``require_data``: also the default data folders under ``<work_dir>/data`` (a run that does not
-    simulate them first).
+    simulate them first; with ``drive.bag`` only the source datasets, the bag's recording is made
+    by the run).
     """
     from ..data.sources import LABEL_FORMATS, SOURCE_DOMAINS
     from ..model.espnetv2 import SCALES
@@ -391,6 +408,15 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
         at_least(f"simulate.{name}", getattr(s, name), 1)
     positive("simulate.traversal_rate", s.traversal_rate)
     at_least("simulate.traversal_max_time", s.traversal_max_time, 0)
+
+    dr = cfg.drive
+    if dr.bag and not Path(dr.bag).is_file():
+        p.append(f"drive.bag: no such file {dr.bag}")
+    for name in ("rgb_topic", "depth_topic", "camera_info_topic", "map_frame", "base_frame"):
+        if not getattr(dr, name):
+            p.append(f"drive.{name} must not be empty")
+    positive("drive.max_dt", dr.max_dt)
+    at_least("drive.every", dr.every, 1)
 
     src = cfg.sources
     if not src.domains:
@@ -468,10 +494,11 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
         for d in src.domains:
             if not src.roots.get(d):
                 folder(f"sources.roots.{d} (default)", str(data / "sources" / d))
-        if not pl.target:
-            folder("pseudo_labels.target (default)", str(data / "greenhouse_A"))
-        if not m.recording:
-            folder("masks.recording (default)", str(data / "greenhouse_B"))
+        if not dr.bag:  # a drive's bag becomes the recording these default to (data/drive)
+            if not pl.target:
+                folder("pseudo_labels.target (default)", str(data / "greenhouse_A"))
+            if not m.recording:
+                folder("masks.recording (default)", str(data / "greenhouse_B"))
     return p
 
 
@@ -482,6 +509,6 @@ def validate_config(cfg: TrainingConfig, require_data: bool = False) -> None:
         raise ConfigError("invalid training configuration:\n  " + "\n  ".join(problems))
 
 
-__all__ = ["DEFAULT_CONFIG_PATH", "BundleConfig", "CalibrationConfig", "ConfigError", "MasksConfig", "PseudoLabelsConfig",
+__all__ = ["DEFAULT_CONFIG_PATH", "BundleConfig", "CalibrationConfig", "ConfigError", "DriveConfig", "MasksConfig", "PseudoLabelsConfig",
            "SimulateConfig", "SourcesConfig", "SsmConfig", "TrainingConfig", "apply_overrides", "config_dict", "config_problems",
            "load_config", "parse_override", "save_resolved", "setting_names", "update_config", "validate_config"]

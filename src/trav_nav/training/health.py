@@ -1,8 +1,10 @@
 """Warnings about weak training steps, from the step summaries in ``<work_dir>/report.json``.
 
 :func:`check_report` reads only what the pipeline measures without ground truth (no ``eval_*``
-key): the source models' votes, the class shares of the pseudo-labels, the share of mask pixels,
-c, whether the SSM and the TEM stopped improving, and how well the likelihood tables separate.
+key): for a drive's bag its frames, path length and dropped frames, and whether the source models
+learnt from the simulator's stand-ins; the source models' votes, the class shares of the
+pseudo-labels, the share of mask pixels and how much of it the SSM calls plant, c, whether the
+SSM and the TEM stopped improving, and how well the likelihood tables separate.
 Each threshold is a constant below, set with a margin around the committed default bundle's own
 report (``models/trav_nav_default.report.json``, its value beside each constant), which passes
 every check. The SSM or the TEM counts as not converged when its best held-out epoch is its last
@@ -19,6 +21,16 @@ import numpy as np
 
 from ..base.classes import LABEL_CLASSES, NUM_SSM_CLASSES, SSM_CLASSES
 
+#: Least RGB-D frames of a drive's bag (``build-model --bag``); the default's simulated drive has 295.
+MIN_DRIVE_FRAMES = 50
+#: Least path length of a drive's base [m]; the masks and the TEM learn from what the body drove through.
+MIN_DRIVE_LENGTH = 3.0
+#: Largest share of a bag's RGB-D pairs (those that ``drive.every`` keeps) dropped for a missing
+#: transform or a size mismatch.
+MAX_DRIVE_SKIPPED_SHARE = 0.2
+#: Least share of the mask pixels that the SSM calls plant; default 0.965 (0.0400 of the pixels
+#: are plant mask pixels, 0.0415 mask pixels).
+MIN_MASK_PLANT_SHARE = 0.5
 #: Least share of the target pixels that get a pseudo-label (enough votes); default 0.885.
 MIN_LABELLED_FRACTION = 0.5
 #: Least share of the target pixels where all source models vote the same class; default
@@ -94,6 +106,40 @@ def _array(section: Mapping[str, Any], key: str, ndim: int) -> Optional[np.ndarr
 
 def _pct(v: float) -> str:
     return f"{100 * v:.1f} %" if v >= 0.01 or v == 0 else f"{100 * v:.2f} %"
+
+
+def _check_drive(report: Mapping[str, Any]) -> List[TrainingWarning]:
+    d = _section(report, "drive")
+    out: List[TrainingWarning] = []
+    frames, length = _number(d, "frames"), _number(d, "path_length_m")
+    if frames is not None and frames < MIN_DRIVE_FRAMES:
+        out.append(TrainingWarning("drive", "few_frames", f"the bag gave only {int(frames)} RGB-D frames (threshold "
+                                   f"{MIN_DRIVE_FRAMES}): too few target images for the SSM and traversal frames for the TEM; "
+                                   "record a longer drive, or lower drive.every."))
+    if length is not None and length < MIN_DRIVE_LENGTH:
+        out.append(TrainingWarning("drive", "short_drive", f"the base drove only {length:.2f} m (threshold {MIN_DRIVE_LENGTH} m): "
+                                   "the masks come from what the body drove through; drive through the plants of the rows, "
+                                   f"or check drive.map_frame ({d.get('map_frame', 'odom')}) <- drive.base_frame."))
+    skipped = sum(_number(d, k) or 0.0 for k in ("skipped_no_tf", "skipped_size_mismatch"))
+    tried = skipped + (frames or 0.0)  # the pairs kept by drive.every
+    if tried and skipped / tried > MAX_DRIVE_SKIPPED_SHARE:
+        out.append(TrainingWarning("drive", "frames_skipped", f"{_pct(skipped / tried)} of the bag's RGB-D pairs were dropped "
+                                   f"(no transform at their stamp: {int(_number(d, 'skipped_no_tf') or 0)}, another size than "
+                                   f"camera_info: {int(_number(d, 'skipped_size_mismatch') or 0)}; threshold "
+                                   f"{_pct(MAX_DRIVE_SKIPPED_SHARE)}): check that the bag records /tf and /tf_static "
+                                   "for the whole drive and that the depth is registered to the RGB camera."))
+    return out
+
+
+def _check_source_data(report: Mapping[str, Any]) -> List[TrainingWarning]:
+    if not _section(report, "drive"):
+        return []  # the simulator's own greenhouses are what the stand-ins are made for
+    stand_ins = [d for d, v in _section(report, "source_data").items() if v == "stand-in"]
+    if not stand_ins:
+        return []
+    return [TrainingWarning("source_data", "stand_in_sources", f"the source models of {', '.join(stand_ins)} learnt from the "
+                            "simulator's stand-ins, not from the real datasets: on a real greenhouse the pseudo-labels will be "
+                            "poor; set sources.roots.<domain> to the CamVid, Cityscapes and Freiburg Forest folders.")]
 
 
 def _check_pseudo_labels(report: Mapping[str, Any]) -> List[TrainingWarning]:
@@ -184,6 +230,13 @@ def _check_tem(report: Mapping[str, Any]) -> List[TrainingWarning]:
                                    "pixels low, so clamp(sigmoid / c, 0, 1) magnifies its noise; get more mask pixels "
                                    "(see the masks' warnings) and check that the TEM converged."))
     tem = _section(report, "train_tem")
+    on_plant = _number(tem, "mask_plant_share")
+    if on_plant is not None and on_plant < MIN_MASK_PLANT_SHARE:
+        out.append(TrainingWarning("train_tem", "masks_off_plant", f"the SSM calls only {_pct(on_plant)} of the mask pixels plant "
+                                   f"(threshold {_pct(MIN_MASK_PLANT_SHARE)}): the masks, which hold what the body pushed "
+                                   "through, land on something else (floor, walls): check the trajectory's time against the "
+                                   "images (masks.trajectory), the camera's transform to base_link and the masks.body_* box, "
+                                   "or the SSM (its warnings)."))
     negatives = _number(tem, "negative_pixel_fraction")
     if tem.get("negatives") == "standing" and negatives is not None and negatives < MIN_NEGATIVE_FRACTION:
         out.append(TrainingWarning("train_tem", "few_negatives", f"only {_pct(negatives)} of the traversal frames' pixels are "
@@ -227,7 +280,7 @@ def _check_calibration(report: Mapping[str, Any]) -> List[TrainingWarning]:
 
 
 _CHECKS: Sequence[Callable[[Mapping[str, Any]], List[TrainingWarning]]] = (
-    _check_pseudo_labels, _check_ssm, _check_masks, _check_tem, _check_calibration)
+    _check_drive, _check_source_data, _check_pseudo_labels, _check_ssm, _check_masks, _check_tem, _check_calibration)
 
 
 def check_report(report: Mapping[str, Any]) -> List[TrainingWarning]:
@@ -248,11 +301,15 @@ def warning_dicts(warnings: Sequence[TrainingWarning]) -> List[Dict[str, str]]:
 
 __all__ = [
     "MAX_CLASS_FRACTION",
+    "MAX_DRIVE_SKIPPED_SHARE",
     "MIN_ALL_AGREE_FRACTION",
     "MIN_C",
     "MIN_CLASS_DIAGONAL_ABOVE_CHANCE",
     "MIN_CLASS_FRACTION",
+    "MIN_DRIVE_FRAMES",
+    "MIN_DRIVE_LENGTH",
     "MIN_LABELLED_FRACTION",
+    "MIN_MASK_PLANT_SHARE",
     "MIN_MASK_POSITIVE_FRACTION",
     "MIN_MODEL_AGREEMENT",
     "MIN_TRAV_SEPARATION",

@@ -3,6 +3,11 @@
     simulate-data -> train-sources -> pseudo-label -> train-ssm -> make-masks -> train-tem
     -> calibrate -> bundle
 
+On a robot's own drive (``build-model --bag``, the config's ``drive`` section) the first steps
+are convert-bag (:func:`trav_nav.ros.bag_recording.step_convert_bag`: the bag to ``data/drive``,
+whose frames are both the target images and the traversal) and source-stand-ins (the simulator's
+stand-ins of the source domains without a ``sources.roots`` folder).
+
 Every step reads its inputs from and writes its outputs to ``work_dir``; a step can be rerun
 alone (``trav_nav train-tem --set tem.epochs=100``) and an interrupted training step continues
 with ``--resume``. No step reads a ground-truth label of a target (greenhouse) image; the
@@ -14,6 +19,7 @@ Layout of ``work_dir``::
     data/sources/<domain>/      labelled source datasets (simulator stand-ins, published formats)
     data/greenhouse_A/          recording of Greenhouse A (its RGB = the unlabeled target images)
     data/greenhouse_B/          recording of the traversal of Greenhouse B (TEM training)
+    data/drive/                 with drive.bag: the bag's recording, in place of both greenhouses
     source_models/<domain>/     model.pt + checkpoints/
     pseudo_labels/              <frame>.png, split.json, stats.json
     ssm/                        model.pt + checkpoints/
@@ -49,7 +55,16 @@ from .masks import evaluate_masks, evaluate_negatives, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
 from .sources import MODEL_FILE, load_model_file, train_source_model
 from .ssm import train_ssm
-from .tem import cache_features, known_negatives_only, load_masks, split_blocks, tem_targets, train_tem, traversability_counts
+from .tem import (
+    cache_features,
+    known_negatives_only,
+    load_masks,
+    mask_plant_share,
+    split_blocks,
+    tem_targets,
+    train_tem,
+    traversability_counts,
+)
 
 log = logging.getLogger(__name__)
 
@@ -65,12 +80,23 @@ def input_size(cfg: Config) -> Tuple[int, int]:
     return cfg.input_width, cfg.input_height
 
 
+def drive_dir(cfg: Config) -> Path:
+    """The recording of the drive's bag (``drive.bag``), written by the convert-bag step."""
+    return work_dir(cfg) / "data" / "drive"
+
+
 def target_dir(cfg: Config) -> Path:
-    return Path(cfg.pseudo_labels.target or work_dir(cfg) / "data" / "greenhouse_A")
+    """``pseudo_labels.target``, else the drive's recording (``drive.bag``), else Greenhouse A's views."""
+    if cfg.pseudo_labels.target:
+        return Path(cfg.pseudo_labels.target)
+    return drive_dir(cfg) if cfg.drive.bag else work_dir(cfg) / "data" / "greenhouse_A"
 
 
 def traversal_dir(cfg: Config) -> Path:
-    return Path(cfg.masks.recording or work_dir(cfg) / "data" / "greenhouse_B")
+    """``masks.recording``, else the drive's recording (``drive.bag``), else Greenhouse B's traversal."""
+    if cfg.masks.recording:
+        return Path(cfg.masks.recording)
+    return drive_dir(cfg) if cfg.drive.bag else work_dir(cfg) / "data" / "greenhouse_B"
 
 
 def source_root(cfg: Config, domain: str) -> Path:
@@ -313,6 +339,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
     summary["unlabeled"] = tem_cfg.unlabeled
     summary["negatives"] = tem_cfg.negatives
+    summary["mask_plant_share"] = mask_plant_share(net, features, masks, ctx.device)
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
@@ -403,12 +430,20 @@ def _bundle(cfg: Config) -> Dict:
     net.load_state_dict(state["model"])
     cal = json.loads((work_dir(cfg) / "calibration.json").read_text())
     report = json.loads((work_dir(cfg) / "report.json").read_text())
+    if cfg.drive.bag:
+        sources = report.get("source_data") or {}
+        data = (f"rosbag {Path(cfg.drive.bag).name} (its frames: the unlabeled target images and the traversal of the masks), "
+                "source domains " + ", ".join(f"{d} ({sources.get(d, 'unknown')})" for d in cfg.sources.domains)
+                + "; no target ground truth used in training")
+    else:
+        data = ("simulator stand-ins: Greenhouse A (unlabeled target images), Greenhouse B (traversal + masks), "
+                f"source domains {cfg.sources.domains}; no target ground truth used in training")
     provenance = {
-        "data": "simulator stand-ins: Greenhouse A (unlabeled target images), Greenhouse B (traversal + masks), "
-                f"source domains {cfg.sources.domains}; no target ground truth used in training",
+        "data": data,
         "seeds": {"seed": cfg.seed, "greenhouse_seed": cfg.simulate.greenhouse_seed},
-        "training": {k: config_dict(getattr(cfg, k)) for k in ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
-        "report": {k: report.get(k) for k in ("masks", "pseudo_labels") if k in report},
+        "training": {k: config_dict(getattr(cfg, k)) for k in ("drive",) * bool(cfg.drive.bag)
+                     + ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
+        "report": {k: report.get(k) for k in ("drive", "masks", "pseudo_labels") if k in report},
     }
     meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=cfg.bundle.threshold,
                       class_likelihood=np.asarray(cal["class_likelihood"]), trav_likelihood=np.asarray(cal["trav_likelihood"]),
@@ -416,11 +451,32 @@ def _bundle(cfg: Config) -> Dict:
     path = bundle_path(cfg)
     save_bundle(path, net, meta)
     size = path.stat().st_size
-    summary = {"path": str(path), "bytes": size, "c": float(cal["c"])}
+    summary = {"path": str(path), "bytes": size, "c": float(cal["c"]), "validated": validate_bundle(path, traversal_dir(cfg))}
     update_report(cfg, "bundle", summary)
     write_training_report(cfg, report_path(cfg))
     print(f"bundle: {path} ({size / 1e6:.1f} MB), c = {cal['c']:.4f}, {len(meta.training_warnings)} training warning(s)")
     return summary
+
+
+def validate_bundle(path: Path, recording: Path) -> Dict:
+    """Load the written bundle as the perception node does (format, weights' checksum, metadata)
+    and predict the recording's middle frame; raises if an output is not finite or out of range.
+    Returns the frame and the shares of its pixels called plant and traversable (refined, at the
+    bundle's threshold), a first look at what the robot will see."""
+    from ..base.classes import PLANT
+    from ..data.recording import Recording
+    from ..model.bundle import BundleError, load_bundle
+
+    bundle = load_bundle(path, tune_memory=False, warmup=0, limit_blas=False)
+    rec = Recording(recording)
+    frame = len(rec) // 2
+    pred = bundle.predict(rec.rgb(frame))
+    trav = pred.traversability
+    if not (np.isfinite(pred.class_probs).all() and np.isfinite(trav).all() and trav.min() >= 0.0 and trav.max() <= 1.0):
+        raise BundleError(f"{path}: the bundle's outputs on frame {frame} of {recording} are not finite probabilities")
+    plant = pred.labels == PLANT
+    return {"frame": frame, "plant_share": float(plant.mean()),
+            "traversable_share": float((plant & (trav > bundle.meta.threshold)).mean())}
 
 
 def write_training_report(cfg: Config, path: Path) -> None:
@@ -437,50 +493,112 @@ def write_training_report(cfg: Config, path: Path) -> None:
                 compact[step]["history"] = s["history"]
     compact["warnings"] = warning_dicts(warnings)
     write_json_atomic(path, compact)
-    lines = ["# trav_nav default model: training report", "", f"Config: `{cfg.work_dir}/config.*.yaml`.", "", "## Warnings", ""]
-    lines += [f"- **{w.step}** ({w.code}): {w.message}" for w in warnings] or ["No warnings."]
-    lines += ["", "## Steps", ""]
-    m = report.get("masks", {})
-    if "eval_coverage" in m:
-        lines.append(f"- Masks: {m['frames']} frames; coverage of traversable plant pixels {100 * m['eval_coverage']:.1f} % "
-                     f"(paper: 40-50 %), precision {100 * m['eval_precision']:.1f} %.")
-    if "eval_negative_coverage" in m:
-        def pct(key: str, digits: int = 1) -> str:  # NaN (nothing to count) is written to JSON as null
-            v = m.get(key)
-            return "n/a" if v is None else f"{100 * v:.{digits}f} %"
+    write_text_atomic(path.with_suffix(".md"), training_report_markdown(report, f"{cfg.work_dir}/config.*.yaml",
+                                                                        cfg.tem.negative_weight))
 
-        lines.append(f"- Negative (standing) masks: {pct('eval_negative_coverage')} of the non-traversable plant pixels, "
-                     f"precision {pct('eval_negative_precision')}, {pct('eval_negative_traversable_hit', 2)} of "
-                     "the traversable plant pixels (evaluation only).")
+
+def _pct(v: Optional[float], digits: int = 1) -> str:
+    """A share as percent; NaN (nothing to count) is written to JSON as null: "n/a"."""
+    return "n/a" if v is None else f"{100 * v:.{digits}f} %"
+
+
+def _loss(v: Any) -> str:
+    return f"{v:.4f}" if isinstance(v, (int, float)) and not isinstance(v, bool) else "n/a"
+
+
+def training_report_markdown(report: Dict[str, Any], config: str, negative_weight: float) -> str:
+    """The Markdown training report of ``report`` (the content of ``report.json``): its warnings,
+    what the run measured without ground truth (all a robot's own drive has), then, where the data
+    came from the simulator, the comparison with its ground truth (evaluation only)."""
+    from .health import trav_separation
+
+    warnings = check_report(report)
+    drive = report.get("drive") or {}
+    title = f"trav_nav model from the drive {Path(drive['bag']).name}" if drive.get("bag") else "trav_nav default model"
+    lines = [f"# {title}: training report", "", f"Config: `{config}`.", "", "## Warnings", ""]
+    lines += [f"- **{w.step}** ({w.code}): {w.message}" for w in warnings] or ["No warnings."]
+    lines += ["", "## Measured without ground truth", ""]
+    if drive:
+        lines.append(f"- Drive: {drive.get('frames')} RGB-D frames of `{drive.get('bag')}`, {drive.get('duration_s', 0):.1f} s, "
+                     f"{drive.get('path_length_m', 0):.2f} m of {drive.get('map_frame', '?')} <- {drive.get('base_frame', '?')}; "
+                     f"dropped {drive.get('skipped_no_tf', 0)} pairs without tf, {drive.get('skipped_size_mismatch', 0)} of "
+                     "another size.")
+    sources = report.get("source_data") or {}
+    if sources:
+        lines.append("- Source data: " + ", ".join(f"{d}: {v}" for d, v in sources.items()) + ".")
+    for d, s in report.get("train_sources", {}).items():
+        lines.append(f"- Source model {d}: best held-out loss {_loss(s.get('best_loss'))}, {s.get('seconds', 0):.0f} s.")
     p = report.get("pseudo_labels", {})
     if p:
-        lines.append(f"- Pseudo-labels ({p.get('mode')}): {100 * p.get('labelled_fraction', 0):.1f} % of pixels labelled"
-                     + (f", agreement with simulator GT {100 * p['eval_pseudo_label_accuracy_vs_gt']:.1f} % (evaluation only)"
-                        if "eval_pseudo_label_accuracy_vs_gt" in p else "") + ".")
-    for step in ("train_ssm", "train_tem"):
-        s = report.get(step, {})
-        if s:
-            lines.append(f"- {step}: best held-out loss {s.get('best_loss')} at epoch {s.get('best_epoch')}, {s.get('seconds', 0):.0f} s.")
+        line = f"- Pseudo-labels ({p.get('mode')} vote, {p.get('images')} images): {_pct(p.get('labelled_fraction', 0))} of pixels labelled"
+        if "source_agreement_all" in p:
+            line += f"; all source models agree on {_pct(p['source_agreement_all'])}"
+        agreement, domains = p.get("model_agreement_with_labels"), p.get("source_domains")
+        if isinstance(agreement, list) and isinstance(domains, list) and len(agreement) == len(domains):
+            line += "; each model votes the label on " + ", ".join(f"{_pct(a)} ({d})" for d, a in zip(domains, agreement))
+        lines.append(line + ".")
+    ssm = report.get("train_ssm", {})
+    if ssm:
+        lines.append(f"- SSM: best held-out loss {_loss(ssm.get('best_loss'))} at epoch {ssm.get('best_epoch')}, "
+                     f"{ssm.get('seconds', 0):.0f} s.")
+    m = report.get("masks", {})
+    if m:
+        line = f"- Masks: {m.get('frames')} frames, {_pct(m.get('positive_pixel_fraction'), 2)} of their pixels"
+        if "traversed_voxels" in m:
+            line += f"; {m['traversed_voxels']} of the traversal map's {m.get('map_voxels')} voxels swept by the body"
+        if "standing_voxels" in m:
+            line += (f"; negative (standing) masks: {m['standing_voxels']} voxels, "
+                     f"{_pct(m.get('negative_pixel_fraction'), 2)} of the pixels")
+        lines.append(line + ".")
     t = report.get("train_tem", {})
     if t:
-        lines.append(f"- c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels).")
+        lines.append(f"- TEM: best held-out loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; "
+                     f"c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels).")
+        if t.get("mask_plant_share") is not None:
+            lines.append(f"- Mask pixels that the SSM calls plant: {_pct(t['mask_plant_share'])}.")
         if "unlabeled" in t:
-            lines.append(f"- TEM unlabelled set: {t['unlabeled']} ({100 * t.get('ignored_pixel_fraction', 0.0):.1f} % of the pixels "
+            lines.append(f"- TEM unlabelled set: {t['unlabeled']} ({_pct(t.get('ignored_pixel_fraction', 0.0))} of the pixels "
                          "left out of the loss, c and P(z_tau | tau)).")
         if "negatives" in t:
-            lines.append(f"- TEM known negatives: {t['negatives']} ({100 * t.get('negative_pixel_fraction', 0.0):.2f} % of the "
-                         f"pixels, weight {cfg.tem.negative_weight:g}).")
+            lines.append(f"- TEM known negatives: {t['negatives']} ({_pct(t.get('negative_pixel_fraction', 0.0), 2)} of the "
+                         f"pixels, weight {negative_weight:g}).")
     cal = report.get("calibration", {})
-    if "eval_ssm_accuracy_vs_gt_heldout" in cal:
-        lines.append(f"- SSM pixel accuracy on held-out Greenhouse A views vs simulator GT: "
-                     f"{100 * cal['eval_ssm_accuracy_vs_gt_heldout']:.1f} % (evaluation only); "
-                     f"agreement with pseudo-labels {100 * cal.get('pseudo_label_agreement_heldout', 0):.1f} %.")
-    for d, s in report.get("train_sources", {}).items():
-        lines.append(f"- source model {d}: best held-out loss {s.get('best_loss')}, {s.get('seconds', 0):.0f} s.")
+    if cal:
+        line = f"- Calibration: the SSM agrees with the pseudo-labels of {cal.get('heldout_images')} held-out images on " \
+               f"{_pct(cal.get('pseudo_label_agreement_heldout', 0))} of their labelled pixels"
+        trav = cal.get("trav_likelihood")
+        if trav is not None:
+            line += f"; P(z_tau | tau) rows {trav_separation(np.asarray(trav)):.3f} apart (total variation)"
+        table = cal.get("class_likelihood")
+        if table is not None:
+            t_ = np.asarray(table, dtype=np.float64)
+            diag = np.diag(t_) / np.maximum(t_.sum(axis=1), 1e-300)
+            line += "; P(z_o = l | l) " + ", ".join(f"{diag[k]:.3f}" for k in range(diag.size))
+        lines.append(line + ".")
     b = report.get("bundle", {})
     if b:
-        lines.append(f"- Bundle: `{b['path']}`, {b['bytes'] / 1e6:.1f} MB.")
-    write_text_atomic(path.with_suffix(".md"), "\n".join(lines) + "\n")
+        line = f"- Bundle: `{b['path']}`, {b['bytes'] / 1e6:.1f} MB"
+        v = b.get("validated")
+        if v:
+            line += (f"; loaded and checked: on frame {v['frame']} of the traversal {_pct(v['plant_share'])} of the pixels are "
+                     f"plant, {_pct(v['traversable_share'])} traversable plant")
+        lines.append(line + ".")
+    evaluation = []
+    if "eval_coverage" in m:
+        evaluation.append(f"- Masks: coverage of traversable plant pixels {_pct(m['eval_coverage'])} (paper: 40-50 %), "
+                          f"precision {_pct(m.get('eval_precision'))}.")
+    if "eval_negative_coverage" in m:
+        evaluation.append(f"- Negative (standing) masks: {_pct(m.get('eval_negative_coverage'))} of the non-traversable plant "
+                          f"pixels, precision {_pct(m.get('eval_negative_precision'))}, "
+                          f"{_pct(m.get('eval_negative_traversable_hit'), 2)} of the traversable plant pixels.")
+    if "eval_pseudo_label_accuracy_vs_gt" in p:
+        evaluation.append(f"- Pseudo-labels agree with the simulator's ground truth on {_pct(p['eval_pseudo_label_accuracy_vs_gt'])} "
+                          "of their pixels.")
+    if "eval_ssm_accuracy_vs_gt_heldout" in cal:
+        evaluation.append(f"- SSM pixel accuracy on the held-out target images: {_pct(cal['eval_ssm_accuracy_vs_gt_heldout'])}.")
+    if evaluation:
+        lines += ["", "## Against the simulator's ground truth (evaluation only)", ""] + evaluation
+    return "\n".join(lines) + "\n"
 
 
 #: The steps that take ``resume`` (they train from checkpoints).

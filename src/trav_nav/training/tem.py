@@ -201,6 +201,18 @@ def ssm_plant_mask(net: TravNet, features: np.ndarray, device: torch.device, bat
     return out
 
 
+def mask_plant_share(net: TravNet, features: np.ndarray, masks: np.ndarray, device: torch.device) -> Optional[float]:
+    """Share of the mask pixels (``masks`` == 1) that the frozen SSM calls plant (None without
+    mask pixels): a check of the masks without ground truth, since what the body pushed through
+    is plant. Far below 1, the masks land on floor or walls: a trajectory that lags the images,
+    a wrong camera extrinsic, or an SSM that does not know these plants."""
+    on = np.asarray(masks) == 1
+    total = int(on.sum())
+    if total == 0:
+        return None
+    return float(ssm_plant_mask(net, features, device)[on].sum() / total)
+
+
 def tem_targets(net: TravNet, features: np.ndarray, masks: np.ndarray, unlabeled: str, device: torch.device,
                 negatives: Optional[np.ndarray] = None) -> np.ndarray:
     """The TEM's (N, H, W) uint8 targets: the 0/1 masks, with :data:`IGNORE` outside the SSM's plant
