@@ -151,9 +151,13 @@ reproduce: setup
 	@$(RUN_ENV) cd $(ROOT) && $(if $(RETRAIN),python -m trav_nav.cli build-model &&) \
 	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain)
 
-# Voxel-level traversability of the map vs its threshold, per part (stems, fruit, artificial).
+# Voxel-level traversability of the map vs its threshold, per part (stems, fruit, artificial), on
+# house 1 (where the map's threshold was chosen) and house 2 (held out), both dates (~6 min).
+MAP_HOUSES ?= 1,2
+MAP_VARIANTS ?= A,B
 map-threshold: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --out out/map_threshold
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --houses $(MAP_HOUSES) --variants $(MAP_VARIANTS) \
+	  --out out/map_threshold
 
 # In-process forward-motion experiments (~5 min), then subgoal navigation with the real move_base
 # through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> out/navigation/.

@@ -139,3 +139,38 @@ def test_bad_configs_raise(kw, match):
 def test_part_map_has_one_class_per_part():
     m = mt.part_map(mt.MapThresholdConfig().voxel_map)
     assert m.config.num_classes > NUM_SSM_CLASSES and m.config.ground_max_height == float("inf")
+
+
+def test_at_threshold_reads_the_curve_and_checks_the_goal():
+    # 10 leaf voxel-frames (9 at p 0.9, 1 at 0.2), 10 stem ones (2 at 0.9), 1 post kept
+    rows = [(True, 0.9, LEAF)] * 9 + [(True, 0.2, LEAF)] + [(True, 0.9, STEM)] * 2 + [(True, 0.1, STEM)] * 8 + [(False, 0.9, POST)]
+    curve = mt.threshold_curve(samples(rows), mt.curve_thresholds(0.5))
+    row = mt.at_threshold(curve, 0.5)
+    assert row["leaf"] == pytest.approx(90.0) and row["stem"] == pytest.approx(20.0) and row["artificial"] == 0.0
+    assert row["iou"] == pytest.approx(100 * 9 / (9 + 2 + 1)) and row["goal_met"]  # stems 20 <= 20, leaves 90 >= 80
+    curve = mt.threshold_curve(samples(rows + [(True, 0.9, STEM)]), mt.curve_thresholds(0.5))
+    assert not mt.at_threshold(curve, 0.5)["goal_met"]  # 3 of 11 stems freed
+    with pytest.raises(ValueError, match="not one of the curve's"):
+        mt.at_threshold(curve, 0.42)
+
+
+def test_curve_thresholds_hold_the_configured_one():
+    assert 0.42 in mt.curve_thresholds(0.42).tolist() and len(mt.curve_thresholds(0.42)) == 20
+    assert len(mt.curve_thresholds(0.5)) == 19
+
+
+def test_several_houses_and_dates_get_a_summary(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    assert main(["map-threshold", "--model", "ground_truth", "--houses", "2", "--variants", "A,B", "--paths", "0",
+                 "--max-frames", "3", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "map_threshold_summary.json").read_text())
+    assert [(r["house_seed"], r["variant"], r["frames"]) for r in summary["rows"]] == [(2, "A", 3), (2, "B", 3)]
+    for r in summary["rows"]:  # each row is its house's own curve at the map's threshold
+        own = json.loads((tmp_path / f"house2_{r['variant']}" / "map_threshold.json").read_text())
+        assert r["stem"] == pytest.approx(mt.at_threshold(own["curve"], 0.5)["stem"])
+    assert (tmp_path / "map_threshold_summary.png").stat().st_size > 1000
+    out = capsys.readouterr().out
+    assert "| 2 | A | 3 |" in out and "| 2 | B | 3 |" in out
+    assert main(["map-threshold", "--model", "ground_truth", "--variants", "A,C", "--out", str(tmp_path)]) == 2
+    assert "unknown variant 'C'" in capsys.readouterr().err

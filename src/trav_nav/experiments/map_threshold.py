@@ -222,6 +222,12 @@ def threshold_curve(samples: VoxelSamples, thresholds: Optional[np.ndarray] = No
     }
 
 
+def curve_thresholds(configured: float) -> np.ndarray:
+    """The thresholds of a curve: 0.05, 0.10, ..., 0.95 and the map's ``configured`` one."""
+    grid = np.round(np.arange(0.05, 0.951, 0.05), 2)
+    return np.unique(np.append(grid, float(configured))) if np.abs(grid - configured).min() > 1e-9 else grid
+
+
 def best_threshold(curve: Dict[str, Any]) -> float:
     """The threshold with the highest IoU (the highest one among ties: the conservative choice)."""
     iou = np.nan_to_num(np.asarray(curve["iou"], dtype=np.float64), nan=-1.0)
@@ -295,7 +301,7 @@ def evaluate(cfg: MapThresholdConfig, perception, out_dir, progress: bool = True
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     samples = VoxelSamples.concatenate([collect_samples(cfg, perception, i, progress) for i in cfg.paths])
-    curve = threshold_curve(samples)
+    curve = threshold_curve(samples, curve_thresholds(cfg.voxel_map.threshold))
     best = best_threshold(curve)
     marks = {best: "best IoU"}
     for value, note in ((PAPER_THRESHOLD, "paper"), (cfg.voxel_map.threshold, "configured")):
@@ -312,3 +318,91 @@ def evaluate(cfg: MapThresholdConfig, perception, out_dir, progress: bool = True
                       "(see trav_nav.experiments.map_threshold).\n")
     plot_curve(curve, marks, out / "map_threshold.png", title)
     return report
+
+
+#: The map's goal (issue 15), in percent of voxel-frames: at most this share of stems freed, at
+#: least this share of leaves, at most this share of artificial parts.
+GOAL_STEMS_MAX, GOAL_LEAVES_MIN, GOAL_ARTIFICIAL_MAX = 20.0, 80.0, 1.0
+
+
+def at_threshold(curve: Dict[str, Any], threshold: float) -> Dict[str, float]:
+    """IoU, recall, precision and each part group's freed share (percent) at ``threshold``, one of
+    the curve's thresholds (ValueError otherwise)."""
+    t = np.asarray(curve["thresholds"], dtype=np.float64)
+    hit = np.flatnonzero(np.abs(t - threshold) < 1e-9)
+    if not hit.size:
+        raise ValueError(f"threshold {threshold} is not one of the curve's ({t.tolist()})")
+    i = int(hit[0])
+    row = {k: 100 * float(np.nan_to_num(curve[k][i])) for k in ("iou", "recall", "precision")}
+    row.update({name: 100 * float(g["freed"][i]) for name, g in curve["groups"].items()})
+    row["goal_met"] = bool(row["stem"] <= GOAL_STEMS_MAX and row["leaf"] >= GOAL_LEAVES_MIN
+                           and row["artificial"] <= GOAL_ARTIFICIAL_MAX)
+    return row
+
+
+def summary_markdown(rows: Sequence[Dict[str, Any]], threshold: float) -> str:
+    """One line per house and date at the map's threshold, with the map's goal checked."""
+    lines = [f"At the map's threshold {threshold:.2f}; percent of voxel-frames; goal: stems freed <= {GOAL_STEMS_MAX:g}, "
+             f"leaves freed >= {GOAL_LEAVES_MIN:g}, artificial freed <= {GOAL_ARTIFICIAL_MAX:g}.", "",
+             "| house | date | frames | IoU | leaves freed | stalks freed | stems freed | fruit freed | artificial freed | goal |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        lines.append(f"| {r['house_seed']} | {r['variant']} | {r['frames']} | {r['iou']:.1f} | {r['leaf']:.1f} | {r['stalk']:.1f} | "
+                     f"{r['stem']:.1f} | {r['fruit']:.1f} | {r['artificial']:.1f} | {'met' if r['goal_met'] else 'not met'} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
+    """PNG: leaves, stems and artificial parts freed per house and date, with the goal's lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from trav_nav.base.io_utils import save_figure
+
+    labels = [f"house {r['house_seed']}\n{r['variant']}" for r in rows]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(rows) + 1.5), 4.0))
+    for k, (key, colour, goal, name) in enumerate((("leaf", "tab:green", GOAL_LEAVES_MIN, "leaves (>= goal)"),
+                                                   ("stem", "tab:red", GOAL_STEMS_MAX, "stems (<= goal)"),
+                                                   ("artificial", "0.3", GOAL_ARTIFICIAL_MAX, "artificial (<= goal)"))):
+        ax.bar(x + (k - 1) * 0.27, [r[key] for r in rows], 0.25, color=colour, label=f"{name} freed")
+        ax.hlines(goal, x.min() - 0.5, x.max() + 0.5, colors=colour, linestyles="--", lw=0.8)
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels, fontsize=8)
+    ax.set_ylabel("% of voxel-frames freed")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=7, loc="upper right")
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple[int, str]], out_dir,
+                    progress: bool = True, label: str = "") -> Dict[str, Any]:
+    """:func:`evaluate` for every (house seed, date) of ``houses`` into ``out_dir/house<seed>_<date>/``,
+    then ``map_threshold_summary.{md,json,png}`` in ``out_dir``: one row per house and date at the
+    map's threshold (:func:`at_threshold`); ``label`` names the perception (default its ``name``).
+    Returns the summary."""
+    from pathlib import Path
+
+    from trav_nav.base.io_utils import write_json_atomic, write_text_atomic
+
+    if not houses:
+        raise ValueError("need at least one (house seed, date)")
+    out = Path(out_dir)
+    threshold = cfg.voxel_map.threshold
+    rows = []
+    for house, variant in houses:
+        report = evaluate(replace(cfg, house_seed=int(house), variant=variant), perception, out / f"house{house}_{variant}", progress)
+        rows.append({"house_seed": int(house), "variant": variant, "frames": report["frames"],
+                     **at_threshold(report["curve"], threshold)})
+    name = label or getattr(perception, "name", "?")
+    summary = {"perception": name, "threshold": threshold, "standing_net": cfg.voxel_map.standing_net,
+               "paths": list(cfg.paths), "rows": rows}
+    write_json_atomic(out / "map_threshold_summary.json", summary)
+    write_text_atomic(out / "map_threshold_summary.md", f"# The map per house and date: {name}\n\n" + summary_markdown(rows, threshold))
+    plot_summary(rows, out / "map_threshold_summary.png", f"{name}: freed at the map's threshold {threshold:.2f}")
+    return summary
