@@ -263,7 +263,6 @@ def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from trav_nav.base.io_utils import save_figure
 
     t = np.asarray(curve["thresholds"])
     fig, ax = plt.subplots(figsize=(7, 4.2))
@@ -280,7 +279,14 @@ def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str 
     ax.set_ylabel("% of voxel-frames")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 108)
-    ax.legend(fontsize=7, loc="center left")
+    _finish(fig, ax, path, title, "center left")
+
+
+def _finish(fig, ax, path, title: str, legend_loc: str) -> None:
+    """Legend, title and layout of a figure of this module, written to ``path`` (PNG)."""
+    from trav_nav.base.io_utils import save_figure
+
+    ax.legend(fontsize=7, loc=legend_loc)
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
@@ -359,7 +365,6 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from trav_nav.base.io_utils import save_figure
 
     labels = [f"house {r['house_seed']}\n{r['variant']}" for r in rows]
     x = np.arange(len(rows))
@@ -373,11 +378,7 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     ax.set_xticklabels(labels, fontsize=8)
     ax.set_ylabel("% of voxel-frames freed")
     ax.set_ylim(0, 105)
-    ax.legend(fontsize=7, loc="upper right")
-    if title:
-        ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    save_figure(fig, path)
+    _finish(fig, ax, path, title, "upper right")
 
 
 def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple[int, str]], out_dir,
