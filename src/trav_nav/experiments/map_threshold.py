@@ -369,10 +369,10 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     labels = [f"house {r['house_seed']}\n{r['variant']}" for r in rows]
     x = np.arange(len(rows))
     fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(rows) + 1.5), 4.0))
-    for k, (key, colour, goal, name) in enumerate((("leaf", "tab:green", GOAL_LEAVES_MIN, "leaves (>= goal)"),
-                                                   ("stem", "tab:red", GOAL_STEMS_MAX, "stems (<= goal)"),
-                                                   ("artificial", "0.3", GOAL_ARTIFICIAL_MAX, "artificial (<= goal)"))):
-        ax.bar(x + (k - 1) * 0.27, [r[key] for r in rows], 0.25, color=colour, label=f"{name} freed")
+    for k, (key, colour, goal, name) in enumerate((("leaf", "tab:green", GOAL_LEAVES_MIN, "leaves freed (goal >="),
+                                                   ("stem", "tab:red", GOAL_STEMS_MAX, "stems freed (goal <="),
+                                                   ("artificial", "0.3", GOAL_ARTIFICIAL_MAX, "artificial freed (goal <="))):
+        ax.bar(x + (k - 1) * 0.27, [r[key] for r in rows], 0.25, color=colour, label=f"{name} {goal:g} %, dashed)")
         ax.hlines(goal, x.min() - 0.5, x.max() + 0.5, colors=colour, linestyles="--", lw=0.8)
     ax.set_xticks(x)
     ax.set_xticklabels(labels, fontsize=8)

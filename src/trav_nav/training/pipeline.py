@@ -559,7 +559,9 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
         if "unlabeled" in t:
             lines.append(f"- TEM unlabelled set: {t['unlabeled']} ({_pct(t.get('ignored_pixel_fraction', 0.0))} of the pixels "
                          "left out of the loss, c and P(z_tau | tau)).")
-        if "negatives" in t:
+        if t.get("negatives") == "none":
+            lines.append("- TEM known negatives: none (the paper's PU loss).")
+        elif "negatives" in t:
             lines.append(f"- TEM known negatives: {t['negatives']} ({_pct(t.get('negative_pixel_fraction', 0.0), 2)} of the "
                          f"pixels, weight {negative_weight:g}).")
     cal = report.get("calibration", {})
