@@ -441,7 +441,7 @@ def _bundle(cfg: Config) -> Dict:
     provenance = {
         "data": data,
         "seeds": {"seed": cfg.seed, "greenhouse_seed": cfg.simulate.greenhouse_seed},
-        "training": {k: config_dict(getattr(cfg, k)) for k in ("drive",) * bool(cfg.drive.bag)
+        "training": {k: config_dict(getattr(cfg, k)) for k in (("drive",) if cfg.drive.bag else ())
                      + ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
         "report": {k: report.get(k) for k in ("drive", "masks", "pseudo_labels") if k in report},
     }
