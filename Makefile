@@ -146,10 +146,16 @@ model: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli build-model $(MODEL_ARGS)
 
 # The paper's "Performance of TEM" table and curves from the committed bundles (RETRAIN=1: run the
-# whole training first, then retrain the segmentation baseline from its work folder).
+# whole training first, then retrain the segmentation baseline from its work folder); then the
+# same table (without Kim et al.) on the training house's later date and on a held-out house,
+# both dates (REPRODUCE_MORE: house:date pairs) -> out/eval_<house><date>/.
+REPRODUCE_MORE ?= 0:B 2:A 2:B
 reproduce: setup
 	@$(RUN_ENV) cd $(ROOT) && $(if $(RETRAIN),python -m trav_nav.cli build-model &&) \
-	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain)
+	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain) && \
+	  for hv in $(REPRODUCE_MORE); do h=$${hv%%:*}; v=$${hv##*:}; \
+	    python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --no-kim --test-house $$h --test-variant $$v \
+	      --test-set out/test_$$h$$v --out out/eval_$$h$$v || exit 1; done
 
 # Voxel-level traversability of the map vs its threshold, per part (stems, fruit, artificial), on
 # house 1 (where the map's threshold was chosen) and house 2 (held out), both dates (~6 min).

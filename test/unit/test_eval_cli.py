@@ -82,3 +82,24 @@ def test_evaluate_command_trains_baseline_and_writes_table_and_plots(tmp_path):
     assert kim["metrics_percent"]["iou"] > 50.0  # the green traversable block is easy for colour features
     md = (out / "table.md").read_text()
     assert "(44.69)" in md and "(30.95)" in md
+
+
+def test_evaluate_on_another_house_and_date_renders_its_own_test_set(tmp_path, capsys):
+    from trav_nav.cli.evaluate import test_set_greenhouse
+
+    tem = tmp_path / "tem.bundle"
+    init_bundle(tem, scale=0.5, input_size=(W, H))
+    test_set, out = tmp_path / "test_2B", tmp_path / "eval_2B"
+    common = ["--bundle", str(tem), "--segmentation", "none", "--no-kim", "--qualitative", "1", "--frames", "2"]
+    assert main(["evaluate", *common, "--test-set", str(test_set), "--out", str(out), "--test-house", "2", "--test-variant", "B"]) == 0
+    assert test_set_greenhouse(test_set) == (2, "B")
+    doc = json.loads((out / "table.json").read_text())
+    assert "of house 2, Greenhouse B" in json.dumps(doc)
+    capsys.readouterr()
+    # the same folder asked for another house or date is refused, not silently reused
+    assert main(["evaluate", *common, "--test-set", str(test_set), "--out", str(out), "--test-house", "2"]) == 2
+    assert "holds views of house 2, Greenhouse B, not house 2, Greenhouse A" in capsys.readouterr().out
+    # a recording that does not say which greenhouse it shows is taken as it is
+    other = tmp_path / "other"
+    _write_recording(other, n=2)
+    assert test_set_greenhouse(other) is None

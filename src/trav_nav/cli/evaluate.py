@@ -2,7 +2,7 @@
 
 import logging
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -28,6 +28,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default="out/eval", help="output folder for table.md/json and plots (default %(default)s)")
     parser.add_argument("--frames", type=int, default=40, help="frames of a newly rendered test set (default %(default)s)")
     parser.add_argument("--test-seed", type=int, default=1000, help="seed of a newly rendered test set (default %(default)s)")
+    parser.add_argument("--test-house", type=int, default=None,
+                        help="house seed of the test set (default: the bundle's training house); another one holds it out")
+    parser.add_argument("--test-variant", default="A", choices=("A", "B"),
+                        help="date of the test set (default %(default)s, the paper's test date)")
     parser.add_argument("--threshold", type=float, default=PAPER_THRESHOLD, help="operating threshold (default %(default)s)")
     parser.add_argument("--segmentation", default=DEFAULT_SEGMENTATION,
                         help="segmentation-baseline bundle; trained if missing (or with --retrain); 'none' skips the row")
@@ -59,6 +63,17 @@ def _check_baseline_origin(seg_path: Path, tem_bundle: Path) -> None:
         log.warning("%s was initialized from another TEM bundle than %s (SHA-256 differs): rerun with --retrain", seg_path, tem_bundle)
 
 
+def test_set_greenhouse(root: Path) -> Optional[Tuple[int, str]]:
+    """(house seed, date) of a rendered test set, from its meta.json; None for a recording that
+    does not say (e.g. one not made by ``make_test_set``)."""
+    import json
+
+    g = json.loads((root / "meta.json").read_text()).get("greenhouse")
+    if not isinstance(g, dict) or "seed" not in g or "variant" not in g:
+        return None
+    return int(g["seed"]), str(g["variant"])
+
+
 def run(args) -> int:
     from ..experiments.baselines.kim import KimConfig
 
@@ -66,14 +81,21 @@ def run(args) -> int:
     out = Path(args.out)
     test_root = Path(args.test_set)
     predictor = BundleTemPredictor(args.bundle, device=args.device)
+    seeds = predictor.network.meta.provenance.get("seeds", {})
+    house = args.test_house
+    if house is None:
+        house = int(seeds.get("greenhouse_seed", 0)) if isinstance(seeds, dict) else 0
     if not (test_root / "meta.json").is_file():
         from ..experiments.test_set import make_test_set
 
-        seeds = predictor.network.meta.provenance.get("seeds", {})
-        house = int(seeds.get("greenhouse_seed", 0)) if isinstance(seeds, dict) else 0
-        log.info("test set %s not found: rendering %d views of Greenhouse A (house seed %d, view seed %d)", test_root, args.frames,
-                 house, args.test_seed)
-        make_test_set(test_root, frames=args.frames, seed=args.test_seed, greenhouse_seed=house)
+        log.info("test set %s not found: rendering %d views of Greenhouse %s (house seed %d, view seed %d)", test_root, args.frames,
+                 args.test_variant, house, args.test_seed)
+        make_test_set(test_root, frames=args.frames, seed=args.test_seed, greenhouse_seed=house, variant=args.test_variant)
+    held = test_set_greenhouse(test_root)
+    if held is not None and held != (house, args.test_variant):
+        print(f"trav_nav evaluate: {test_root} holds views of house {held[0]}, Greenhouse {held[1]}, not house {house}, "
+              f"Greenhouse {args.test_variant}: give another --test-set (it is rendered if missing)")
+        return 2
     size = tuple(predictor.network.meta.input_size)
     images = load_test_set(test_root, size=size)
     log.info("test set %s: %d images at %dx%d", test_root, len(images), *size)
@@ -103,7 +125,8 @@ def run(args) -> int:
     provenance = {
         "bundle": str(args.bundle),
         "c": predictor.c,
-        "test set": f"{test_root} ({len(images)} images, simulator ground truth)",
+        "test set": f"{test_root} ({len(images)} images"
+                    + (f" of house {held[0]}, Greenhouse {held[1]}" if held else "") + ", simulator ground truth)",
         "segmentation baseline": args.segmentation,
         "command": "trav_nav evaluate " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(vars(args).items())
                                                    if k != "command" and v is not None and not isinstance(v, bool))
