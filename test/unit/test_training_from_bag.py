@@ -115,7 +115,10 @@ def test_convert_bag_runs_once_per_bag_and_settings(run, drive):
     assert step_convert_bag(cfg)["frames"] == frames
     assert meta.stat().st_mtime_ns == before  # kept: same bag, same settings
     every2 = load_config(overrides=[f"work_dir={work}", f"drive.bag={root / 'drive.bag'}", "drive.every=2"])
+    (work / "data" / "drive.partial" / "rgb").mkdir(parents=True)  # what an interrupted conversion leaves
+    (work / "data" / "drive.partial" / "rgb" / "999999.png").write_bytes(b"half")
     assert step_convert_bag(every2)["frames"] == (frames + 1) // 2  # converted again
+    assert len(list((work / "data" / "drive" / "rgb").glob("*.png"))) == (frames + 1) // 2
     marker = json.loads((work / "data" / "drive" / CONVERTED_MARKER).read_text())
     assert marker["key"]["settings"]["every"] == 2
     assert not (work / "data" / "drive.partial").exists()
