@@ -23,10 +23,11 @@ from ..base.classes import LABEL_CLASSES, NUM_SSM_CLASSES, SSM_CLASSES
 
 #: Least RGB-D frames of a drive's bag (``build-model --bag``); the default's simulated drive has 295.
 MIN_DRIVE_FRAMES = 50
-#: Least path length of a drive's base [m]; the masks and the TEM learn from what the body drove through.
+#: Least path length of a drive's base [m]; the masks and the TEM learn from what the body drove
+#: through. The default's drive as a bag (README, build-model --bag): 51.0 m.
 MIN_DRIVE_LENGTH = 3.0
 #: Largest share of a bag's RGB-D pairs (those that ``drive.every`` keeps) dropped for a missing
-#: transform or a size mismatch.
+#: transform or a size mismatch; the default's drive as a bag: 0.
 MAX_DRIVE_SKIPPED_SHARE = 0.2
 #: Least share of the mask pixels that the SSM calls plant; default 0.965 (0.0400 of the pixels
 #: are plant mask pixels, 0.0415 mask pixels).
