@@ -15,8 +15,10 @@ from trav_nav.training.tem import (
     cyclical_lr,
     estimate_c,
     known_negatives_only,
+    mask_plant_share,
     pu_bce,
     split_blocks,
+    ssm_plant_mask,
     tem_targets,
     train_tem,
     traversability_counts,
@@ -226,6 +228,19 @@ def test_tem_targets_plant_ignores_pixels_the_ssm_does_not_call_plant():
         tem_targets(net, feats, masks, "leaves", torch.device("cpu"))
     with pytest.raises(ValueError, match="tem.unlabeled"):
         TemConfig(unlabeled="leaves")
+
+
+def test_the_ssm_plant_mask_is_computed_once_and_shared():
+    net = _net_that_calls_plant_where_channel_0_is_positive()
+    feats = np.zeros((1, 32, 2, 3), dtype=np.float16)
+    feats[0, 0] = [[1, 1, -1], [-1, 1, -1]]
+    masks = np.array([[[1, 0, 1], [0, 0, 0]]], dtype=np.uint8)
+    plant = ssm_plant_mask(net, feats, torch.device("cpu"))
+    # given the caller's plant mask, the targets are those it computes itself
+    np.testing.assert_array_equal(tem_targets(net, feats, masks, "plant", torch.device("cpu"), plant=plant),
+                                  tem_targets(net, feats, masks, "plant", torch.device("cpu")))
+    assert mask_plant_share(plant, masks) == pytest.approx(0.5)  # of the 2 mask pixels, (0, 0) is plant
+    assert mask_plant_share(plant, np.zeros_like(masks)) is None
 
 
 def test_train_tem_on_plant_targets_learns_from_the_counted_pixels_only(tmp_path):

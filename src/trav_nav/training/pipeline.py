@@ -61,6 +61,7 @@ from .tem import (
     load_masks,
     mask_plant_share,
     split_blocks,
+    ssm_plant_mask,
     tem_targets,
     train_tem,
     traversability_counts,
@@ -335,11 +336,12 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     net.freeze_ssm()
     features, masks, negatives = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing")
     tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
-    targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives)
+    plant = ssm_plant_mask(net, features, ctx.device)  # for the unlabelled set and the masks' check, computed once
+    targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives, plant)
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
     summary["unlabeled"] = tem_cfg.unlabeled
     summary["negatives"] = tem_cfg.negatives
-    summary["mask_plant_share"] = mask_plant_share(net, features, masks, ctx.device)
+    summary["mask_plant_share"] = mask_plant_share(plant, masks)
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")

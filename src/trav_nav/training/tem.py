@@ -201,31 +201,34 @@ def ssm_plant_mask(net: TravNet, features: np.ndarray, device: torch.device, bat
     return out
 
 
-def mask_plant_share(net: TravNet, features: np.ndarray, masks: np.ndarray, device: torch.device) -> Optional[float]:
-    """Share of the mask pixels (``masks`` == 1) that the frozen SSM calls plant (None without
-    mask pixels): a check of the masks without ground truth, since what the body pushed through
-    is plant. Far below 1, the masks land on floor or walls: a trajectory that lags the images,
-    a wrong camera extrinsic, or an SSM that does not know these plants."""
+def mask_plant_share(plant: np.ndarray, masks: np.ndarray) -> Optional[float]:
+    """Share of the mask pixels (``masks`` == 1) that the frozen SSM calls plant (``plant``, from
+    :func:`ssm_plant_mask`; None without mask pixels): a check of the masks without ground truth,
+    since what the body pushed through is plant. Far below 1, the masks land on floor or walls: a
+    trajectory that lags the images, a wrong camera extrinsic, or an SSM that does not know these
+    plants."""
     on = np.asarray(masks) == 1
     total = int(on.sum())
     if total == 0:
         return None
-    return float(ssm_plant_mask(net, features, device)[on].sum() / total)
+    return float(np.asarray(plant)[on].sum() / total)
 
 
 def tem_targets(net: TravNet, features: np.ndarray, masks: np.ndarray, unlabeled: str, device: torch.device,
-                negatives: Optional[np.ndarray] = None) -> np.ndarray:
+                negatives: Optional[np.ndarray] = None, plant: Optional[np.ndarray] = None) -> np.ndarray:
     """The TEM's (N, H, W) uint8 targets: the 0/1 masks, with :data:`IGNORE` outside the SSM's plant
     pixels when ``unlabeled`` is ``plant`` (the masks themselves for ``all``), and with
     ``negatives`` ((N, H, W) 0/1 or None) :data:`NEGATIVE` on its counted pixels that are not in
-    the mask."""
+    the mask. ``plant``: the SSM's plant pixels of ``features`` if the caller has them
+    (:func:`ssm_plant_mask`), else computed here when needed."""
     if unlabeled not in UNLABELED_CHOICES:
         raise ValueError(f"unlabeled must be one of {', '.join(UNLABELED_CHOICES)}, got {unlabeled!r}")
     targets = np.asarray(masks, dtype=np.uint8).copy()
     if unlabeled == "plant":
-        plant = ssm_plant_mask(net, features, device)
+        if plant is None:
+            plant = ssm_plant_mask(net, features, device)
         log.info("TEM: %.1f %% of the pixels are SSM plant, %.1f %% of the mask pixels", 100 * plant.mean(),
-                 100 * plant[masks.astype(bool)].mean() if masks.any() else 0.0)
+                 100 * (mask_plant_share(plant, masks) or 0.0))
         targets[~plant] = IGNORE
     if negatives is not None:
         if negatives.shape != masks.shape:
