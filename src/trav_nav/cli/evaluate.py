@@ -64,11 +64,11 @@ def _check_baseline_origin(seg_path: Path, tem_bundle: Path) -> None:
 
 
 def test_set_greenhouse(root: Path) -> Optional[Tuple[int, str]]:
-    """(house seed, date) of a rendered test set, from its meta.json; None for a recording that
-    does not say (e.g. one not made by ``make_test_set``)."""
-    import json
+    """(house seed, date) of a rendered test set, from its recording's metadata; None for a
+    recording that does not say (e.g. one not made by ``make_test_set``)."""
+    from ..data.recording import Recording
 
-    g = json.loads((root / "meta.json").read_text()).get("greenhouse")
+    g = Recording(root).meta.get("greenhouse")
     if not isinstance(g, dict) or "seed" not in g or "variant" not in g:
         return None
     return int(g["seed"]), str(g["variant"])
