@@ -9,7 +9,7 @@ import torch
 from trav_nav.base.camera import PinholeCamera
 from trav_nav.base.classes import ARTIFICIAL, GROUND, PLANT
 from trav_nav.cli import main
-from trav_nav.data.recording import RecordedFrame, RecordingWriter
+from trav_nav.data.recording import RecordedFrame, Recording, RecordingWriter
 from trav_nav.experiments.baselines.segmentation import SEGMENTATION_CLASSES, file_sha256
 from trav_nav.experiments.evaluate import ROW_ORDER, load_test_set
 from trav_nav.model.bundle import init_bundle, read_meta
@@ -92,13 +92,25 @@ def test_evaluate_on_another_house_and_date_renders_its_own_test_set(tmp_path, c
     test_set, out = tmp_path / "test_2B", tmp_path / "eval_2B"
     common = ["--bundle", str(tem), "--segmentation", "none", "--no-kim", "--qualitative", "1", "--frames", "2"]
     assert main(["evaluate", *common, "--test-set", str(test_set), "--out", str(out), "--test-house", "2", "--test-variant", "B"]) == 0
-    assert test_set_greenhouse(test_set) == (2, "B")
+    assert test_set_greenhouse(test_set) == (2, "B", None)
     doc = json.loads((out / "table.json").read_text())
     assert "of house 2, Greenhouse B" in json.dumps(doc)
     capsys.readouterr()
     # the same folder asked for another house or date is refused, not silently reused
     assert main(["evaluate", *common, "--test-set", str(test_set), "--out", str(out), "--test-house", "2"]) == 2
     assert "holds views of house 2, Greenhouse B, not house 2, Greenhouse A" in capsys.readouterr().out
+    # another look of the same house and date is another test set
+    assert main(["evaluate", *common, "--test-set", str(test_set), "--out", str(out), "--test-house", "2", "--test-variant", "B",
+                 "--test-look", "1003"]) == 2
+    assert "not house 2, Greenhouse B, look 1003" in capsys.readouterr().out
+    looked = tmp_path / "test_2B_look1003"
+    assert main(["evaluate", *common, "--test-set", str(looked), "--out", str(out), "--test-house", "2", "--test-variant", "B",
+                 "--test-look", "1003"]) == 0
+    assert test_set_greenhouse(looked) == (2, "B", 1003)
+    assert "of house 2, Greenhouse B, look 1003" in json.dumps(json.loads((out / "table.json").read_text()))
+    plain, other_look = Recording(test_set), Recording(looked)  # same views, other colours
+    assert np.allclose(plain[0].T_map_camera, other_look[0].T_map_camera)
+    assert np.abs(plain[0].rgb.astype(int) - other_look[0].rgb.astype(int)).mean() > 5
     # a recording that does not say which greenhouse it shows is taken as it is
     other = tmp_path / "other"
     _write_recording(other, n=2)

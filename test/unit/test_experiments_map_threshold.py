@@ -171,6 +171,21 @@ def test_several_houses_and_dates_get_a_summary(tmp_path, capsys):
         assert r["stem"] == pytest.approx(mt.at_threshold(own["curve"], 0.5)["stem"])
     assert (tmp_path / "map_threshold_summary.png").stat().st_size > 1000
     out = capsys.readouterr().out
-    assert "| 2 | A | 3 |" in out and "| 2 | B | 3 |" in out
+    assert "| 2 | A | default | 3 |" in out and "| 2 | B | default | 3 |" in out
     assert main(["map-threshold", "--model", "ground_truth", "--variants", "A,C", "--out", str(tmp_path)]) == 2
     assert "unknown variant 'C'" in capsys.readouterr().err
+
+
+def test_looks_get_their_own_rows_and_folders(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    assert main(["map-threshold", "--model", "ground_truth", "--houses", "2", "--looks", "default,1003", "--paths", "0",
+                 "--max-frames", "2", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "map_threshold_summary.json").read_text())
+    assert [(r["house_seed"], r["variant"], r["look_seed"]) for r in summary["rows"]] == [(2, "A", None), (2, "A", 1003)]
+    own = json.loads((tmp_path / "house2_A_look1003" / "map_threshold.json").read_text())
+    assert own["config"]["look_seed"] == 1003 and "look 1003" in own["title"]
+    assert (tmp_path / "house2_A" / "map_threshold.json").is_file()
+    assert "| 2 | A | 1003 | 2 |" in capsys.readouterr().out
+    assert main(["map-threshold", "--model", "ground_truth", "--looks", "default,grey", "--out", str(tmp_path)]) == 2
+    assert "unknown look 'grey'" in capsys.readouterr().err

@@ -32,6 +32,9 @@ def add_arguments(parser) -> None:
                         help="house seed of the test set (default: the bundle's training house); another one holds it out")
     parser.add_argument("--test-variant", default="A", choices=("A", "B"),
                         help="date of the test set (default %(default)s, the paper's test date)")
+    parser.add_argument("--test-look", type=int, default=None,
+                        help="look of the test set's house (floor, soil, paints, plant hue, light) drawn from this seed "
+                             "(default: the house's default look)")
     parser.add_argument("--threshold", type=float, default=PAPER_THRESHOLD, help="operating threshold (default %(default)s)")
     parser.add_argument("--segmentation", default=DEFAULT_SEGMENTATION,
                         help="segmentation-baseline bundle; trained if missing (or with --retrain); 'none' skips the row")
@@ -63,15 +66,21 @@ def _check_baseline_origin(seg_path: Path, tem_bundle: Path) -> None:
         log.warning("%s was initialized from another TEM bundle than %s (SHA-256 differs): rerun with --retrain", seg_path, tem_bundle)
 
 
-def test_set_greenhouse(root: Path) -> Optional[Tuple[int, str]]:
-    """(house seed, date) of a rendered test set, from its recording's metadata; None for a
-    recording that does not say (e.g. one not made by ``make_test_set``)."""
+def test_set_greenhouse(root: Path) -> Optional[Tuple[int, str, Optional[int]]]:
+    """(house seed, date, look seed or None for the default look) of a rendered test set, from its
+    recording's metadata; None for a recording that does not say (e.g. one not made by
+    ``make_test_set``)."""
     from ..data.recording import Recording
 
     g = Recording(root).meta.get("greenhouse")
     if not isinstance(g, dict) or "seed" not in g or "variant" not in g:
         return None
-    return int(g["seed"]), str(g["variant"])
+    look = g.get("look_seed")
+    return int(g["seed"]), str(g["variant"]), None if look is None else int(look)
+
+
+def _describe(house: int, variant: str, look: Optional[int]) -> str:
+    return f"house {house}, Greenhouse {variant}" + ("" if look is None else f", look {look}")
 
 
 def run(args) -> int:
@@ -88,13 +97,15 @@ def run(args) -> int:
     if not (test_root / "meta.json").is_file():
         from ..experiments.test_set import make_test_set
 
-        log.info("test set %s not found: rendering %d views of Greenhouse %s (house seed %d, view seed %d)", test_root, args.frames,
-                 args.test_variant, house, args.test_seed)
-        make_test_set(test_root, frames=args.frames, seed=args.test_seed, greenhouse_seed=house, variant=args.test_variant)
+        log.info("test set %s not found: rendering %d views of %s (view seed %d)", test_root, args.frames,
+                 _describe(house, args.test_variant, args.test_look), args.test_seed)
+        make_test_set(test_root, frames=args.frames, seed=args.test_seed, greenhouse_seed=house, variant=args.test_variant,
+                      look_seed=args.test_look)
     held = test_set_greenhouse(test_root)
-    if held is not None and held != (house, args.test_variant):
-        print(f"trav_nav evaluate: {test_root} holds views of house {held[0]}, Greenhouse {held[1]}, not house {house}, "
-              f"Greenhouse {args.test_variant}: give another --test-set (it is rendered if missing)")
+    if held is not None and held != (house, args.test_variant, args.test_look):
+        wanted = _describe(house, args.test_variant, args.test_look)
+        print(f"trav_nav evaluate: {test_root} holds views of {_describe(*held)}, not {wanted}: "
+              "give another --test-set (it is rendered if missing)")
         return 2
     size = tuple(predictor.network.meta.input_size)
     images = load_test_set(test_root, size=size)
@@ -126,7 +137,7 @@ def run(args) -> int:
         "bundle": str(args.bundle),
         "c": predictor.c,
         "test set": f"{test_root} ({len(images)} images"
-                    + (f" of house {held[0]}, Greenhouse {held[1]}" if held else "") + ", simulator ground truth)",
+                    + (f" of {_describe(*held)}" if held else "") + ", simulator ground truth)",
         "segmentation baseline": args.segmentation,
         "command": "trav_nav evaluate " + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in sorted(vars(args).items())
                                                    if k != "command" and v is not None and not isinstance(v, bool))

@@ -66,6 +66,7 @@ class MapThresholdConfig:
 
     variant: str = "A"
     house_seed: int = 1  # not the demo's house (0)
+    look_seed: Optional[int] = None  # None: the house's default look; an int: another look (trav_nav.sim.greenhouse)
     paths: Sequence[int] = (0, 1, 2)
     path_length: float = 7.5
     seed: int = 0  # sensor noise
@@ -133,7 +134,7 @@ class VoxelSamples:
 def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progress: bool = False) -> VoxelSamples:
     """Drive path ``path_index`` and score the voxels in the region after every frame."""
     trial = TrialConfig(scenario="leaves", seed=cfg.seed, variant=cfg.variant, house_seed=cfg.house_seed, path_index=path_index,
-                        path_length=cfg.path_length, start_offset=cfg.start_offset, start_jitter=0.0)
+                        path_length=cfg.path_length, start_offset=cfg.start_offset, start_jitter=0.0, look_seed=cfg.look_seed)
     world = TrialWorld(trial)
     try:
         mcfg = replace(cfg.voxel_map, geometry_only=False)
@@ -312,7 +313,8 @@ def evaluate(cfg: MapThresholdConfig, perception, out_dir, progress: bool = True
     marks = {best: "best IoU"}
     for value, note in ((PAPER_THRESHOLD, "paper"), (cfg.voxel_map.threshold, "configured")):
         marks[value] = f"{marks[value]}, {note}" if value in marks else note
-    title = (f"Voxel traversability vs threshold: greenhouse {cfg.variant}, house seed {cfg.house_seed}, "
+    look = "" if cfg.look_seed is None else f", look {cfg.look_seed}"
+    title = (f"Voxel traversability vs threshold: greenhouse {cfg.variant}, house seed {cfg.house_seed}{look}, "
              f"paths {list(cfg.paths)}, {samples.frames} frames")
     report = {"title": title, "config": {**asdict(cfg), "paths": list(cfg.paths)}, "perception": getattr(perception, "name", "?"),
               "frames": samples.frames, "best_iou_threshold": best, "configured_threshold": cfg.voxel_map.threshold,
@@ -346,15 +348,26 @@ def at_threshold(curve: Dict[str, Any], threshold: float) -> Dict[str, float]:
     return row
 
 
+def look_name(look_seed: Optional[int]) -> str:
+    """How tables name a look: "default" or its seed."""
+    return "default" if look_seed is None else str(look_seed)
+
+
+def house_folder(house_seed: int, variant: str, look_seed: Optional[int] = None) -> str:
+    """``house<seed>_<date>`` or, for another look, ``house<seed>_<date>_look<seed>``."""
+    return f"house{house_seed}_{variant}" + ("" if look_seed is None else f"_look{look_seed}")
+
+
 def summary_markdown(rows: Sequence[Dict[str, Any]], threshold: float) -> str:
     """One line per house and date at the map's threshold, with the map's goal checked."""
     lines = [f"At the map's threshold {threshold:.2f}; percent of voxel-frames; goal: stems freed <= {GOAL_STEMS_MAX:g}, "
              f"leaves freed >= {GOAL_LEAVES_MIN:g}, artificial freed <= {GOAL_ARTIFICIAL_MAX:g}.", "",
-             "| house | date | frames | IoU | leaves freed | stalks freed | stems freed | fruit freed | artificial freed | goal |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| house | date | look | frames | IoU | leaves freed | stalks freed | stems freed | fruit freed | artificial freed | goal |",
+             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
-        lines.append(f"| {r['house_seed']} | {r['variant']} | {r['frames']} | {r['iou']:.1f} | {r['leaf']:.1f} | {r['stalk']:.1f} | "
-                     f"{r['stem']:.1f} | {r['fruit']:.1f} | {r['artificial']:.1f} | {'met' if r['goal_met'] else 'not met'} |")
+        lines.append(f"| {r['house_seed']} | {r['variant']} | {look_name(r.get('look_seed'))} | {r['frames']} | {r['iou']:.1f} | "
+                     f"{r['leaf']:.1f} | {r['stalk']:.1f} | {r['stem']:.1f} | {r['fruit']:.1f} | {r['artificial']:.1f} | "
+                     f"{'met' if r['goal_met'] else 'not met'} |")
     return "\n".join(lines) + "\n"
 
 
@@ -366,7 +379,8 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     import matplotlib.pyplot as plt
 
 
-    labels = [f"house {r['house_seed']}\n{r['variant']}" for r in rows]
+    labels = [f"house {r['house_seed']}\n{r['variant']}" + ("" if r.get("look_seed") is None else f" look {r['look_seed']}")
+              for r in rows]
     x = np.arange(len(rows))
     fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(rows) + 1.5), 4.0))
     for k, (key, colour, goal, name) in enumerate((("leaf", "tab:green", GOAL_LEAVES_MIN, "leaves freed (goal >="),
@@ -381,10 +395,11 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     _finish(fig, ax, path, title, "upper right")
 
 
-def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple[int, str]], out_dir,
+def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple], out_dir,
                     progress: bool = True, label: str = "") -> Dict[str, Any]:
-    """:func:`evaluate` for every (house seed, date) of ``houses`` into ``out_dir/house<seed>_<date>/``,
-    then ``map_threshold_summary.{md,json,png}`` in ``out_dir``: one row per house and date at the
+    """:func:`evaluate` for every (house seed, date) or (house seed, date, look seed) of ``houses``
+    into ``out_dir/`` :func:`house_folder` (a look seed of None, or none given: the default look),
+    then ``map_threshold_summary.{md,json,png}`` in ``out_dir``: one row per house, date and look at the
     map's threshold (:func:`at_threshold`); ``label`` names the perception (default its ``name``).
     Returns the summary."""
     from pathlib import Path
@@ -396,9 +411,12 @@ def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple[
     out = Path(out_dir)
     threshold = cfg.voxel_map.threshold
     rows = []
-    for house, variant in houses:
-        report = evaluate(replace(cfg, house_seed=int(house), variant=variant), perception, out / f"house{house}_{variant}", progress)
-        rows.append({"house_seed": int(house), "variant": variant, "frames": report["frames"],
+    for item in houses:
+        house, variant = int(item[0]), item[1]
+        look = None if len(item) < 3 or item[2] is None else int(item[2])
+        report = evaluate(replace(cfg, house_seed=house, variant=variant, look_seed=look), perception,
+                          out / house_folder(house, variant, look), progress)
+        rows.append({"house_seed": house, "variant": variant, "look_seed": look, "frames": report["frames"],
                      **at_threshold(report["curve"], threshold)})
     name = label or getattr(perception, "name", "?")
     summary = {"perception": name, "threshold": threshold, "standing_net": cfg.voxel_map.standing_net,
