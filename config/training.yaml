@@ -16,7 +16,10 @@ tem_kernel: 3                    # TEM conv kernel: 3 (paper) | 1 (authors' depl
 simulate:                        # stand-in data from the simulator (`trav_nav simulate-data`)
   greenhouse_seed: 0             # the same house for A and B
   target_frames: 400             # unlabeled random views of Greenhouse A (SSM training + calibration)
+  target_looks: 1                # looks of Greenhouse A the target views are spread over: the default, then looks 1, 2, ...
+                                 # (floor, soil, paints, plant hue, light; 1 = the default look only)
   source_frames: 200             # labelled images per source domain
+  source_scenes: 1               # scenes per source domain: its own, then others with another layout, light and ground
   source_seed: 1                 # scene seed of the first source domain (+1 per further domain)
   camera_width: 640              # recorded camera [px]
   camera_height: 480
@@ -51,6 +54,8 @@ sources:                         # labelled source datasets, one model each (`tr
     patience: 4                  # stop after this many epochs without a better held-out loss (0 = never)
     max_steps_per_epoch: 0       # 0 = the whole training set each epoch
     class_weight_max: 0.0        # cap of the ENet class weights (0 = none)
+    photometric: 0.0             # camera effects on the crops, strength 0..1: exposure, white balance, contrast,
+                                 # gamma, blur, noise (0 = none)
 
 pseudo_labels:                   # the source models' vote on the target images (`trav_nav pseudo-label`)
   target: ""                     # target images: a recording folder or an image folder; default <work_dir>/data/greenhouse_A
@@ -72,6 +77,7 @@ ssm:                             # the SSM on the pseudo-labelled target images 
     patience: 3
     max_steps_per_epoch: 0
     class_weight_max: 2.0        # cap of the ENet class weights: keeps a rare pseudo-label class from dominating the loss
+    photometric: 0.0             # camera effects on the crops (as sources.fit.photometric)
 
 masks:                           # traversability masks of the recorded traversal (`trav_nav make-masks`)
   recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B (drive.bag: data/drive)

@@ -4,7 +4,8 @@
   stand-ins) written in each dataset's published label format by
   :func:`trav_nav.data.sources.write_source_sample`, so that training reads them with the same
   readers as the real datasets;
-- ``greenhouse_A/``: unlabeled target images from random plausible camera poses in Greenhouse A
+- ``greenhouse_A/``: unlabeled target images from random plausible camera poses in Greenhouse A,
+  in one look or several (``simulate.target_looks``)
   (a recording folder; its ground truth is stored apart and used only to evaluate);
 - ``greenhouse_B/``: the recorded traversal of Greenhouse B (:mod:`trav_nav.datagen.record`), from which the
   traversability masks are built.
@@ -16,7 +17,7 @@ domains that ``sources.roots`` leaves unset (:func:`step_source_stand_ins`).
 import json
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Dict, Sequence
+from typing import TYPE_CHECKING, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from tqdm import tqdm
@@ -32,20 +33,53 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def export_source_domain(domain: str, root: Path, n: int, seed: int, width: int, height: int, split: str = "train") -> int:
-    """Render ``n`` labelled frames of a source-domain scene into ``root`` in the dataset's format."""
+def split_frames(n: int, parts: int) -> List[int]:
+    """``n`` frames split into ``parts`` blocks as equal as they can be (the first ones one longer)."""
+    if parts < 1:
+        raise ValueError(f"need at least one part, got {parts}")
+    return [n // parts + (1 if j < n % parts else 0) for j in range(parts)]
+
+
+def source_scene_seeds(seed: int, scenes: int) -> List[Tuple[int, bool]]:
+    """(scene seed, varied look) of each scene of a source domain: the domain's own scene first,
+    then ``scenes - 1`` scenes with another layout and another light and ground
+    (:class:`trav_nav.sim.sources.SourceDomainConfig` ``look``)."""
+    return [(seed + 100 * j, j > 0) for j in range(scenes)]
+
+
+def export_source_domain(domain: str, root: Path, n: int, seed: int, width: int, height: int, split: str = "train",
+                         scenes: int = 1) -> int:
+    """Render ``n`` labelled frames of a source domain into ``root`` in the dataset's format,
+    spread over ``scenes`` scenes (:func:`source_scene_seeds`)."""
+    from ..sim.sources import SourceDomainConfig
     from ..sim.world import build_source_scene
     from .sampling import sample_frames
 
-    scene = build_source_scene(domain, seed=seed)
-    rng = np.random.default_rng([seed, 17])
-    for i, f in enumerate(tqdm(sample_frames(scene, n, rng, width, height), total=n, desc=f"source {domain}", mininterval=2.0)):
-        write_source_sample(domain, root, split, f"{i:06d}", f.rgb, f.part)
+    i = 0
+    with tqdm(total=n, desc=f"source {domain}", mininterval=2.0) as bar:
+        for (scene_seed, look), count in zip(source_scene_seeds(seed, scenes), split_frames(n, scenes)):
+            scene = build_source_scene(SourceDomainConfig(domain=domain, look=look), seed=scene_seed)
+            rng = np.random.default_rng([scene_seed, 17])
+            for f in sample_frames(scene, count, rng, width, height):
+                write_source_sample(domain, root, split, f"{i:06d}", f.rgb, f.part)
+                i += 1
+                bar.update(1)
     return n
 
 
-def record_random_views(variant: str, out: Path, n: int, seed: int, width: int, height: int) -> int:
-    """Unlabeled target images: ``n`` random views of the greenhouse as a recording folder.
+def target_look_seeds(looks: int) -> List[Optional[int]]:
+    """Look seeds of the target views: the house's default look, then looks 1 .. ``looks`` - 1
+    (:class:`trav_nav.sim.greenhouse.GreenhouseConfig`). Evaluations use looks from
+    :data:`trav_nav.base.constants.HELD_OUT_LOOKS`, which no training step renders."""
+    if looks < 1:
+        raise ValueError(f"need at least one look, got {looks}")
+    return [None] + list(range(1, looks))
+
+
+def record_random_views(variant: str, out: Path, n: int, seed: int, width: int, height: int, looks: int = 1) -> int:
+    """Unlabeled target images: ``n`` random views of the greenhouse as a recording folder,
+    spread in blocks over ``looks`` looks of the same house (:func:`target_look_seeds`; 1: the
+    default look only, as the paper's single greenhouse).
 
     Poses are the sampled camera poses (not a trajectory); ground truth goes into gt_class/,
     gt_trav/ for evaluation only.
@@ -54,15 +88,22 @@ def record_random_views(variant: str, out: Path, n: int, seed: int, width: int, 
     from ..sim.world import GreenhouseConfig, build_greenhouse
     from .sampling import sample_frames
 
-    scene = build_greenhouse(GreenhouseConfig(seed=seed, variant=variant))
+    look_seeds = target_look_seeds(looks)
     rig = SensorRig(width=width, height=height)
     T_camera_base = invert(rig.T_base_camera)
     rng = np.random.default_rng([seed, 23, ord(variant)])
-    with RecordingWriter(out, rig.camera, rig.T_base_camera, source=f"simulator: random views of greenhouse {variant}",
-                         greenhouse=dict(seed=seed, variant=variant)) as writer:
-        for i, f in enumerate(tqdm(sample_frames(scene, n, rng, width, height), total=n, desc=f"greenhouse {variant}", mininterval=2.0)):
-            writer.add(RecordedFrame(float(i), f.rgb, f.depth, f.T_world_camera, f.T_world_camera @ T_camera_base),
-                       gt_class=f.cls, gt_trav=f.trav)
+    house = dict(seed=seed, variant=variant, **({} if looks == 1 else dict(looks=[k for k in look_seeds])))
+    i = 0
+    with RecordingWriter(out, rig.camera, rig.T_base_camera, source=f"simulator: random views of greenhouse {variant}"
+                         + ("" if looks == 1 else f" in {looks} looks"), greenhouse=house) as writer, \
+            tqdm(total=n, desc=f"greenhouse {variant}", mininterval=2.0) as bar:
+        for look, count in zip(look_seeds, split_frames(n, looks)):
+            scene = build_greenhouse(GreenhouseConfig(seed=seed, variant=variant, look_seed=look))
+            for f in sample_frames(scene, count, rng, width, height):
+                writer.add(RecordedFrame(float(i), f.rgb, f.depth, f.T_world_camera, f.T_world_camera @ T_camera_base),
+                           gt_class=f.cls, gt_trav=f.trav)
+                i += 1
+                bar.update(1)
     return n
 
 
@@ -124,9 +165,10 @@ def simulate_sources(cfg: "TrainingConfig", data_dir: Path, domains: Sequence[st
     for domain in domains:
         k = cfg.sources.domains.index(domain)  # the seed follows the domain's place in sources.domains
         root = data_dir / "sources" / domain
-        key = {"domain": domain, "n": sc.source_frames, "seed": sc.source_seed + k, "size": [w, h]}
+        key = {"domain": domain, "n": sc.source_frames, "seed": sc.source_seed + k, "size": [w, h],
+               **({} if sc.source_scenes == 1 else {"scenes": sc.source_scenes})}
         if not _done(root, key):
-            export_source_domain(domain, root, key["n"], key["seed"], w, h)
+            export_source_domain(domain, root, key["n"], key["seed"], w, h, scenes=sc.source_scenes)
             _mark(root, key)
         summary[f"source_{domain}"] = key["n"]
     return summary
@@ -142,9 +184,9 @@ def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
     summary = simulate_sources(cfg, data_dir, cfg.sources.domains)
     cw, ch = sc.camera_width, sc.camera_height
     seed = sc.greenhouse_seed
-    key = {"n": sc.target_frames, "seed": seed, "size": [cw, ch]}
+    key = {"n": sc.target_frames, "seed": seed, "size": [cw, ch], **({} if sc.target_looks == 1 else {"looks": sc.target_looks})}
     if not _done(data_dir / "greenhouse_A", key):
-        record_random_views("A", data_dir / "greenhouse_A", key["n"], seed, cw, ch)
+        record_random_views("A", data_dir / "greenhouse_A", key["n"], seed, cw, ch, looks=sc.target_looks)
         _mark(data_dir / "greenhouse_A", key)
     summary["greenhouse_A"] = key["n"]
     rate, max_time = sc.traversal_rate, sc.traversal_max_time

@@ -34,17 +34,61 @@ class SourceDomainConfig:
         domain: one of :data:`DOMAINS`.
         length: length of the street / trail [m].
         density: relative amount of objects (cars, trees, people) along it.
+        look: False: the domain's own light and ground colours; True: another light (sun
+            direction, colour and strength, ambient) and other ground surfaces (road, sidewalk,
+            trail and grass colours and texture contrast) drawn from the scene's seed
+            (:func:`source_look`), for source models that have seen more than one street or trail.
     """
 
     domain: str = "camvid"
     length: float = 60.0
     density: float = 1.0
+    look: bool = False
 
     def __post_init__(self) -> None:
         if self.domain not in DOMAINS:
             raise ValueError(f"source domain must be one of {DOMAINS}, got {self.domain!r}")
         if not (10.0 <= self.length <= 300.0):
             raise ValueError(f"length must be in [10, 300] m, got {self.length}")
+
+
+#: Ground colours a varied source scene draws from: roads and trails of real datasets span dark and
+#: light asphalt, concrete, red pavers, sand, gravel and dark soil.
+_GROUND_COLOURS = ((0.3, 0.3, 0.31), (0.45, 0.45, 0.46), (0.62, 0.61, 0.58), (0.78, 0.77, 0.74), (0.55, 0.34, 0.27),
+                   (0.6, 0.52, 0.4), (0.52, 0.5, 0.46), (0.2, 0.16, 0.12), (0.14, 0.14, 0.14))
+
+
+def source_look(seed: int, domain: str) -> dict:
+    """The light and ground of a varied source scene (``SourceDomainConfig.look``), drawn from ``seed``:
+    ``light_dir``, ``light_rgb``, ``ambient``, ``road``/``walk``/``trail`` base colours (0..1),
+    ``contrast`` (texture noise factor), ``grass_hue`` (degrees of shift) and ``grass_value`` (factor)."""
+    rng = np.random.default_rng([int(seed), 103, DOMAINS.index(domain)])
+    az, el = rng.uniform(-math.pi, math.pi), math.radians(rng.uniform(20.0, 85.0))
+    warmth = rng.uniform(-1.0, 1.0)
+    tint = np.array([1.0 + 0.15 * warmth, 1.0, 1.0 - 0.3 * warmth])
+    strength = rng.uniform(0.35, 1.0)
+
+    def ground():
+        base = np.asarray(_GROUND_COLOURS[int(rng.integers(len(_GROUND_COLOURS)))])
+        return tuple(float(v) for v in np.clip(base * rng.uniform(0.85, 1.15) + rng.uniform(-0.03, 0.03, 3), 0.02, 0.98))
+
+    return dict(
+        light_dir=(-math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), -math.sin(el)),
+        light_rgb=tuple(float(v) for v in np.clip(strength * tint / tint.max(), 0.0, 1.0)),
+        ambient=tuple(float(v) for v in np.clip(rng.uniform(0.2, 0.5) * (1.0 + 0.1 * warmth * np.array([1.0, 0.0, -1.0])), 0, 1)),
+        road=ground(), walk=[ground(), ground()], trail=ground(),
+        contrast=float(rng.uniform(0.5, 2.0)),
+        grass_hue=float(rng.uniform(-25.0, 20.0)), grass_value=float(rng.uniform(0.7, 1.3)),
+    )
+
+
+def _shift_green(rgb, hue_deg: float, value: float) -> Tuple[float, float, float]:
+    import cv2
+
+    hsv = cv2.cvtColor(np.array([[rgb]], np.float32), cv2.COLOR_RGB2HSV)
+    hsv[..., 0] = np.clip(hsv[..., 0] + np.float32(hue_deg), 40.0, 160.0)
+    hsv[..., 2] = np.clip(hsv[..., 2] * np.float32(value), 0.0, 1.0)
+    return tuple(float(v) for v in cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0])
 
 
 def _tree(
@@ -139,7 +183,7 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
         road_w, walk_w = 7.0, 2.5
         b.skybox = ((0.35, 0.55, 0.9), (0.8, 0.88, 0.98))
         b.visual.update(ambient=(0.35, 0.33, 0.3), diffuse=(0.2, 0.2, 0.2), haze=(0.75, 0.82, 0.95, 1))
-        b.light((0.5, 0.4, -0.7), (0.85, 0.78, 0.62), specular=(0.3, 0.3, 0.3))
+        light = ((0.5, 0.4, -0.7), (0.85, 0.78, 0.62), (0.3, 0.3, 0.3))
         asphalt = noise_texture(rng, 128, (0.3, 0.3, 0.31), 0.15, blur=0.7)
         walk_tex = ("checker", (0.74, 0.68, 0.56), (0.68, 0.62, 0.5))
         walk_concrete = [(0.7, 0.69, 0.66), (0.58, 0.57, 0.55)]
@@ -155,7 +199,7 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
         road_w, walk_w = 12.0, 3.5
         b.skybox = ((0.72, 0.75, 0.8), (0.88, 0.89, 0.9))
         b.visual.update(ambient=(0.45, 0.46, 0.48), diffuse=(0.25, 0.25, 0.26), haze=(0.85, 0.86, 0.88, 1))
-        b.light((-0.2, 0.1, -1.0), (0.45, 0.46, 0.5), specular=(0.05, 0.05, 0.05))
+        light = ((-0.2, 0.1, -1.0), (0.45, 0.46, 0.5), (0.05, 0.05, 0.05))
         asphalt = noise_texture(rng, 128, (0.38, 0.38, 0.4), 0.08, blur=1.2)
         walk_tex = ("checker", (0.55, 0.55, 0.56), (0.47, 0.47, 0.49))
         walk_concrete = [(0.66, 0.66, 0.65), (0.74, 0.73, 0.7)]
@@ -167,6 +211,15 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
         heights = (12.0, 22.0)
         car_colours = [(0.15, 0.15, 0.17), (0.75, 0.75, 0.78), (0.4, 0.42, 0.45), (0.9, 0.9, 0.92), (0.12, 0.16, 0.3)]
         foliage = [(0.2, 0.32, 0.14), (0.24, 0.34, 0.16)]
+    if cfg.look:  # another light and other ground surfaces (the layout stays the seed's)
+        look = source_look(seed, cfg.domain)
+        light = (look["light_dir"], look["light_rgb"], (0.2, 0.2, 0.2))
+        b.visual.update(ambient=look["ambient"])
+        asphalt = noise_texture(rng, 128, look["road"], 0.12 * look["contrast"], blur=0.9)
+        walk_tex = ("checker", look["walk"][0], tuple(0.9 * v for v in look["walk"][0]))
+        walk_concrete = [look["walk"][1], tuple(float(min(1.0, 1.1 * v)) for v in look["walk"][1])]
+        foliage = [_shift_green(c, look["grass_hue"], look["grass_value"]) for c in foliage]
+    b.light(light[0], light[1], specular=light[2])
     b.texture_png("asphalt", asphalt)
     b.material("asphalt", texture="asphalt", texrepeat=(0.3, 0.3), texuniform=True, specular=0.1)
     b.texture_builtin("paving", walk_tex[0], walk_tex[1], walk_tex[2], 64, 64)
@@ -273,18 +326,25 @@ def _forest(cfg: SourceDomainConfig, seed: int) -> Scene:
     b.extent = 40.0
     b.skybox = ((0.45, 0.65, 0.95), (0.92, 0.95, 1.0))
     b.visual.update(ambient=(0.3, 0.33, 0.28), diffuse=(0.2, 0.22, 0.18), haze=(0.8, 0.88, 0.95, 1))
-    b.light((0.3, -0.5, -0.8), (0.95, 0.92, 0.8), specular=(0.2, 0.2, 0.2))
-    b.texture_png("grass", noise_texture(rng, 128, (0.3, 0.5, 0.14), 0.25, blur=0.5))
+    grass, dirt, contrast = (0.3, 0.5, 0.14), (0.55, 0.45, 0.32), 1.0
+    greens = [(0.18, 0.42, 0.1), (0.28, 0.5, 0.12), (0.14, 0.33, 0.1), (0.35, 0.55, 0.18), (0.38, 0.6, 0.18)]
+    if cfg.look:  # another light, trail and grass colours (the layout stays the seed's)
+        look = source_look(seed, cfg.domain)
+        b.light(look["light_dir"], look["light_rgb"], specular=(0.2, 0.2, 0.2))
+        b.visual.update(ambient=look["ambient"])
+        dirt, contrast = look["trail"], look["contrast"]
+        grass = _shift_green(grass, look["grass_hue"], look["grass_value"])
+        greens = [_shift_green(c, look["grass_hue"], look["grass_value"]) for c in greens]
+    else:
+        b.light((0.3, -0.5, -0.8), (0.95, 0.92, 0.8), specular=(0.2, 0.2, 0.2))
+    b.texture_png("grass", noise_texture(rng, 128, grass, 0.25 * contrast, blur=0.5))
     b.material("grass", texture="grass", texrepeat=(0.5, 0.5), texuniform=True, specular=0.0)
-    b.texture_png("dirt", noise_texture(rng, 128, (0.55, 0.45, 0.32), 0.18, blur=0.8))
+    b.texture_png("dirt", noise_texture(rng, 128, dirt, 0.18 * contrast, blur=0.8))
     b.material("dirt", texture="dirt", texrepeat=(0.6, 0.6), texuniform=True, specular=0.02)
     b.texture_builtin("bark", "checker", (0.28, 0.2, 0.13), (0.24, 0.17, 0.1), 16, 64)
     b.material("bark", texture="bark", texrepeat=(2, 6), specular=0.02)
-    fol = [
-        b.material(f"foliage{k}", rgba=(*c, 1), specular=0.05)
-        for k, c in enumerate([(0.18, 0.42, 0.1), (0.28, 0.5, 0.12), (0.14, 0.33, 0.1), (0.35, 0.55, 0.18)])
-    ]
-    b.material("blade", rgba=(0.38, 0.6, 0.18, 1), specular=0.0)
+    fol = [b.material(f"foliage{k}", rgba=(*c, 1), specular=0.05) for k, c in enumerate(greens[:4])]
+    b.material("blade", rgba=(*greens[4], 1), specular=0.0)
 
     x0, x1 = -15.0, L + 15.0
     b.geom("grass", "plane", (0.5 * (x1 - x0), 30.0, 0.1), pos=(0.5 * (x0 + x1), 0, 0), material="grass")

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Dict, Iterator, List, Optional, Tuple
 
+import cv2
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -85,6 +86,8 @@ class FitConfig:
     patience: int  #: epochs without held-out improvement before stopping; 0 = never stop early
     max_steps_per_epoch: int  #: 0 = whole training set per epoch
     class_weight_max: float  #: cap of the ENet class weights (frequency-weighted mean 1); 0 = no cap
+    #: strength in [0, 1] of the camera effects on the training crops (:func:`photometric_jitter`); 0 = none
+    photometric: float = 0.0
     seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
 
@@ -104,6 +107,35 @@ def random_crops(data: SegmentationArrays, index: np.ndarray, rng: np.random.Gen
         imgs[j] = im[:, ::-1] if f else im
         labs[j] = lb[:, ::-1] if f else lb
     return imgs, labs
+
+
+def photometric_jitter(images: np.ndarray, rng: np.random.Generator, strength: float) -> np.ndarray:
+    """Camera effects on a batch of (B, H, W, 3) uint8 RGB crops, one draw per crop: exposure (gain
+    of log-std 0.4 s), white balance (per-channel log-std 0.12 s), contrast (x exp(N(0, 0.25 s)) about
+    the crop's mean), gamma (exp(N(0, 0.2 s))), Gaussian blur (probability 0.4 s, sigma 0.5-1.5 px)
+    and sensor noise (std up to 8 s grey levels), for ``s = strength`` in [0, 1]; 0 returns the
+    input unchanged. Labels are untouched: none of these moves a pixel."""
+    if not 0.0 <= strength <= 1.0:
+        raise ValueError(f"photometric strength must be in [0, 1], got {strength}")
+    images = np.asarray(images)
+    if images.ndim != 4 or images.shape[3] != 3 or images.dtype != np.uint8:
+        raise ValueError(f"expected (B, H, W, 3) uint8 images, got {images.shape} {images.dtype}")
+    if strength == 0.0 or not len(images):
+        return images
+    s, n = float(strength), len(images)
+    x = images.astype(np.float32) / 255.0
+    gain = np.exp(rng.normal(0.0, 0.4 * s, (n, 1, 1, 1)) + rng.normal(0.0, 0.12 * s, (n, 1, 1, 3))).astype(np.float32)
+    x *= gain
+    mean = x.mean(axis=(1, 2, 3), keepdims=True)
+    x = mean + (x - mean) * np.exp(rng.normal(0.0, 0.25 * s, (n, 1, 1, 1))).astype(np.float32)
+    np.clip(x, 0.0, 1.0, out=x)
+    x **= np.exp(rng.normal(0.0, 0.2 * s, (n, 1, 1, 1))).astype(np.float32)
+    blur = rng.random(n) < 0.4 * s
+    sigmas = rng.uniform(0.5, 1.5, n)
+    for j in np.flatnonzero(blur):  # per crop, not per pixel
+        x[j] = cv2.GaussianBlur(x[j], (0, 0), float(sigmas[j]))
+    x += rng.normal(0.0, 1.0, x.shape).astype(np.float32) * (rng.uniform(0.0, 8.0 * s, (n, 1, 1, 1)) / 255.0).astype(np.float32)
+    return np.clip(x * 255.0 + 0.5, 0, 255).astype(np.uint8)
 
 
 LossFn = Callable[[NetOutput, torch.Tensor], Tuple[torch.Tensor, Dict[str, float]]]
@@ -168,6 +200,8 @@ def fit_segmentation(net: TravNet, train: SegmentationArrays, val: Optional[Segm
         for s in bar:
             index = order[s * cfg.batch_size:(s + 1) * cfg.batch_size]
             imgs, labs = random_crops(train, index, rng, cfg.crop_width, cfg.crop_height, cfg.hflip)
+            if cfg.photometric > 0:
+                imgs = photometric_jitter(imgs, rng, cfg.photometric)
             x = to_input(imgs, ctx.device)
             y = torch.from_numpy(labs.astype(np.int64)).to(ctx.device)
             loss, stats = loss_fn(model(x), y)

@@ -54,7 +54,13 @@ class SimulateConfig:
 
     greenhouse_seed: int = 0  #: seed of the greenhouse layout, the same for Greenhouse A and B
     target_frames: int = 400  #: unlabeled random views of Greenhouse A (SSM training + calibration)
+    #: looks of Greenhouse A the target views are spread over: the default look, then looks 1, 2, ...
+    #: (:func:`trav_nav.datagen.simdata.target_look_seeds`); 1 = the default look only
+    target_looks: int = 1
     source_frames: int = 200  #: labelled images per source domain
+    #: scenes per source domain: its own, then scenes with another layout, light and ground
+    #: (:func:`trav_nav.datagen.simdata.source_scene_seeds`); 1 = the domain's own scene only
+    source_scenes: int = 1
     source_seed: int = 1  #: seed of the first source domain's scene (+1 per domain)
     camera_width: int = 640  #: recorded camera image [px]
     camera_height: int = 480
@@ -343,6 +349,8 @@ def _fit_problems(fit: FitConfig, key: str) -> List[str]:
     for name in ("weight_decay", "patience", "max_steps_per_epoch", "class_weight_max"):
         if getattr(fit, name) < 0:
             p.append(f"{key}.{name} must be >= 0, got {getattr(fit, name)}")
+    if not 0.0 <= fit.photometric <= 1.0:
+        p.append(f"{key}.photometric must be in [0, 1], got {fit.photometric}")
     return p
 
 
@@ -404,8 +412,12 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
         p.append(f"tem_kernel must be 1 or 3, got {cfg.tem_kernel}")
 
     s = cfg.simulate
-    for name in ("target_frames", "source_frames", "camera_width", "camera_height"):
+    for name in ("target_frames", "source_frames", "camera_width", "camera_height", "target_looks", "source_scenes"):
         at_least(f"simulate.{name}", getattr(s, name), 1)
+    if s.target_looks > s.target_frames:
+        p.append(f"simulate.target_looks ({s.target_looks}) must not exceed simulate.target_frames ({s.target_frames})")
+    if s.source_scenes > s.source_frames:
+        p.append(f"simulate.source_scenes ({s.source_scenes}) must not exceed simulate.source_frames ({s.source_frames})")
     positive("simulate.traversal_rate", s.traversal_rate)
     at_least("simulate.traversal_max_time", s.traversal_max_time, 0)
 
