@@ -109,6 +109,9 @@ tem:                             # the TEM on frozen SSM features and the masks 
   negatives: none                # known negatives in the loss: none (paper) | standing (masks step: columns standing on
                                  # the floor that the body never swept, mostly stems; target 0 on the counted pixels)
   negative_weight: 20.0          # BCE weight of a known negative pixel (an unlabelled pixel weighs 1; 1 = the loss of none)
+  photometric: 0.0               # camera effects (as ssm.fit.photometric) on copies of the traversal frames, whose features
+                                 # train with the frames' masks (0 = no copies; held-out frames and calibration: no copies)
+  photometric_copies: 2          # copies per frame (with photometric > 0; each is a cached feature frame, 7.9 MB)
 
 calibration:                     # likelihood tables of the voxel map (`trav_nav calibrate`)
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables

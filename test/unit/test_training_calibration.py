@@ -11,6 +11,7 @@ from trav_nav.training.tem import (
     IGNORE,
     NEGATIVE,
     TemConfig,
+    copy_split,
     counted_weight,
     cyclical_lr,
     estimate_c,
@@ -74,6 +75,20 @@ def test_cyclical_lr_paper_schedule():
     assert cyclical_lr(5, 5e-5, 10, 10, 20) == pytest.approx(2.75e-4)
     assert cyclical_lr(20, 5e-5, 10, 10, 20) == pytest.approx(2.75e-4)
     assert cyclical_lr(30, 5e-5, 10, 10, 20) == pytest.approx(5e-5)
+
+
+def test_copies_train_with_their_frames_and_held_out_frames_have_none(tmp_path):
+    train, held = copy_split(np.array([0, 1, 3]), np.array([2]), frames=4, copies=2)
+    assert train.tolist() == [0, 1, 3, 4, 5, 7, 8, 9, 11] and held.tolist() == [2]
+    # train_tem on a cache of 4 frames and one copy each: 8 rows, the split is of the 4 frames
+    feats = np.random.default_rng(0).normal(size=(8, 32, 4, 4)).astype(np.float16)
+    masks = np.tile((np.arange(16).reshape(1, 4, 4) % 3 == 0).astype(np.uint8), (8, 1, 1))
+    cfg = TemConfig(epochs=1, batch_size=2, heldout_fraction=0.25, heldout_block=1, crop_width=0, patience=0)
+    net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
+    summary = train_tem(net, feats, masks, cfg, tmp_path / "a", DistContext(0, 1, torch.device("cpu")), frames=4)
+    assert (summary["train_frames"], summary["heldout_frames"], summary["copies_per_frame"]) == (3, 1, 1)
+    with pytest.raises(ValueError, match="whole number of copies"):
+        train_tem(net, feats[:7], masks[:7], cfg, tmp_path / "b", DistContext(0, 1, torch.device("cpu")), frames=4)
 
 
 def test_split_blocks_keeps_blocks_together():

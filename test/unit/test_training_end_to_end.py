@@ -98,3 +98,20 @@ def test_known_negatives_run_through_training_and_calibration(run):
     prior = cfg.calibration.prior
     row0 = (negative_counts[0] + prior) / (negative_counts[0] + prior).sum()
     np.testing.assert_allclose(cal["trav_likelihood"][0], row0)
+
+
+def test_camera_effect_copies_train_the_tem_and_stay_out_of_calibration(run):
+    # tem.photometric: the cache holds the drive's frames, then one camera-effect copy of each;
+    # the copies train, the held-out split and the likelihood tables are of the frames alone.
+    cfg, _ = run
+    work = pipeline.work_dir(cfg)
+    frames = len(pipeline.mask_frames(work / "masks"))
+    cfg = apply_overrides(cfg, ["tem.photometric=0.8", "tem.photometric_copies=1", "tem.epochs=1"])
+    summary = pipeline.step_train_tem(cfg)
+    feats = np.load(str(work / "tem" / "features.npy"), mmap_mode="r")
+    assert len(feats) == 2 * frames and summary["copies_per_frame"] == 1 and summary["photometric"] == 0.8
+    assert summary["train_frames"] + summary["heldout_frames"] == frames
+    assert np.abs(feats[frames:].astype(np.float32) - feats[:frames].astype(np.float32)).mean() > 1e-3  # other cameras
+    assert json.loads((work / "tem" / "features.json").read_text())["copies"] == 1
+    cal = pipeline.step_calibrate(cfg)
+    assert cal["mask_frames"] == frames

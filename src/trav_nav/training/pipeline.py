@@ -303,18 +303,25 @@ def _make_masks(cfg: Config, out: Path) -> Dict:
 
 def _tem_data(cfg: Config, net, ctx: DistContext, negatives: bool = False) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
     """Cached TEM features, the masks of the traversal frames and (``negatives``) their negative
-    masks, else None (features computed once)."""
+    masks, else None (features computed once). With ``tem.photometric`` > 0 the cache holds the
+    frames and then ``tem.photometric_copies`` camera-effect copies of them
+    (:func:`~trav_nav.training.tem.copy_split`), and the masks repeat for the copies: the first
+    ``len(features) // (copies + 1)`` rows are the recorded frames."""
+    from .common import photometric_jitter
+
     w, h = input_size(cfg)
     mask_dir = work_dir(cfg) / "masks"
     frames = mask_frames(mask_dir)
     if not frames:
         raise FileNotFoundError(f"no masks in {mask_dir}; run `trav_nav make-masks` first")
-    masks = load_masks(mask_dir, frames, w, h)
-    negatives = load_masks(mask_dir, frames, w, h, negative=True) if negatives else None
+    copies = cfg.tem.copies
+    masks = np.tile(load_masks(mask_dir, frames, w, h), (copies + 1, 1, 1))
+    negatives = np.tile(load_masks(mask_dir, frames, w, h, negative=True), (copies + 1, 1, 1)) if negatives else None
     path = work_dir(cfg) / "tem" / "features.npy"
     meta_path = path.with_suffix(".json")
     ssm_path = work_dir(cfg) / "ssm" / MODEL_FILE
-    key = {"frames": list(frames), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h]}
+    key = {"frames": list(frames), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h],
+           **({"photometric": cfg.tem.photometric, "copies": copies, "seed": cfg.seed} if copies else {})}
     if path.is_file() and meta_path.is_file() and json.loads(meta_path.read_text()) == key:
         return np.load(str(path), mmap_mode="r"), masks, negatives
     if ctx.is_main:
@@ -323,6 +330,9 @@ def _tem_data(cfg: Config, net, ctx: DistContext, negatives: bool = False) -> Tu
 
         rec = Recording(traversal_dir(cfg))
         images = np.stack([resize_rgb(rec.rgb(f), w, h) for f in frames])
+        if copies:  # the same frames through other cameras: one draw per copy and frame, seeded
+            images = np.concatenate([images] + [photometric_jitter(images, np.random.default_rng([cfg.seed, 3000, k]),
+                                                                   cfg.tem.photometric) for k in range(copies)])
         cache_features(net, images, path, ctx.device)
         write_json_atomic(meta_path, key)
     barrier(ctx)
@@ -338,10 +348,12 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
     plant = ssm_plant_mask(net, features, ctx.device)  # for the unlabelled set and the masks' check, computed once
     targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives, plant)
-    summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume)
+    n = len(features) // (tem_cfg.copies + 1)  # the recorded frames; the rows after them are their copies
+    summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume, frames=n)
     summary["unlabeled"] = tem_cfg.unlabeled
     summary["negatives"] = tem_cfg.negatives
-    summary["mask_plant_share"] = mask_plant_share(plant, masks)
+    summary["photometric"] = tem_cfg.photometric
+    summary["mask_plant_share"] = mask_plant_share(plant[:n], masks[:n])
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
         print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
@@ -370,6 +382,9 @@ def step_calibrate(cfg: Config) -> Dict:
     cls_acc.add(held.labels, pred)
     share = cfg.calibration.negative_share
     features, masks, negatives = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing" or share > 0)
+    n = len(features) // (cfg.tem.copies + 1)  # the tables are of the recorded frames, not of their camera-effect copies
+    features, masks = features[:n], masks[:n]
+    negatives = None if negatives is None else negatives[:n]
     unlabeled = cfg.tem.unlabeled
     targets = tem_targets(net, features, masks, unlabeled, ctx.device, negatives)
     frames = np.arange(len(features))

@@ -81,6 +81,10 @@ class TemConfig:
     unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
     negatives: str = "none"  #: known negatives: none (paper) | standing (the masks step's standing columns)
     negative_weight: float = 20.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1; 1 = the loss of none)
+    #: strength in [0, 1] of the camera effects on the traversal frames' copies (0 = no copies); the
+    #: copies' features are cached beside the frames' and train with the frames' masks
+    photometric: float = 0.0
+    photometric_copies: int = 2  #: camera-effect copies of every training frame (with ``photometric`` > 0)
     seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
     def __post_init__(self) -> None:
@@ -90,6 +94,15 @@ class TemConfig:
             raise ValueError(f"tem.negatives must be one of {', '.join(NEGATIVES_CHOICES)}, got {self.negatives!r}")
         if not (self.negative_weight > 0 and math.isfinite(self.negative_weight)):
             raise ValueError(f"tem.negative_weight must be a positive number, got {self.negative_weight!r}")
+        if not 0.0 <= self.photometric <= 1.0:
+            raise ValueError(f"tem.photometric must be in [0, 1], got {self.photometric!r}")
+        if self.photometric_copies < 1:
+            raise ValueError(f"tem.photometric_copies must be at least 1, got {self.photometric_copies!r}")
+
+    @property
+    def copies(self) -> int:
+        """Camera-effect copies per frame in the feature cache: ``photometric_copies``, or 0 without ``photometric``."""
+        return self.photometric_copies if self.photometric > 0 else 0
 
 
 def cyclical_lr(epoch: float, base: float, factor: float, up: float, down: float) -> float:
@@ -276,10 +289,21 @@ def estimate_c(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.
     return total / count
 
 
+def copy_split(train: np.ndarray, held: np.ndarray, frames: int, copies: int) -> Tuple[np.ndarray, np.ndarray]:
+    """(train, held-out) rows of a feature cache that holds ``frames`` frames and then ``copies``
+    copies of them (copy k of frame i in row ``(k + 1) * frames + i``): the training frames and
+    all their copies train; the held-out frames are held out as they are, without their copies
+    (no copy of a held-out frame trains, none judges the epochs or c)."""
+    train = np.asarray(train, dtype=np.int64)
+    return np.concatenate([train + k * frames for k in range(copies + 1)]), np.asarray(held, dtype=np.int64)
+
+
 def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemConfig, ckpt_dir: Path, ctx: DistContext,
-              resume: bool = False) -> Dict:
+              resume: bool = False, frames: Optional[int] = None) -> Dict:
     """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8
-    0/1, :data:`IGNORE` or :data:`NEGATIVE` (see :func:`tem_targets`).
+    0/1, :data:`IGNORE` or :data:`NEGATIVE` (see :func:`tem_targets`). ``frames``: the number of
+    recorded frames when the rows after them are camera-effect copies (:func:`copy_split`); None:
+    every row is a frame.
 
     At the end ``net`` holds the best TEM. Returns a summary with the history, the best epoch and
     its held-out loss, ``epochs_run`` (by this call) and ``last_epoch`` (the last epoch trained,
@@ -293,10 +317,14 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     for p in tem_params:
         p.requires_grad_(True)
     opt = torch.optim.Adam(tem_params, lr=cfg.lr)
-    train_idx, held_idx = split_blocks(len(features), cfg.heldout_fraction, cfg.heldout_block)
+    n = len(features) if frames is None else int(frames)
+    if n < 1 or len(features) % n:
+        raise ValueError(f"{len(features)} feature rows are not a whole number of copies of {n} frames")
+    train_idx, held_idx = split_blocks(n, cfg.heldout_fraction, cfg.heldout_block)
     if held_idx.size == 0 or not (masks[held_idx] == 1).any():
         log.warning("TEM: the held-out split has no mask pixels; early stopping and c use the training frames")
         held_idx = train_idx
+    train_idx, held_idx = copy_split(train_idx, held_idx, n, len(features) // n - 1)
     history: Dict[str, list] = {"train_loss": [], "val_loss": [], "lr": []}
     start, best_loss, best_epoch = 0, math.inf, -1
     if resume and latest_checkpoint(ckpt_dir) is not None:
@@ -370,7 +398,8 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     c = float(min(max(c, 1e-3), 1.0))
     return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "epochs_run": epochs_run,
             "last_epoch": start + epochs_run, "c": c, "seconds": time.time() - t0,
-            "train_frames": int(len(train_idx)), "heldout_frames": int(len(held_idx)),
+            "train_frames": int(len(train_idx)) // (len(features) // n), "heldout_frames": int(len(held_idx)),
+            "copies_per_frame": len(features) // n - 1,
             "mask_pixel_fraction": float((masks == 1).mean()) if masks.size else 0.0,
             "negative_pixel_fraction": float((masks == NEGATIVE).mean()) if masks.size else 0.0,
             "ignored_pixel_fraction": float((masks == IGNORE).mean()) if masks.size else 0.0}
