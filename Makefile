@@ -147,23 +147,27 @@ model: setup
 
 # The paper's "Performance of TEM" table and curves from the committed bundles (RETRAIN=1: run the
 # whole training first, then retrain the segmentation baseline from its work folder); then the
-# same table (without Kim et al.) on the training house's later date and on a held-out house,
-# both dates (REPRODUCE_MORE: house:date pairs) -> out/eval_<house><date>/.
-REPRODUCE_MORE ?= 0:B 2:A 2:B
+# same table (without Kim et al.) on the training house's later date, on a held-out house, both
+# dates, and on three held-out looks of it (REPRODUCE_MORE: house:date or house:date:look)
+# -> out/eval_<house><date>[_look<look>]/.
+REPRODUCE_MORE ?= 0:B 2:A 2:B 2:A:1002 2:A:1003 2:A:1004
 reproduce: setup
 	@$(RUN_ENV) cd $(ROOT) && $(if $(RETRAIN),python -m trav_nav.cli build-model &&) \
 	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain) && \
-	  for hv in $(REPRODUCE_MORE); do h=$${hv%%:*}; v=$${hv##*:}; \
+	  for hvl in $(REPRODUCE_MORE); do IFS=: read -r h v l <<< "$$hvl"; name=$$h$$v$${l:+_look$$l}; \
 	    python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --no-kim --test-house $$h --test-variant $$v \
-	      --test-set out/test_$$h$$v --out out/eval_$$h$$v || exit 1; done
+	      $${l:+--test-look $$l} --test-set out/test_$$name --out out/eval_$$name || exit 1; done
 
 # Voxel-level traversability of the map vs its threshold, per part (stems, fruit, artificial), on
-# house 1 (where the map's threshold was chosen) and house 2 (held out), both dates (~6 min).
+# house 1 (where the map's threshold was chosen) and house 2 (held out), both dates (~8 min), then
+# on held-out looks of house 2, date A (MAP_LOOKS, ~6 min; empty: none) -> out/map_threshold_looks/.
 MAP_HOUSES ?= 1,2
 MAP_VARIANTS ?= A,B
+MAP_LOOKS ?= 1002,1003,1004
 map-threshold: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --houses $(MAP_HOUSES) --variants $(MAP_VARIANTS) \
-	  --out out/map_threshold
+	  --out out/map_threshold $(if $(MAP_LOOKS),&& python -m trav_nav.cli map-threshold --houses 2 --variants A \
+	  --looks $(MAP_LOOKS) --out out/map_threshold_looks)
 
 # In-process forward-motion experiments (~5 min), then subgoal navigation with the real move_base
 # through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> out/navigation/.
