@@ -69,8 +69,8 @@ def export_source_domain(domain: str, root: Path, n: int, seed: int, width: int,
 
 def target_look_seeds(looks: int) -> List[Optional[int]]:
     """Look seeds of the target views: the house's default look, then looks 1 .. ``looks`` - 1
-    (:class:`trav_nav.sim.greenhouse.GreenhouseConfig`). Evaluations use looks from
-    :data:`trav_nav.base.constants.HELD_OUT_LOOKS`, which no training step renders."""
+    (:class:`trav_nav.sim.greenhouse.GreenhouseConfig`). The evaluations' held-out looks are
+    1002, 1003 and 1004 (``make reproduce``, ``make map-threshold``), beyond any training look."""
     if looks < 1:
         raise ValueError(f"need at least one look, got {looks}")
     return [None] + list(range(1, looks))
@@ -92,7 +92,7 @@ def record_random_views(variant: str, out: Path, n: int, seed: int, width: int, 
     rig = SensorRig(width=width, height=height)
     T_camera_base = invert(rig.T_base_camera)
     rng = np.random.default_rng([seed, 23, ord(variant)])
-    house = dict(seed=seed, variant=variant, **({} if looks == 1 else dict(looks=[k for k in look_seeds])))
+    house = dict(seed=seed, variant=variant, **({} if looks == 1 else dict(looks=list(look_seeds))))
     i = 0
     with RecordingWriter(out, rig.camera, rig.T_base_camera, source=f"simulator: random views of greenhouse {variant}"
                          + ("" if looks == 1 else f" in {looks} looks"), greenhouse=house) as writer, \
