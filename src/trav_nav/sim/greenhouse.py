@@ -38,6 +38,7 @@ from .mjcf import (
     noise_texture,
     quat_from_z_to,
     quat_yaw,
+    shift_hsv,
     tube,
 )
 from .scene import Obstacle, PathSegment, Scene, compile_scene, look_pose
@@ -192,12 +193,8 @@ _WALL_PAINTS = ((0.72, 0.71, 0.68), (0.88, 0.87, 0.84), (0.78, 0.7, 0.56), (0.56
 def _shift_plant_colours(pal: dict, hue_deg: float, sat: float, val: float) -> None:
     """Shift the plant colours of ``pal`` in place: hue by ``hue_deg``, saturation and value scaled."""
     keys = ["yellow", "branch", "stem"]
-    rgb = np.array(list(pal["leaf"]) + [pal[k] for k in keys], np.float32)[None]
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # H in degrees
-    hsv[..., 0] = np.clip(hsv[..., 0] + np.float32(hue_deg), 55.0, 150.0)
-    hsv[..., 1] = np.clip(hsv[..., 1] * np.float32(sat), 0.0, 1.0)
-    hsv[..., 2] = np.clip(hsv[..., 2] * np.float32(val), 0.0, 1.0)
-    out = [tuple(round(float(v), 4) for v in c) for c in cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]]
+    shifted = shift_hsv(list(pal["leaf"]) + [pal[k] for k in keys], hue_deg, sat, val, hue_range=(55.0, 150.0))
+    out = [tuple(round(float(v), 4) for v in c) for c in shifted]
     n = len(pal["leaf"])
     pal["leaf"] = out[:n]
     for k, c in zip(keys, out[n:]):

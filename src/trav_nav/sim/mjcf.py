@@ -78,6 +78,17 @@ def quat_yaw(yaw: float) -> Tuple[float, float, float, float]:
     return (float(np.cos(yaw / 2.0)), 0.0, 0.0, float(np.sin(yaw / 2.0)))
 
 
+def shift_hsv(colours: Sequence[Sequence[float]], hue_deg: float, sat: float, val: float,
+              hue_range: Tuple[float, float] = (0.0, 360.0)) -> np.ndarray:
+    """(N, 3) float32 RGB (0..1) of ``colours`` with the hue shifted by ``hue_deg`` degrees (clipped
+    to ``hue_range``) and saturation and value scaled by ``sat`` and ``val`` (clipped to [0, 1])."""
+    hsv = cv2.cvtColor(np.asarray(colours, np.float32)[None], cv2.COLOR_RGB2HSV)  # H in degrees
+    hsv[..., 0] = np.clip(hsv[..., 0] + np.float32(hue_deg), *hue_range)
+    hsv[..., 1] = np.clip(hsv[..., 1] * np.float32(sat), 0.0, 1.0)
+    hsv[..., 2] = np.clip(hsv[..., 2] * np.float32(val), 0.0, 1.0)
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0]
+
+
 def noise_texture(
     rng: np.random.Generator,
     size: int,

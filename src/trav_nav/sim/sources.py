@@ -20,7 +20,7 @@ from typing import List, Tuple
 
 import numpy as np
 
-from .mjcf import MjcfBuilder, lens_leaflet, low_poly_sphere, noise_texture
+from .mjcf import MjcfBuilder, lens_leaflet, low_poly_sphere, noise_texture, shift_hsv
 from .scene import PathSegment, Scene, compile_scene, look_pose
 
 DOMAINS: Tuple[str, ...] = ("camvid", "cityscapes", "freiburg_forest")
@@ -82,13 +82,10 @@ def source_look(seed: int, domain: str) -> dict:
     )
 
 
-def _shift_green(rgb, hue_deg: float, value: float) -> Tuple[float, float, float]:
-    import cv2
-
-    hsv = cv2.cvtColor(np.array([[rgb]], np.float32), cv2.COLOR_RGB2HSV)
-    hsv[..., 0] = np.clip(hsv[..., 0] + np.float32(hue_deg), 40.0, 160.0)
-    hsv[..., 2] = np.clip(hsv[..., 2] * np.float32(value), 0.0, 1.0)
-    return tuple(float(v) for v in cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)[0, 0])
+def _shift_greens(colours, look: dict) -> List[Tuple[float, float, float]]:
+    """``colours`` in the hue and brightness of a varied scene's vegetation (:func:`source_look`)."""
+    shifted = shift_hsv(colours, look["grass_hue"], 1.0, look["grass_value"], hue_range=(40.0, 160.0))
+    return [tuple(float(v) for v in c) for c in shifted]
 
 
 def _tree(
@@ -218,7 +215,7 @@ def _street(cfg: SourceDomainConfig, seed: int) -> Scene:
         asphalt = noise_texture(rng, 128, look["road"], 0.12 * look["contrast"], blur=0.9)
         walk_tex = ("checker", look["walk"][0], tuple(0.9 * v for v in look["walk"][0]))
         walk_concrete = [look["walk"][1], tuple(float(min(1.0, 1.1 * v)) for v in look["walk"][1])]
-        foliage = [_shift_green(c, look["grass_hue"], look["grass_value"]) for c in foliage]
+        foliage = _shift_greens(foliage, look)
     b.light(light[0], light[1], specular=light[2])
     b.texture_png("asphalt", asphalt)
     b.material("asphalt", texture="asphalt", texrepeat=(0.3, 0.3), texuniform=True, specular=0.1)
@@ -333,8 +330,7 @@ def _forest(cfg: SourceDomainConfig, seed: int) -> Scene:
         b.light(look["light_dir"], look["light_rgb"], specular=(0.2, 0.2, 0.2))
         b.visual.update(ambient=look["ambient"])
         dirt, contrast = look["trail"], look["contrast"]
-        grass = _shift_green(grass, look["grass_hue"], look["grass_value"])
-        greens = [_shift_green(c, look["grass_hue"], look["grass_value"]) for c in greens]
+        grass, *greens = _shift_greens([grass] + greens, look)
     else:
         b.light((0.3, -0.5, -0.8), (0.95, 0.92, 0.8), specular=(0.2, 0.2, 0.2))
     b.texture_png("grass", noise_texture(rng, 128, grass, 0.25 * contrast, blur=0.5))
