@@ -86,15 +86,10 @@ def test_target_views_in_two_looks(tmp_path):
 
 # ----------------------------------------------------------------------------- source stand-ins with other light and ground
 def _xml_digest(domain: str, look: bool, seed: int = 1) -> str:
-    captured = {}
-    original = sources.compile_scene
-    sources.compile_scene = lambda name, xml, assets, *a, **k: captured.setdefault("d", hashlib.sha256(
-        (xml + "".join(f"{key}:{hashlib.sha256(value).hexdigest()}" for key, value in sorted(assets.items()))).encode()).hexdigest())
-    try:
-        sources.build_source_scene(sources.SourceDomainConfig(domain=domain, look=look), seed=seed)
-    finally:
-        sources.compile_scene = original
-    return captured["d"]
+    """sha256 of a source scene's MJCF text and of each texture it names."""
+    scene = sources.build_source_scene(sources.SourceDomainConfig(domain=domain, look=look), seed=seed)
+    textures = "".join(f"{name}:{hashlib.sha256(data).hexdigest()}" for name, data in sorted(scene.assets.items()))
+    return hashlib.sha256((scene.xml + textures).encode()).hexdigest()
 
 
 #: sha256 of each domain's default scene (seed 1, the pipeline's first source seed): the scenes every
