@@ -301,12 +301,13 @@ def _make_masks(cfg: Config, out: Path) -> Dict:
     return summary
 
 
-def _tem_data(cfg: Config, net, ctx: DistContext, negatives: bool = False) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
-    """Cached TEM features, the masks of the traversal frames and (``negatives``) their negative
-    masks, else None (features computed once). With ``tem.photometric`` > 0 the cache holds the
-    frames and then ``tem.photometric_copies`` camera-effect copies of them
-    (:func:`~trav_nav.training.tem.copy_split`), and the masks repeat for the copies: the first
-    ``len(features) // (copies + 1)`` rows are the recorded frames."""
+def _tem_data(cfg: Config, net, ctx: DistContext,
+              negatives: bool = False) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray], int]:
+    """Cached TEM features, the masks of the traversal frames, (``negatives``) their negative
+    masks, else None (features computed once), and the number of recorded frames. With
+    ``tem.photometric`` > 0 the cache holds the frames and then ``tem.photometric_copies``
+    camera-effect copies of them (:func:`~trav_nav.training.tem.copy_split`), and the masks repeat
+    for the copies: the first rows, as many as the recorded frames, are those frames."""
     from .common import photometric_jitter
 
     w, h = input_size(cfg)
@@ -323,7 +324,7 @@ def _tem_data(cfg: Config, net, ctx: DistContext, negatives: bool = False) -> Tu
     key = {"frames": list(frames), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h],
            **({"photometric": cfg.tem.photometric, "copies": copies, "seed": cfg.seed} if copies else {})}
     if path.is_file() and meta_path.is_file() and json.loads(meta_path.read_text()) == key:
-        return np.load(str(path), mmap_mode="r"), masks, negatives
+        return np.load(str(path), mmap_mode="r"), masks, negatives, len(frames)
     if ctx.is_main:
         from ..data.recording import Recording
         from .images import resize_rgb
@@ -336,7 +337,7 @@ def _tem_data(cfg: Config, net, ctx: DistContext, negatives: bool = False) -> Tu
         cache_features(net, images, path, ctx.device)
         write_json_atomic(meta_path, key)
     barrier(ctx)
-    return np.load(str(path), mmap_mode="r"), masks, negatives
+    return np.load(str(path), mmap_mode="r"), masks, negatives, len(frames)
 
 
 def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
@@ -344,11 +345,10 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     ctx = start_step(cfg, "train-tem")
     net = load_model_file(work_dir(cfg) / "ssm" / MODEL_FILE, ctx.device)
     net.freeze_ssm()
-    features, masks, negatives = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing")
+    features, masks, negatives, n = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing")
     tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
     plant = ssm_plant_mask(net, features, ctx.device)  # for the unlabelled set and the masks' check, computed once
     targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives, plant)
-    n = len(features) // (tem_cfg.copies + 1)  # the recorded frames; the rows after them are their copies
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume, frames=n)
     summary["unlabeled"] = tem_cfg.unlabeled
     summary["negatives"] = tem_cfg.negatives
@@ -381,9 +381,8 @@ def step_calibrate(cfg: Config) -> Dict:
     pred = predict_classes(net, held.images, ctx.device, cfg.pseudo_labels.batch_size, desc="calibration")
     cls_acc.add(held.labels, pred)
     share = cfg.calibration.negative_share
-    features, masks, negatives = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing" or share > 0)
-    n = len(features) // (cfg.tem.copies + 1)  # the tables are of the recorded frames, not of their camera-effect copies
-    features, masks = features[:n], masks[:n]
+    features, masks, negatives, n = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing" or share > 0)
+    features, masks = features[:n], masks[:n]  # the tables are of the recorded frames, not of their camera-effect copies
     negatives = None if negatives is None else negatives[:n]
     unlabeled = cfg.tem.unlabeled
     targets = tem_targets(net, features, masks, unlabeled, ctx.device, negatives)

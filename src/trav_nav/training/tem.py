@@ -324,7 +324,8 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     if held_idx.size == 0 or not (masks[held_idx] == 1).any():
         log.warning("TEM: the held-out split has no mask pixels; early stopping and c use the training frames")
         held_idx = train_idx
-    train_idx, held_idx = copy_split(train_idx, held_idx, n, len(features) // n - 1)
+    copies = len(features) // n - 1
+    train_idx, held_idx = copy_split(train_idx, held_idx, n, copies)
     history: Dict[str, list] = {"train_loss": [], "val_loss": [], "lr": []}
     start, best_loss, best_epoch = 0, math.inf, -1
     if resume and latest_checkpoint(ckpt_dir) is not None:
@@ -398,8 +399,8 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     c = float(min(max(c, 1e-3), 1.0))
     return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "epochs_run": epochs_run,
             "last_epoch": start + epochs_run, "c": c, "seconds": time.time() - t0,
-            "train_frames": int(len(train_idx)) // (len(features) // n), "heldout_frames": int(len(held_idx)),
-            "copies_per_frame": len(features) // n - 1,
+            "train_frames": int(len(train_idx)) // (copies + 1), "heldout_frames": int(len(held_idx)),
+            "copies_per_frame": copies,
             "mask_pixel_fraction": float((masks == 1).mean()) if masks.size else 0.0,
             "negative_pixel_fraction": float((masks == NEGATIVE).mean()) if masks.size else 0.0,
             "ignored_pixel_fraction": float((masks == IGNORE).mean()) if masks.size else 0.0}
