@@ -169,10 +169,16 @@ map-threshold: setup
 	  --out out/map_threshold $(if $(MAP_LOOKS),&& python -m trav_nav.cli map-threshold --houses 2 --variants A \
 	  --looks $(MAP_LOOKS) --out out/map_threshold_looks)
 
-# In-process forward-motion experiments (~5 min), then subgoal navigation with the real move_base
-# through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> out/navigation/.
+# In-process forward-motion experiments (~5 min), forward motion on every path of houses
+# FORWARD_HOUSES, both dates (FORWARD_TRIALS per path, about 35 s a trial: 10 -> about 1 h 45 min;
+# an interrupted run continues) -> out/forward_grid/, then subgoal navigation with the real
+# move_base through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> out/navigation/.
+FORWARD_HOUSES ?= 0,1,2
+FORWARD_TRIALS ?= 10
 navigation-report: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report && python -m trav_nav.cli subgoal-report
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report && \
+	  python -m trav_nav.cli forward-grid --houses $(FORWARD_HOUSES) --variants A,B --trials $(FORWARD_TRIALS) --out out/forward_grid && \
+	  python -m trav_nav.cli subgoal-report
 
 sim-sheet: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli sim-sheet --out out/sim_contact_sheet.png

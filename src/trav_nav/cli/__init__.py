@@ -14,6 +14,7 @@ from typing import Dict, List, Optional, Tuple
 SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "demo": ("trav_nav.cli.demo", "closed-loop forward-motion demo on the simulated greenhouse (table + top-down PNG)"),
     "navigation-report": ("trav_nav.cli.navigation_report", "all closed-loop experiments: leaves, a post, perception killed"),
+    "forward-grid": ("trav_nav.cli.forward_grid", "forward motion on every path of several houses, dates and looks (goal per path)"),
     "subgoal-report": ("trav_nav.cli.subgoal_report", "subgoal navigation with the real move_base and the ROS nodes (paper table)"),
     "rviz-screenshot": ("trav_nav.cli.rviz_screenshot", "headless screenshot of rviz (config/trav_nav.rviz) during a subgoal run"),
     "unseen-objects": ("trav_nav.cli.unseen_objects", "do objects no training saw stop the robot? (safety net on / off, per bundle)"),

@@ -19,13 +19,18 @@ def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str)
     parser.add_argument("--path-length", type=float, default=7.5, help="path length [m] (default: %(default)s, as in the paper)")
     parser.add_argument("--house-seed", type=int, default=0, help="greenhouse layout seed (default: %(default)s)")
     parser.add_argument("--path", type=int, default=0, help="which path of the house to drive, 0-2 (default: %(default)s)")
+    add_map_arguments(parser)
+    parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+
+
+def add_map_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--threshold`` and ``--standing-net`` (read by :func:`map_overrides`)."""
     parser.add_argument("--threshold", type=float, default=None,
                         help=f"the voxel map's P(traversable) threshold (default: the map's, {VoxelMapConfig.threshold}; "
                              f"the paper: {PAPER_THRESHOLD})")
     parser.add_argument("--standing-net", default="on", choices=("on", "off"),
                         help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
-    parser.add_argument("--out", default=out, help="output folder (default: %(default)s)")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
 
 
 def load(args):
@@ -45,19 +50,22 @@ def load(args):
 
 def plan_overrides(args) -> dict:
     """TrialConfig fields set by the common arguments beyond trials, seed, variant and path length."""
-    from trav_nav.mapping.voxel_map import VoxelMapConfig
     from trav_nav.sim.world import GreenhouseConfig
 
     paths = GreenhouseConfig().num_paths
     if not 0 <= args.path < paths:
         raise ValueError(f"--path must be 0-{paths - 1} (the house has {paths} paths), got {args.path}")
-    overrides = {"house_seed": args.house_seed, "path_index": args.path}
+    return {"house_seed": args.house_seed, "path_index": args.path, **map_overrides(args)}
+
+
+def map_overrides(args) -> dict:
+    """``{"voxel_map": VoxelMapConfig(...)}`` from ``--threshold`` and ``--standing-net``, or {} for the defaults."""
+    from trav_nav.mapping.voxel_map import VoxelMapConfig
+
     voxel_map = {} if args.threshold is None else {"threshold": args.threshold}
     if args.standing_net == "off":
         voxel_map["standing_net"] = False
-    if voxel_map:
-        overrides["voxel_map"] = VoxelMapConfig(**voxel_map)
-    return overrides
+    return {"voxel_map": VoxelMapConfig(**voxel_map)} if voxel_map else {}
 
 
 def run_closed_loop(args, command: str, make_plan: Callable[..., list], title: str) -> int:

@@ -280,14 +280,15 @@ def plot_curve(curve: Dict[str, Any], marks: Dict[float, str], path, title: str 
     ax.set_ylabel("% of voxel-frames")
     ax.set_xlim(0, 1)
     ax.set_ylim(0, 108)
-    _finish(fig, ax, path, title, "center left")
+    finish_figure(fig, ax, path, title, "center left")
 
 
-def _finish(fig, ax, path, title: str, legend_loc: str) -> None:
-    """Legend, title and layout of a figure of this module, written to ``path`` (PNG)."""
+def finish_figure(fig, ax, path, title: str, legend_loc: str, **legend: Any) -> None:
+    """Legend (``legend``: more ``ax.legend`` options), title and layout of an experiment's figure,
+    written to ``path`` (PNG)."""
     from trav_nav.base.io_utils import save_figure
 
-    ax.legend(fontsize=7, loc=legend_loc)
+    ax.legend(**{"fontsize": 7, "loc": legend_loc, **legend})
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
@@ -392,7 +393,7 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     ax.set_xticklabels(labels, fontsize=8)
     ax.set_ylabel("% of voxel-frames freed")
     ax.set_ylim(0, 105)
-    _finish(fig, ax, path, title, "upper right")
+    finish_figure(fig, ax, path, title, "upper right")
 
 
 def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple], out_dir,
