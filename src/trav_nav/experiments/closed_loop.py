@@ -779,20 +779,16 @@ def run_experiments(
     """
     from pathlib import Path
 
+    from tqdm import tqdm
+
     from trav_nav.base.io_utils import write_json_atomic, write_text_atomic
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     results: List[TrialResult] = []
     groups: Dict[tuple, tuple] = {}  # (scenario, mode) -> (its results, outline, label), in order of first appearance
-    iterator = plan
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(plan, desc="trials", unit="trial")
-        iterator = bar
-    for cfg in iterator:
+    bar = tqdm(plan, desc="trials", unit="trial", disable=not progress)
+    for cfg in bar:
         res = run_trial(cfg, perception)
         results.append(res)
         log.info("%s/%s seed %d: %s", cfg.scenario, cfg.mode, cfg.seed, res.summary())
@@ -802,8 +798,7 @@ def run_experiments(
             world.close()
             groups[(cfg.scenario, cfg.mode)] = ([], outline, f"{_SCENARIO_NAMES[cfg.scenario]}, {_MODE_NAMES[cfg.mode]}")
         groups[(cfg.scenario, cfg.mode)][0].append(res)
-        if bar is not None:
-            bar.set_postfix_str(f"{cfg.scenario}/{cfg.mode}: {'traversed' if res.traversed else res.final_state}")
+        bar.set_postfix_str(f"{cfg.scenario}/{cfg.mode}: {'traversed' if res.traversed else res.final_state}")
     rows = summarize(results)
     cloud_timeout = plan[0].safety.cloud_timeout if plan else None
     table = markdown_table(rows, cloud_timeout)

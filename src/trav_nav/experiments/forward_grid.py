@@ -140,6 +140,8 @@ def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int 
     import json
     from pathlib import Path
 
+    from tqdm import tqdm
+
     from trav_nav.base.io_utils import write_json_atomic, write_text_atomic
     from trav_nav.experiments.closed_loop import forward_motion_plan, run_experiments
 
@@ -155,14 +157,8 @@ def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: List[Dict[str, Any]] = []
-    iterator = cells
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(cells, desc="paths", unit="path")
-        iterator = bar
-    for cell in iterator:
+    bar = tqdm(cells, desc="paths", unit="path", disable=not progress)
+    for cell in bar:
         folder = out / cell.folder()
         done = folder / "cell.json"
         if resume and done.is_file():
@@ -182,8 +178,7 @@ def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int 
         row = cell_row(cell, report["rows"][0])
         write_json_atomic(done, {"key": key, "row": row})
         rows.append(row)
-        if bar is not None:
-            bar.set_postfix_str(f"{cell.folder()}: {row['traversed']}/{row['trials']}")
+        bar.set_postfix_str(f"{cell.folder()}: {row['traversed']}/{row['trials']}")
     summary = {"perception": name, "trials_per_path": int(trials), "seed": int(seed), "path_length": float(path_length),
                "goal_traversed_share": GOAL_TRAVERSED_SHARE, "rows": rows, "totals": totals(rows)}
     write_json_atomic(out / "forward_grid_summary.json", summary)
