@@ -73,9 +73,11 @@ def test_grid_drives_each_path_and_reads_finished_paths_back(tmp_path, monkeypat
     monkeypatch.setattr("trav_nav.experiments.closed_loop.run_experiments", no_driving)
     again = run_grid(cells, perception, tmp_path, trials=1, **SHORT, progress=False, **SHORT_OVERRIDES)
     assert again["rows"] == summary["rows"]
-    # other settings (another seed) or resume=False: the paths are driven again
+    # other settings (another seed, another bundle under the same name) or resume=False: the paths are driven again
     with pytest.raises(AssertionError, match="driven again"):
         run_grid(cells[:1], perception, tmp_path, trials=1, seed=5, **SHORT, progress=False, **SHORT_OVERRIDES)
+    with pytest.raises(AssertionError, match="driven again"):
+        run_grid(cells[:1], perception, tmp_path, trials=1, identity="retrained", **SHORT, progress=False, **SHORT_OVERRIDES)
     with pytest.raises(AssertionError, match="driven again"):
         run_grid(cells[:1], perception, tmp_path, trials=1, **SHORT, resume=False, progress=False, **SHORT_OVERRIDES)
 

@@ -53,8 +53,13 @@ def run(args) -> int:
     perception = load(args)
     if perception is None:
         return 2
-    label = Path(args.model).name if args.model != "ground_truth" else "ground_truth"
-    summary = run_grid(cells, perception, args.out, args.trials, args.seed, args.path_length, label=label,
+    if args.model == "ground_truth":
+        label = identity = "ground_truth"
+    else:
+        from ..model.bundle import weights_sha256
+
+        label, identity = Path(args.model).name, weights_sha256(args.model)
+    summary = run_grid(cells, perception, args.out, args.trials, args.seed, args.path_length, label=label, identity=identity,
                        resume=not args.no_resume, **overrides)
     print((Path(args.out) / "forward_grid_summary.md").read_text())
     print(f"figure: {Path(args.out) / 'forward_grid_summary.png'}; per path: {args.out}/house<seed>_<date>[_look<seed>]_path<index>/")

@@ -9,7 +9,8 @@ Each cell runs ``trials`` trials of :func:`~trav_nav.experiments.closed_loop.for
 least 90 % of the trials traversed, no collision, no intervention.
 
 A finished cell also writes ``cell.json`` (what it was run with); a later run with the same
-perception, trials, seed and settings reads the cell back instead of driving it again, so an
+perception (``identity``: a bundle's weights digest, so a bundle retrained into the same file is
+driven anew), trials, seed and settings reads the cell back instead of driving it again, so an
 interrupted grid continues where it stopped (``resume=False`` drives every cell anew).
 """
 
@@ -124,19 +125,21 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     finish_figure(fig, ax, path, title, "upper left", ncol=3, frameon=False)
 
 
-def _cell_key(label: str, trials: int, seed: int, path_length: float, overrides: Dict[str, Any]) -> Dict[str, Any]:
+def _cell_key(label: str, identity: str, trials: int, seed: int, path_length: float, overrides: Dict[str, Any]) -> Dict[str, Any]:
     """What a finished cell was run with (``cell.json``); equal keys -> the same trials."""
     def plain(v):
         return asdict(v) if hasattr(v, "__dataclass_fields__") else v
 
-    return {"perception": label, "trials": int(trials), "seed": int(seed), "path_length": float(path_length),
+    return {"perception": label, "identity": identity, "trials": int(trials), "seed": int(seed), "path_length": float(path_length),
             "overrides": {k: plain(v) for k, v in sorted(overrides.items())}}
 
 
 def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int = 0, path_length: float = 7.5,
-             label: str = "", resume: bool = True, progress: bool = True, **overrides) -> Dict[str, Any]:
-    """Drive every cell (see the module's doc); ``overrides`` are further ``TrialConfig`` fields
-    (e.g. ``voxel_map``). Returns the summary (also written as ``forward_grid_summary.json``)."""
+             label: str = "", identity: str = "", resume: bool = True, progress: bool = True, **overrides) -> Dict[str, Any]:
+    """Drive every cell (see the module's doc); ``label`` names the perception in the outputs,
+    ``identity`` tells two perceptions of one label apart for resuming (e.g. a bundle's weights
+    sha256); ``overrides`` are further ``TrialConfig`` fields (e.g. ``voxel_map``). Returns the
+    summary (also written as ``forward_grid_summary.json``)."""
     import json
     from pathlib import Path
 
@@ -153,7 +156,7 @@ def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int 
         if key in overrides:
             raise ValueError(f"{key} is set per cell, not as an override")
     name = label or getattr(perception, "name", "?")
-    key = _cell_key(name, trials, seed, path_length, overrides)
+    key = _cell_key(name, identity, trials, seed, path_length, overrides)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: List[Dict[str, Any]] = []
