@@ -4,7 +4,7 @@ map-threshold, unseen-objects)."""
 import argparse
 import sys
 from pathlib import Path
-from typing import Callable
+from typing import Callable, List
 
 from ..base.constants import DEFAULT_BUNDLE, PAPER_THRESHOLD
 from ..mapping.voxel_map import VoxelMapConfig
@@ -31,6 +31,16 @@ def add_map_arguments(parser: argparse.ArgumentParser) -> None:
                              f"the paper: {PAPER_THRESHOLD})")
     parser.add_argument("--standing-net", default="on", choices=("on", "off"),
                         help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
+
+
+def comma_ints(text) -> List[int]:
+    """``"0, 2,"`` -> ``[0, 2]`` (ValueError on a value that is not an integer)."""
+    return [int(v) for v in str(text).split(",") if v.strip()]
+
+
+def comma_words(text) -> List[str]:
+    """``"A, B,"`` -> ``["A", "B"]``."""
+    return [v.strip() for v in str(text).split(",") if v.strip()]
 
 
 def load(args):

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ..base.constants import DEFAULT_BUNDLE
-from .common import add_map_arguments, load, map_overrides
+from .common import add_map_arguments, comma_ints, comma_words, load, map_overrides
 from .map_threshold import parse_looks
 
 
@@ -34,10 +34,8 @@ def run(args) -> int:
     from ..experiments.forward_grid import grid_cells, run_grid
 
     try:
-        houses = [int(h) for h in str(args.houses).split(",") if h.strip()]
-        variants = [v.strip() for v in str(args.variants).split(",") if v.strip()]
-        paths = [int(p) for p in str(args.paths).split(",") if p.strip()]
-        cells = grid_cells(houses, variants, paths, parse_looks(args.looks))
+        paths = comma_ints(args.paths)
+        cells = grid_cells(comma_ints(args.houses), comma_words(args.variants), paths, parse_looks(args.looks))
         if args.trials < 1:
             raise ValueError(f"--trials must be >= 1, got {args.trials}")
         overrides = map_overrides(args)

@@ -8,7 +8,7 @@ from typing import List, Optional
 from ..base.constants import DEFAULT_BUNDLE
 from ..experiments.map_threshold import MapThresholdConfig, evaluate, evaluate_houses
 from ..mapping.voxel_map import VoxelMapConfig
-from .common import load
+from .common import comma_ints, comma_words, load
 
 
 def add_arguments(parser) -> None:
@@ -57,14 +57,14 @@ def parse_looks(text: str) -> List[Optional[int]]:
 def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        paths = tuple(int(p) for p in str(args.paths).split(",") if p.strip())
+        paths = tuple(comma_ints(args.paths))
         cfg = MapThresholdConfig(variant=args.variant, house_seed=args.house_seed, look_seed=args.look_seed, paths=paths, seed=args.seed,
                                  max_frames=args.max_frames,
                                  voxel_map=VoxelMapConfig(threshold=args.threshold, standing_net=args.standing_net == "on",
                                                           standing_max_height=args.standing_max_height))
         several = args.houses is not None or args.variants is not None or args.looks is not None
-        houses = [int(h) for h in str(args.houses if args.houses is not None else args.house_seed).split(",") if h.strip()]
-        variants = [v.strip() for v in str(args.variants if args.variants is not None else args.variant).split(",") if v.strip()]
+        houses = comma_ints(args.houses if args.houses is not None else args.house_seed)
+        variants = comma_words(args.variants if args.variants is not None else args.variant)
         for v in variants:
             if v not in ("A", "B"):
                 raise ValueError(f"unknown variant {v!r}; choose from A, B")

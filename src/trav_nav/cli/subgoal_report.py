@@ -2,13 +2,10 @@
 
 import logging
 from pathlib import Path
-from typing import List, Tuple
+from typing import List
 
 from ..experiments.subgoal_trials import SubgoalTrialConfig, full_plan, run_report
-
-
-def _ints(text: str) -> Tuple[int, ...]:
-    return tuple(int(v) for v in str(text).split(",") if v.strip())
+from .common import comma_ints, comma_words
 
 
 def add_arguments(parser) -> None:
@@ -37,8 +34,8 @@ def plan_from_args(args) -> List[SubgoalTrialConfig]:
         if len(cell) < 3 or cell[-2] not in "AB" or not cell[-1].isdigit() or not cell[:-2].isdigit():
             raise ValueError(f"--extra cells look like 5A0 (house 5, date A, path 0), got {cell!r}")
         extra.append((int(cell[:-2]), cell[-2], int(cell[-1])))
-    variants = tuple(v.strip() for v in str(args.variants).split(",") if v.strip())
-    return full_plan(houses=_ints(args.houses), variants=variants, paths=_ints(args.paths), extra=extra,
+    return full_plan(houses=tuple(comma_ints(args.houses)), variants=tuple(comma_words(args.variants)),
+                     paths=tuple(comma_ints(args.paths)), extra=extra,
                      baseline=args.baseline_trials >= 0, baseline_trials=max(args.baseline_trials, 0), safety=not args.no_safety,
                      real_time_factor=args.real_time_factor, stuck_time=args.stuck_time, bundle=args.bundle)
 
