@@ -25,6 +25,7 @@ from trav_nav.model.bundle import (
     read_meta,
     save_bundle,
     upgrade_bundle,
+    weights_sha256,
 )
 from trav_nav.model.network import DeployModel, TravNet
 
@@ -288,6 +289,7 @@ def test_writes_format_2_with_weights_and_no_torchscript(saved):
     assert doc["weights_sha256"] == hashlib.sha256(weights).hexdigest()
     state = torch.load(io.BytesIO(weights), weights_only=True)
     assert set(state) == set(saved[1].state_dict())
+    assert load_bundle(saved[0]).weights_sha256 == doc["weights_sha256"] == weights_sha256(saved[0])
 
 
 def test_format_1_bundle_loads_and_predicts_as_its_network(trained_like_net):

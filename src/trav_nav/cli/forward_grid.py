@@ -54,9 +54,7 @@ def run(args) -> int:
     if args.model == "ground_truth":
         label = identity = "ground_truth"
     else:
-        from ..model.bundle import weights_sha256
-
-        label, identity = Path(args.model).name, weights_sha256(args.model)
+        label, identity = Path(args.model).name, perception.bundle.weights_sha256
     summary = run_grid(cells, perception, args.out, args.trials, args.seed, args.path_length, label=label, identity=identity,
                        resume=not args.no_resume, **overrides)
     print((Path(args.out) / "forward_grid_summary.md").read_text())

@@ -241,14 +241,16 @@ class ModelBundle:
         device: torch device of the module.
         path: the file it came from.
         runtime: "eager" or "aoti" (see :func:`load_bundle`).
+        weights_sha256: the checksum of its weights as its ``meta.json`` records it (:func:`weights_sha256`).
 
     ``predict`` reuses an internal buffer: call it from one thread at a time.
     """
 
     def __init__(self, module: Callable[[torch.Tensor], Tuple[torch.Tensor, torch.Tensor]], meta: BundleMeta,
-                 device: torch.device, path: Path, runtime: str = "eager") -> None:
+                 device: torch.device, path: Path, runtime: str = "eager", weights_sha256: str = "") -> None:
         self.module = module
         self.runtime = runtime
+        self.weights_sha256 = weights_sha256
         self.meta = meta
         self.device = device
         self.path = path
@@ -541,13 +543,14 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
     device = torch.device(device)
     doc, payload = _read_members(path)
     meta = _parse_meta(path, doc)
+    digest = str(_recorded_digest(doc, meta))
     net = _network(path, meta, _state_dict(path, doc, meta, payload))
     module = deploy_module(net, meta, optimize=optimize).to(device)
     if runtime in ("aoti", "auto"):
         from trav_nav.model import compiled
 
         try:
-            module = compiled.aoti_module(path, module, meta, _recorded_digest(doc, meta), device,
+            module = compiled.aoti_module(path, module, meta, digest, device,
                                           cache_dir=compiled_cache, compile_missing=compile_missing and runtime == "aoti")
             runtime = "aoti"
         except BundleError as e:
@@ -555,7 +558,7 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
                 raise
             LOG.info("runtime auto: eager (%s)", e)
             runtime = "eager"
-    bundle = ModelBundle(module, meta, device, Path(path), runtime=runtime)
+    bundle = ModelBundle(module, meta, device, Path(path), runtime=runtime, weights_sha256=digest)
     w, h = meta.input_size
     blank = np.zeros((1, h, w, 3), dtype=np.uint8)
     for _ in range(max(1, warmup)):
