@@ -34,7 +34,8 @@ voxel_map:                    # the semantic voxel map and the back-projection t
                               # crate, legs) is never freed, whatever the network says; false = the paper's map
   standing_min_height: 0.1    # the band a standing column fills, from [m above map_frame's z = 0; above the floor's voxels]
   standing_max_height: 0.3    # ... to [m]; the lowest objects to stop for (buckets, crates) reach it
-  standing_foot_height: 0.04  # a column's foot: points between this height [m] (above the floor's depth noise) and the band ...
+  standing_foot_height: 0.04  # a column's foot: points from this height [m] (above the floor's depth noise) ...
+  standing_foot_top: 0.1      # ... up to this one [m] (at most standing_min_height) ...
   standing_foot_points: 20    # ... at least this many, over all frames [-]; a leaf tip touching the floor gives fewer
   standing_roof_height: 0.6   # roofs of standing objects (a crate's lid over cells the camera cannot see) lower than this [m]
   standing_roof_rings: 4      # ... stand too, up to this many voxels from a standing column [-]; 0: off

@@ -353,6 +353,22 @@ def test_a_column_stands_only_with_a_foot_and_every_band_cell_filled():
     assert stands(touching).all() and not stands(short_box).any()
 
 
+def test_the_foot_top_separates_a_leaf_tip_over_the_floor_from_a_foot_on_it():
+    leaf = _column(0.05, 0.05, 0.15, 0.65) + [[0.05, 0.05, 0.08]] * 20  # its tip hangs down to 0.08 m
+    post = _column(1.05, 0.05, 0.15, 1.45) + [[1.05, 0.05, 0.05]] * 20  # seen down to 0.05 m
+    floor = _floor((0.05, 1.05), (0.05,))
+
+    def standing(**overrides):
+        m = VoxelMap(exact_config(**overrides), CLASS_LIK, TRAV_LIK)
+        m.integrate(_traversable_plant_everywhere(leaf + post + floor))
+        s = m.snapshot()
+        return [bool(s.standing[voxel_of(s, points[0])]) for points in (leaf, post)]
+
+    assert standing() == [True, True]  # the default foot, 0.04-0.1 m, holds both
+    assert standing(standing_foot_top=0.07) == [False, True]
+    assert standing(standing_foot_height=0.06, standing_foot_top=0.1) == [True, False]
+
+
 def test_standing_columns_are_found_per_column_in_negative_coordinates_too():
     from trav_nav.base.geometry import pack_voxel_keys
     from trav_nav.mapping.voxel_map import standing_columns
@@ -377,6 +393,10 @@ def test_standing_band_is_validated():
         VoxelMapConfig(standing_min_height=-0.1)
     with pytest.raises(ValueError, match="standing_foot_height"):
         VoxelMapConfig(standing_foot_height=0.1)
+    with pytest.raises(ValueError, match="standing_foot_top"):
+        VoxelMapConfig(standing_foot_top=0.15)  # above the band's bottom
+    with pytest.raises(ValueError, match="standing_foot_top"):
+        VoxelMapConfig(standing_foot_height=0.05, standing_foot_top=0.05)
     with pytest.raises(ValueError, match="standing_foot_points"):
         VoxelMapConfig(standing_foot_points=0)
     assert VoxelMapConfig().standing_cells() == (1, 3)

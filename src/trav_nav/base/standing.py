@@ -3,8 +3,8 @@
 One home for the rule that the perception map (:mod:`trav_nav.mapping.voxel_map`, its
 ``standing_*`` settings default to the constants here) and the training's negative masks
 (:mod:`trav_nav.training.masks`) both apply: a column stands when it has a foot, at least
-:data:`STANDING_FOOT_POINTS` points seen from :data:`STANDING_FOOT_HEIGHT` up to
-:data:`STANDING_MIN_HEIGHT` (above the floor's depth noise), and a voxel in every cell of the band
+:data:`STANDING_FOOT_POINTS` points seen from :data:`STANDING_FOOT_HEIGHT` (above the floor's
+depth noise) up to :data:`STANDING_FOOT_TOP`, and a voxel in every cell of the band
 ``[STANDING_MIN_HEIGHT, STANDING_MAX_HEIGHT)``. Heights are metres above the map frame's z = 0
 (the floor).
 """
@@ -22,6 +22,8 @@ STANDING_MIN_HEIGHT = 0.1
 STANDING_MAX_HEIGHT = 0.3
 #: Lowest foot point [m]: 99 % of the simulated floor points lie below 0.015 m at 3-5 m.
 STANDING_FOOT_HEIGHT = 0.04
+#: Top of the foot [m] (exclusive; at most :data:`STANDING_MIN_HEIGHT`).
+STANDING_FOOT_TOP = 0.1
 #: Foot points (accumulated over frames, summed over the column) that a standing column needs.
 STANDING_FOOT_POINTS = 20
 
@@ -75,5 +77,5 @@ def standing_columns(keys: np.ndarray, z_lo: int, z_hi: int, foot: Optional[np.n
     return stands[column_id]
 
 
-__all__ = ["STANDING_FOOT_HEIGHT", "STANDING_FOOT_POINTS", "STANDING_MAX_HEIGHT", "STANDING_MIN_HEIGHT", "column_index",
-           "standing_cells", "standing_columns"]
+__all__ = ["STANDING_FOOT_HEIGHT", "STANDING_FOOT_POINTS", "STANDING_FOOT_TOP", "STANDING_MAX_HEIGHT", "STANDING_MIN_HEIGHT",
+           "column_index", "standing_cells", "standing_columns"]

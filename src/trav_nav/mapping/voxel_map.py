@@ -18,7 +18,7 @@ The structural safety net, another addition (``standing_net``, on by default; of
 a voxel column that rises from the floor is *standing* (a post, a pole, a stem, a crate, a
 person's legs), and no voxel of it is ever freed, whatever the network says. Rising from the
 floor means both: a foot, at least ``standing_foot_points`` points seen between
-``standing_foot_height`` (above the floor's depth noise) and ``standing_min_height``, and a voxel
+``standing_foot_height`` (above the floor's depth noise) and ``standing_foot_top``, and a voxel
 in every cell of the band ``[standing_min_height, standing_max_height)``. Plant parts that hang
 into the path from above leave a gap over the floor and are freed as before, also a leaf whose
 tip hangs down into the band. The lid of a standing object over cells the camera cannot see (a
@@ -69,6 +69,7 @@ from trav_nav.base.geometry import pack_voxel_keys, unpack_voxel_keys
 from trav_nav.base.standing import (
     STANDING_FOOT_HEIGHT,
     STANDING_FOOT_POINTS,
+    STANDING_FOOT_TOP,
     STANDING_MAX_HEIGHT,
     STANDING_MIN_HEIGHT,
     column_index,
@@ -114,9 +115,10 @@ class VoxelMapConfig:
             which every voxel cell of a column must be occupied for the column to stand. The
             lower edge lies at the top of the floor's own voxels; the upper one at the top of the
             lowest objects that the robot must not push (buckets, crates).
-        standing_foot_height: a column's foot: points from this height [m] up to
-            ``standing_min_height``. Above the floor's depth noise at the mapping range, so
-            that the floor itself is no foot.
+        standing_foot_height, standing_foot_top: a column's foot: points from this height [m]
+            up to this one (exclusive, at most ``standing_min_height``). The bottom lies above
+            the floor's depth noise at the mapping range, so that the floor itself is no foot;
+            the top below the tips of leaves that hang down towards the floor and do not reach it.
         standing_foot_points: foot points (accumulated over frames, summed over the column)
             that a standing column needs.
         standing_roof_height, standing_roof_rings: lids of standing objects (a crate's, over
@@ -140,6 +142,7 @@ class VoxelMapConfig:
     standing_min_height: float = STANDING_MIN_HEIGHT
     standing_max_height: float = STANDING_MAX_HEIGHT
     standing_foot_height: float = STANDING_FOOT_HEIGHT
+    standing_foot_top: float = STANDING_FOOT_TOP
     standing_foot_points: int = STANDING_FOOT_POINTS
     standing_roof_height: float = 0.6
     standing_roof_rings: int = 4
@@ -166,9 +169,9 @@ class VoxelMapConfig:
                 f"need 0 <= standing_min_height < standing_max_height (finite), got {self.standing_min_height}, {self.standing_max_height}"
             )
 
-        if not 0.0 <= self.standing_foot_height < self.standing_min_height:
-            raise ValueError(f"need 0 <= standing_foot_height < standing_min_height, got {self.standing_foot_height}, "
-                             f"{self.standing_min_height}")
+        if not 0.0 <= self.standing_foot_height < self.standing_foot_top <= self.standing_min_height:
+            raise ValueError("need 0 <= standing_foot_height < standing_foot_top <= standing_min_height, got "
+                             f"{self.standing_foot_height}, {self.standing_foot_top}, {self.standing_min_height}")
         if self.standing_foot_points < 1:
             raise ValueError(f"standing_foot_points must be >= 1, got {self.standing_foot_points}")
         if self.standing_roof_rings < 0 or not self.standing_roof_height >= 0:
@@ -376,7 +379,7 @@ class VoxelMap:
         Returns sorted unique keys (V,), per-voxel class histograms (V, C) int64 (without the
         ground votes above ``ground_max_height``), point counts (V,) int64, traversability sums
         (V,) float64, coordinate sums (V, 3) float64 and foot points (V,) int64 (heights in
-        ``[standing_foot_height, standing_min_height)``).
+        ``[standing_foot_height, standing_foot_top)``).
         """
         C = self.config.num_classes
         P = obs.points_map
@@ -424,7 +427,7 @@ class VoxelMap:
         for i in range(3):
             xyz_sum[:, i] = np.bincount(vid, weights=obs.points_map[:, i], minlength=V)
         z = P[:, 2]
-        in_foot = (z >= np.float32(self.config.standing_foot_height)) & (z < np.float32(self.config.standing_min_height))
+        in_foot = (z >= np.float32(self.config.standing_foot_height)) & (z < np.float32(self.config.standing_foot_top))
         foot = np.bincount(vid[in_foot], minlength=V)
         return keys, hist, counts, trav_sum, xyz_sum, foot
 

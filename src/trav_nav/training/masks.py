@@ -43,6 +43,7 @@ from ..base.io_utils import PathLike, atomic_path, write_json_atomic
 from ..base.standing import (
     STANDING_FOOT_HEIGHT,
     STANDING_FOOT_POINTS,
+    STANDING_FOOT_TOP,
     STANDING_MAX_HEIGHT,
     STANDING_MIN_HEIGHT,
     standing_cells,
@@ -57,7 +58,8 @@ MASK_DIR = "trav_mask"
 NEGATIVE_DIR = "standing"
 #: The standing rule of the negative masks (:mod:`trav_nav.base.standing`'s defaults; recorded in masks.json).
 STANDING_RULE = {"standing_min_height": STANDING_MIN_HEIGHT, "standing_max_height": STANDING_MAX_HEIGHT,
-                 "standing_foot_height": STANDING_FOOT_HEIGHT, "standing_foot_points": STANDING_FOOT_POINTS}
+                 "standing_foot_height": STANDING_FOOT_HEIGHT, "standing_foot_top": STANDING_FOOT_TOP,
+                 "standing_foot_points": STANDING_FOOT_POINTS}
 
 
 @dataclass(frozen=True)
@@ -214,7 +216,7 @@ def standing_voxels(map_keys: np.ndarray, foot: np.ndarray, traversed: np.ndarra
 
     Args:
         map_keys: (K,) sorted unique voxel keys of the traversal's map, of side ``voxel_size`` [m].
-        foot: (K,) points per voxel in the foot band ``[STANDING_FOOT_HEIGHT, STANDING_MIN_HEIGHT)``.
+        foot: (K,) points per voxel in the foot band ``[STANDING_FOOT_HEIGHT, STANDING_FOOT_TOP)``.
     """
     map_keys = np.asarray(map_keys, dtype=np.int64)
     if map_keys.size == 0:
@@ -316,7 +318,7 @@ def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathL
     frames = source.frames if trajectory is not None else np.arange(len(rec))
     sweep_poses = source.trajectory if trajectory is not None else rec.T_map_base
     out = Path(out_dir) if out_dir is not None else Path(recording_dir) / MASK_DIR
-    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=(STANDING_FOOT_HEIGHT, STANDING_MIN_HEIGHT))
+    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=(STANDING_FOOT_HEIGHT, STANDING_FOOT_TOP))
     traversed = swept_voxels(map_keys, sweep_poses, cfg)
     standing = standing_voxels(map_keys, foot, traversed, cfg.voxel_size)
     log.info("voxel map: %d voxels, %d traversed, %d standing", map_keys.size, traversed.size, standing.size)
