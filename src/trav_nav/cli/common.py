@@ -31,6 +31,9 @@ def add_map_arguments(parser: argparse.ArgumentParser) -> None:
                              f"the paper: {PAPER_THRESHOLD})")
     parser.add_argument("--standing-net", default="on", choices=("on", "off"),
                         help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
+    parser.add_argument("--map", dest="map_settings", action="append", default=[], metavar="KEY=VALUE",
+                        help="any other setting of the voxel map (a field of trav_nav.mapping.voxel_map.VoxelMapConfig, "
+                             "as config/perception.yaml's voxel_map names it), e.g. --map standing_foot_top=0.07; repeatable")
 
 
 def comma_ints(text) -> List[int]:
@@ -68,13 +71,45 @@ def plan_overrides(args) -> dict:
     return {"house_seed": args.house_seed, "path_index": args.path, **map_overrides(args)}
 
 
-def map_overrides(args) -> dict:
-    """``{"voxel_map": VoxelMapConfig(...)}`` from ``--threshold`` and ``--standing-net``, or {} for the defaults."""
-    from trav_nav.mapping.voxel_map import VoxelMapConfig
+def map_settings(items) -> dict:
+    """``["standing_foot_top=0.07", ...]`` (``--map``) -> VoxelMapConfig fields with values of the
+    field's type; ValueError naming the item on an unknown key or a bad value."""
+    import dataclasses
 
-    voxel_map = {} if args.threshold is None else {"threshold": args.threshold}
-    if args.standing_net == "off":
-        voxel_map["standing_net"] = False
+    types = {f.name: type(f.default) for f in dataclasses.fields(VoxelMapConfig)}
+    out = {}
+    for item in items:
+        key, sep, text = str(item).partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep or not key or not text:
+            raise ValueError(f"--map {item!r}: expected KEY=VALUE")
+        if key not in types:
+            raise ValueError(f"--map {item!r}: unknown voxel map setting {key!r}; known: {', '.join(sorted(types))}")
+        kind = types[key]
+        try:
+            if kind is bool:
+                if text.lower() not in ("true", "false", "on", "off", "1", "0"):
+                    raise ValueError(text)
+                value = text.lower() in ("true", "on", "1")
+            else:
+                value = kind(float(text)) if kind is int and float(text).is_integer() else kind(text)
+        except ValueError:
+            wanted = {bool: "true or false", int: "an integer", float: "a number"}.get(kind, kind.__name__)
+            raise ValueError(f"--map {item!r}: {key} takes {wanted}, got {text!r}") from None
+        out[key] = value
+    return out
+
+
+def map_overrides(args) -> dict:
+    """``{"voxel_map": VoxelMapConfig(...)}`` from ``--threshold``, ``--standing-net`` and ``--map``,
+    or {} for the defaults; ValueError on a bad or contradictory setting."""
+    voxel_map = map_settings(getattr(args, "map_settings", []))
+    for key, value in (("threshold", args.threshold), ("standing_net", False if args.standing_net == "off" else None)):
+        if value is None:
+            continue
+        if key in voxel_map and voxel_map[key] != value:
+            raise ValueError(f"--map {key}={voxel_map[key]} contradicts --{key.replace('_', '-')}")
+        voxel_map[key] = value
     return {"voxel_map": VoxelMapConfig(**voxel_map)} if voxel_map else {}
 
 
