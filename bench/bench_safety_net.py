@@ -8,17 +8,22 @@ For each setting of the standing-column net (:class:`trav_nav.mapping.voxel_map.
   of house 1 A and B (``trav_nav.experiments.map_threshold``);
 * protection: with ``PlantEverywhere`` (a network that calls every pixel traversable plant), the
   frames in which an object no training saw, inside the safety box, yields ``min_points``
-  obstacle points, over 6 objects per house on house 1 A and B (``trav_nav.experiments.unseen_objects``).
+  obstacle points, over 6 objects per house on house 1 A and B (``trav_nav.experiments.unseen_objects``);
+* forward motion (``--forward``): one ground-truth forward trial on each path of house 1 B, whose
+  long leaves reach down to the floor (``trav_nav.experiments.forward_grid``): paths traversed
+  without an intervention, of 3.
 
 House 1 is where the settings were chosen; the default bundle was trained on house 0, and the
-results in the README use houses 2-5. About 5 min per setting on 2 idle cores.
+results in the README use houses 0 and 2-5. About 5 min per setting on 2 idle cores, 3 min more
+with ``--forward``.
 
-    .venv/bin/python bench/bench_safety_net.py [--settings default,off,foot3,band04]
+    .venv/bin/python bench/bench_safety_net.py [--settings default,off,foot_top07] [--forward]
 """
 
 import argparse
 import os
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -29,6 +34,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 from trav_nav.experiments import map_threshold as mt  # noqa: E402
 from trav_nav.experiments.closed_loop import GroundTruthPerception  # noqa: E402
+from trav_nav.experiments.forward_grid import grid_cells, run_grid  # noqa: E402
 from trav_nav.experiments.unseen_objects import PlantEverywhere, UnseenConfig, drive_to_object, house_objects, score  # noqa: E402
 from trav_nav.mapping.voxel_map import VoxelMapConfig  # noqa: E402
 
@@ -38,10 +44,25 @@ SETTINGS = {
     "foot3": dict(standing_foot_points=3),
     "default": dict(),
     "band04_foot3_nolids": dict(standing_max_height=0.4, standing_foot_points=3, standing_roof_rings=0),
+    # The foot's top below the tips of leaves that hang down towards the floor (0.1 m is the default).
+    "foot_top07": dict(standing_foot_top=0.07),
+    "foot_top06": dict(standing_foot_top=0.06),
+    "foot_top05": dict(standing_foot_top=0.05),
+    "foot_top06_foot7": dict(standing_foot_top=0.06, standing_foot_points=7),
+    "foot02_top06_foot7": dict(standing_foot_height=0.02, standing_foot_top=0.06, standing_foot_points=7),
 }
 
 
-def measure(name: str) -> str:
+def forward(vm: VoxelMapConfig) -> str:
+    """Ground-truth forward trials on paths 0-2 of house 1 B: traversed without an intervention, of 3 (stops)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = run_grid(grid_cells([1], ["B"], [0, 1, 2]), GroundTruthPerception(), tmp, trials=1, resume=False, progress=False,
+                        voxel_map=vm)["rows"]
+    clean = sum(r["traversed"] - r["traversed_intervened"] for r in rows)
+    return f"{clean} / {len(rows)} ({sum(r['stops'] for r in rows)} stops, {sum(r['collisions'] for r in rows)} collisions)"
+
+
+def measure(name: str, with_forward: bool) -> str:
     vm = replace(VoxelMapConfig(), **SETTINGS[name])
     freed = []
     for variant in ("A", "B"):
@@ -60,18 +81,25 @@ def measure(name: str) -> str:
     scores = score(frames, ucfg)["net_on" if vm.standing_net else "net_off"]
     a = scores["all"]
     crates = scores.get("crate", {"box_detected": 0, "box_frames": 0})
-    return (f"| {name} | {freed[0]} | {freed[1]} | {a['box_detected']} / {a['box_frames']} | "
-            f"{crates['box_detected']} / {crates['box_frames']} |")
+    row = (f"| {name} | {freed[0]} | {freed[1]} | {a['box_detected']} / {a['box_frames']} | "
+           f"{crates['box_detected']} / {crates['box_frames']} |")
+    return row + (f" {forward(vm)} |" if with_forward else "")
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated names of %(default)s")
+    p.add_argument("--forward", action="store_true", help="add ground-truth forward trials on house 1 B (3 min per setting)")
     args = p.parse_args()
-    print("| setting | A: leaves / stalks freed % | B: leaves / stalks freed % | object frames held | of them crates |")
-    print("| --- | ---: | ---: | ---: | ---: |")
-    for name in args.settings.split(","):
-        print(measure(name.strip()), flush=True)
+    names = [n.strip() for n in args.settings.split(",") if n.strip()]
+    unknown = [n for n in names if n not in SETTINGS]
+    if unknown:
+        p.error(f"unknown setting(s) {', '.join(unknown)}; known: {', '.join(SETTINGS)}")
+    extra = " B forward, ground truth: clean / paths |" if args.forward else ""
+    print("| setting | A: leaves / stalks freed % | B: leaves / stalks freed % | object frames held | of them crates |" + extra)
+    print("| --- | ---: | ---: | ---: | ---: |" + (" ---: |" if args.forward else ""))
+    for name in names:
+        print(measure(name, args.forward), flush=True)
     return 0
 
 
