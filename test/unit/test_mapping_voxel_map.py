@@ -365,7 +365,7 @@ def test_the_foot_top_separates_a_leaf_tip_over_the_floor_from_a_foot_on_it():
         return [bool(s.standing[voxel_of(s, points[0])]) for points in (leaf, post)]
 
     assert standing() == [True, True]  # the default foot, 0.04-0.1 m, holds both
-    assert standing(standing_foot_top=0.07) == [False, True]
+    assert standing(standing_foot_top=0.07) == [False, True]  # the leaf's tip is no foot
     assert standing(standing_foot_height=0.06, standing_foot_top=0.1) == [True, False]
 
 

@@ -22,7 +22,10 @@ STANDING_MIN_HEIGHT = 0.1
 STANDING_MAX_HEIGHT = 0.3
 #: Lowest foot point [m]: 99 % of the simulated floor points lie below 0.015 m at 3-5 m.
 STANDING_FOOT_HEIGHT = 0.04
-#: Top of the foot [m] (exclusive; at most :data:`STANDING_MIN_HEIGHT`).
+#: Top of the foot [m] (exclusive; at most :data:`STANDING_MIN_HEIGHT`). 0.05-0.07 m frees the tips of
+#: leaves that hang down towards the floor without reaching it (many of Greenhouse B's end at 0.04-0.1 m)
+#: and held the same object frames on house 1 (bench/bench_safety_net.py), but freed 1-2 points more of
+#: the stems and lost a demo trial (README, The safety net): not the default.
 STANDING_FOOT_TOP = 0.1
 #: Foot points (accumulated over frames, summed over the column) that a standing column needs.
 STANDING_FOOT_POINTS = 20
