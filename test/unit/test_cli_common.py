@@ -35,7 +35,7 @@ def test_map_settings_take_the_field_types_and_join_the_other_flags():
     (["--map", "standing_foot_points=7.5"], "standing_foot_points takes an integer, got '7.5'"),
     (["--map", "standing_foot_top=low"], "takes a number"),
     (["--map", "standing_net=maybe"], "takes true or false"),
-    (["--map", "standing_foot_top=0.2"], "standing_foot_top <= standing_min_height"),  # VoxelMapConfig's own check
+    (["--map", "standing_foot_top=0.03"], "standing_foot_height < standing_foot_top"),  # VoxelMapConfig's own check
     (["--map", "threshold=0.6", "--threshold", "0.75"], "contradicts --threshold"),
     (["--map", "standing_net=on", "--standing-net", "off"], "contradicts --standing-net"),
 ])

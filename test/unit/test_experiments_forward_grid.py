@@ -104,7 +104,7 @@ def test_command_line_errors(tmp_path, capsys):
     assert "unknown look" in capsys.readouterr().err
     assert main(base + ["--threshold", "1.5"]) == 2
     assert "threshold must be in [0, 1]" in capsys.readouterr().err
-    assert main(base + ["--map", "standing_foot_top=0.5"]) == 2
+    assert main(base + ["--map", "standing_foot_top=0.01"]) == 2
     assert "standing_foot_top" in capsys.readouterr().err
     assert main(base + ["--trials", "0"]) == 2
     assert "--trials must be >= 1" in capsys.readouterr().err

@@ -394,9 +394,12 @@ def test_standing_band_is_validated():
     with pytest.raises(ValueError, match="standing_foot_height"):
         VoxelMapConfig(standing_foot_height=0.1)
     with pytest.raises(ValueError, match="standing_foot_top"):
-        VoxelMapConfig(standing_foot_top=0.15)  # above the band's bottom
-    with pytest.raises(ValueError, match="standing_foot_top"):
         VoxelMapConfig(standing_foot_height=0.05, standing_foot_top=0.05)
+    # The foot ends at the band's bottom where that is lower than its own top.
+    assert VoxelMapConfig().foot_band() == (0.04, 0.1)
+    assert VoxelMapConfig(standing_foot_top=0.15).foot_band() == (0.04, 0.1)
+    assert VoxelMapConfig(standing_min_height=0.05).foot_band() == (0.04, 0.05)
+    assert VoxelMapConfig(standing_foot_top=0.07).foot_band() == (0.04, 0.07)
     with pytest.raises(ValueError, match="standing_foot_points"):
         VoxelMapConfig(standing_foot_points=0)
     assert VoxelMapConfig().standing_cells() == (1, 3)

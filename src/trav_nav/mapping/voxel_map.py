@@ -18,7 +18,8 @@ The structural safety net, another addition (``standing_net``, on by default; of
 a voxel column that rises from the floor is *standing* (a post, a pole, a stem, a crate, a
 person's legs), and no voxel of it is ever freed, whatever the network says. Rising from the
 floor means both: a foot, at least ``standing_foot_points`` points seen between
-``standing_foot_height`` (above the floor's depth noise) and ``standing_foot_top``, and a voxel
+``standing_foot_height`` (above the floor's depth noise) and ``standing_foot_top`` (or the
+band's bottom, if lower), and a voxel
 in every cell of the band ``[standing_min_height, standing_max_height)``. Plant parts that hang
 into the path from above leave a gap over the floor and are freed as before, also a leaf whose
 tip hangs down into the band. The lid of a standing object over cells the camera cannot see (a
@@ -116,7 +117,7 @@ class VoxelMapConfig:
             lower edge lies at the top of the floor's own voxels; the upper one at the top of the
             lowest objects that the robot must not push (buckets, crates).
         standing_foot_height, standing_foot_top: a column's foot: points from this height [m]
-            up to this one (exclusive, at most ``standing_min_height``). The bottom lies above
+            up to this one (exclusive; ``standing_min_height`` where that is lower). The bottom lies above
             the floor's depth noise at the mapping range, so that the floor itself is no foot;
             the top below the tips of leaves that hang down towards the floor and do not reach it.
         standing_foot_points: foot points (accumulated over frames, summed over the column)
@@ -169,8 +170,8 @@ class VoxelMapConfig:
                 f"need 0 <= standing_min_height < standing_max_height (finite), got {self.standing_min_height}, {self.standing_max_height}"
             )
 
-        if not 0.0 <= self.standing_foot_height < self.standing_foot_top <= self.standing_min_height:
-            raise ValueError("need 0 <= standing_foot_height < standing_foot_top <= standing_min_height, got "
+        if not 0.0 <= self.standing_foot_height < min(self.standing_foot_top, self.standing_min_height):
+            raise ValueError("need 0 <= standing_foot_height < standing_foot_top and standing_min_height, got "
                              f"{self.standing_foot_height}, {self.standing_foot_top}, {self.standing_min_height}")
         if self.standing_foot_points < 1:
             raise ValueError(f"standing_foot_points must be >= 1, got {self.standing_foot_points}")
@@ -181,6 +182,11 @@ class VoxelMapConfig:
     def standing_cells(self) -> Tuple[int, int]:
         """The voxel z indices ``[lo, hi)`` of the standing band (at least one cell)."""
         return standing_cells(self.voxel_size, self.standing_min_height, self.standing_max_height)
+
+    def foot_band(self) -> Tuple[float, float]:
+        """The heights ``[lo, hi)`` [m] of a column's foot points: ``standing_foot_height`` up to
+        ``standing_foot_top``, or up to the band's bottom where that is lower."""
+        return self.standing_foot_height, min(self.standing_foot_top, self.standing_min_height)
 
 
 @dataclass
@@ -379,7 +385,7 @@ class VoxelMap:
         Returns sorted unique keys (V,), per-voxel class histograms (V, C) int64 (without the
         ground votes above ``ground_max_height``), point counts (V,) int64, traversability sums
         (V,) float64, coordinate sums (V, 3) float64 and foot points (V,) int64 (heights in
-        ``[standing_foot_height, standing_foot_top)``).
+        :meth:`VoxelMapConfig.foot_band`).
         """
         C = self.config.num_classes
         P = obs.points_map
@@ -427,7 +433,8 @@ class VoxelMap:
         for i in range(3):
             xyz_sum[:, i] = np.bincount(vid, weights=obs.points_map[:, i], minlength=V)
         z = P[:, 2]
-        in_foot = (z >= np.float32(self.config.standing_foot_height)) & (z < np.float32(self.config.standing_foot_top))
+        foot_lo, foot_hi = self.config.foot_band()
+        in_foot = (z >= np.float32(foot_lo)) & (z < np.float32(foot_hi))
         foot = np.bincount(vid[in_foot], minlength=V)
         return keys, hist, counts, trav_sum, xyz_sum, foot
 
