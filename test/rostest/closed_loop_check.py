@@ -138,11 +138,12 @@ class ClosedLoopCheck(unittest.TestCase):
             self.assertIsNotNone(state["nearest_x"])
             self.assertLess(abs(state["nearest_x"] - post_in_base), 0.2, f"held by something else: {state}")
         else:
-            # Drive for kill_after seconds, then kill perception.
+            # Drive for kill_after seconds, then kill perception while the robot drives (it may be
+            # held for a leaf at that moment: wait until it drives again, within the timeout).
             self._wait(lambda: self._speed() > 0.05, p["timeout"], "starting to drive")
             t_start = rospy.get_time()
-            self._wait(lambda: rospy.get_time() - t_start >= p["kill_after"], p["timeout"], "driving before the kill")
-            self.assertGreater(self._speed(), 0.05, "not driving when perception was about to be killed")
+            self._wait(lambda: rospy.get_time() - t_start >= p["kill_after"] and self._speed() > 0.05, p["timeout"],
+                       "driving at the kill time")
             killed, failed = rosnode.kill_nodes([p["kill_node"]])
             self.assertEqual(failed, [], f"could not kill {p['kill_node']}")
             t_kill = rospy.get_time()
