@@ -24,7 +24,6 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from trav_nav.base.geometry import invert, transform_points  # noqa: E402
 from trav_nav.base.parts import PARTS  # noqa: E402
-from trav_nav.base.standing import STANDING_FOOT_HEIGHT, STANDING_FOOT_TOP, STANDING_MIN_HEIGHT  # noqa: E402
 from trav_nav.experiments.closed_loop import TrialConfig, TrialWorld  # noqa: E402
 from trav_nav.experiments.map_threshold import _PartPrediction, part_map  # noqa: E402
 from trav_nav.mapping.pipeline import PerceptionPipeline  # noqa: E402
@@ -45,17 +44,18 @@ def main() -> None:
     parts = _PartPrediction()
     pipeline = PerceptionPipeline(parts, part_map(VoxelMapConfig()))
     samples, low_points = {}, {}
+    band_bottom, foot = pipeline.map.config.standing_min_height, pipeline.map.config.foot_band()
     try:
         for k in range(args.frames):
             frame = world.render()
             parts.frame = frame
             pipeline.process(frame.rgb, frame.depth, frame.camera, frame.T_world_camera, k * period)
             snap = pipeline.map.snapshot()
-            T_world_base = frame.T_world_camera @ invert(world.sim.rig.T_base_camera)
-            local = transform_points(invert(T_world_base), snap.centroids)
+            T_base_world = invert(frame.T_world_camera @ invert(world.sim.rig.T_base_camera))
+            local = transform_points(T_base_world, snap.centroids)
             obs = pipeline.map.observe(frame.depth, frame.part, frame.trav.astype(np.float32), frame.camera, frame.T_world_camera)
-            p_local = transform_points(invert(T_world_base), obs.points_map)
-            low = ((obs.points_map[:, 2] < STANDING_MIN_HEIGHT) & (p_local[:, 0] > 0.3) & (p_local[:, 0] < 2.0)
+            p_local = transform_points(T_base_world, obs.points_map)
+            low = ((obs.points_map[:, 2] < band_bottom) & (p_local[:, 0] > 0.3) & (p_local[:, 0] < 2.0)
                    & (np.abs(p_local[:, 1]) < 0.45))
             for label in np.unique(obs.labels[low]):
                 low_points.setdefault(int(label), []).append(obs.points_map[low & (obs.labels == label), 2])
@@ -77,8 +77,7 @@ def main() -> None:
         q = " ".join(f"{v:6.3f}" for v in np.quantile(z, [0, 0.01, 0.05, 0.5, 0.95, 0.99, 1]))
         name = getattr(PARTS[label], "name", str(PARTS[label]))
         print(f"{name:12s} {len(z):12d}  {q}   {band.mean():6.3f}   {int(np.sum(band & in_path))} of {int(in_path.sum())}")
-    foot = (STANDING_FOOT_HEIGHT, STANDING_FOOT_TOP)
-    print(f"\npoints below the standing band ({STANDING_MIN_HEIGHT} m) in the path, 0.3-2.0 m ahead; the net's foot: "
+    print(f"\npoints below the standing band ({band_bottom} m) in the path, 0.3-2.0 m ahead; the net's foot: "
           f"[{foot[0]}, {foot[1]}) m")
     print(f"{'part':12s} {'points':>9s}  z quantiles 0 / 1 / 5 / 50 / 95 %        share < 0.02 / < 0.04 / in the foot")
     for label, chunks in sorted(low_points.items()):
