@@ -49,6 +49,7 @@ def test_pipeline_writes_a_loadable_bundle(run):
     for key in ("train_sources", "pseudo_labels", "train_ssm", "masks", "train_tem", "calibration", "bundle"):
         assert key in report
     assert 0.0 <= report["masks"]["eval_coverage"] <= 1.0
+    assert report["masks"]["eval_corridor_traversable_pixels"] >= 0  # measured: make-masks wrote masks.json
     assert (work / "config.train-tem.yaml").is_file()
     assert (work / "test.report.md").is_file()
 

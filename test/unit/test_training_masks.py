@@ -16,6 +16,7 @@ from trav_nav.training.masks import (
     read_negative,
     resample_poses,
     standing_voxels,
+    swept_corridor,
     swept_voxels,
 )
 
@@ -200,3 +201,65 @@ def test_read_negative_names_the_remedy_for_old_mask_folders(tmp_path):
     shutil.rmtree(tmp_path / "masks" / NEGATIVE_DIR)
     with pytest.raises(RecordingError, match="make-masks.*tem.negatives: none"):
         read_negative(tmp_path / "masks", 0)
+
+
+def test_swept_corridor_is_the_footprint_union_between_the_body_heights():
+    cfg = MaskConfig(body_length=0.6, body_width=0.4, body_z_min=0.05, body_z_max=0.5, sweep_step=0.01)
+    # along +x from 0 to 1 m, then a quarter turn on the spot at x = 1 m (poses every 0.5 m, resampled)
+    poses = np.stack([planar_transform(0.0, 0.0, 0.0), planar_transform(0.5, 0.0, 0.0), planar_transform(1.0, 0.0, 0.0),
+                      planar_transform(1.0, 0.0, np.pi / 2)])
+    corridor = swept_corridor(poses, cfg)
+    assert corridor.resolution == 0.01 and (corridor.z_min, corridor.z_max) == (0.05, 0.5)
+    pts = np.array([
+        [-0.28, 0.18, 0.3],   # inside the first footprint, near its corner
+        [0.7, -0.19, 0.06],   # along the straight part, just above the lower face
+        [1.0, 0.28, 0.3],     # beside x = 1 m: only the turned footprint (0.6 m along y) reaches it
+        [1.18, 0.18, 0.3],    # a corner of the footprint in between the two headings
+        [0.7, 0.0, 0.03],     # below the body's lower face
+        [0.7, 0.0, 0.52],     # above its upper face
+        [-0.32, 0.0, 0.3],    # behind the first footprint
+        [0.5, 0.22, 0.3],     # beside the straight part
+        [1.0, 0.32, 0.3],     # beyond the turned footprint's end
+        [5.0, 5.0, 0.3],      # off the raster
+    ])
+    assert corridor.contains(pts).tolist() == [True] * 4 + [False] * 6
+
+
+def test_swept_corridor_raster_is_bounded_for_long_drives():
+    from trav_nav.training import masks
+
+    poses = np.stack([planar_transform(0.0, 0.0, 0.0), planar_transform(400.0, 300.0, 0.6)])
+    corridor = swept_corridor(poses, MaskConfig(sweep_step=1.0))
+    assert corridor.grid.size <= 1.01 * masks.CORRIDOR_MAX_CELLS and corridor.resolution > 0.05
+    assert corridor.contains(np.array([[200.0, 150.0, 0.5]])).tolist() == [True]
+
+
+def test_evaluate_masks_measures_the_swept_corridor(tmp_path):
+    cam = _wall_recording(tmp_path / "rec")
+    cfg = MaskConfig(voxel_size=0.05, body_length=0.6, body_width=0.5, body_z_min=0.05, body_z_max=1.0)
+    make_masks(tmp_path / "rec", cfg, tmp_path / "masks", show=False)
+    # the wall at x = 2 m is in the corridor where |y| <= 0.25 and 0.05 <= z <= 1.0 (the drive ends at 2.5 m)
+    u, v = np.meshgrid(np.arange(128), np.arange(96))
+    inner = outer = hits_inner = hits_outer = 0
+    for i in range(11):  # frames that see the wall: 2.0 m .. 1.0 m away
+        d = 2.0 - 0.1 * i
+        y = -(u - cam.cx) / cam.fx * d
+        z = 0.3 - (v - cam.cy) / cam.fy * d
+        trav = np.abs(y) < 0.5
+        band = (z >= 0.05) & (z <= 1.0)
+        sure = trav & band & (np.abs(y) < 0.24)
+        maybe = trav & band & (np.abs(y) < 0.26)
+        mask = read_mask(tmp_path / "masks", i).astype(bool)
+        inner, outer = inner + sure.sum(), outer + maybe.sum()
+        hits_inner, hits_outer = hits_inner + (mask & sure).sum(), hits_outer + (mask & maybe).sum()
+    ev = evaluate_masks(tmp_path / "rec", tmp_path / "masks")
+    gt = ev["gt_traversable_pixels"]  # every frame's, also those beyond the wall (no depth there)
+    assert inner <= ev["corridor_traversable_pixels"] <= outer
+    assert inner / gt <= ev["corridor_share"] <= outer / gt
+    assert hits_inner / outer <= ev["corridor_coverage"] <= hits_outer / inner
+    assert 0.8 < ev["corridor_coverage"] < 1.0 and ev["coverage"] < 0.5 * ev["corridor_coverage"]
+    assert ev["corridor_mask_share"] > 0.9
+    (tmp_path / "masks" / "masks.json").unlink()  # masks of other origin: the corridor is unknown
+    ev2 = evaluate_masks(tmp_path / "rec", tmp_path / "masks")
+    assert np.isnan(ev2["corridor_coverage"]) and ev2["corridor_traversable_pixels"] == -1
+    assert ev2["coverage"] == ev["coverage"]

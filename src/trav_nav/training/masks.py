@@ -22,13 +22,17 @@
 Masks are uint8 PNGs (0/1) ``<out>/<frame>.png`` (default ``<recording>/trav_mask``), the negative
 masks likewise in ``<out>/standing/``. Against the simulator's ground truth (evaluation only),
 :func:`evaluate_masks` reports the fraction of ground-truth traversable pixels that the masks
-label (the paper saw 40-50 % of the traversable plant regions) and the masks' precision, and
-:func:`evaluate_negatives` the negative masks' precision and coverage of the non-traversable
+label (the paper saw 40-50 % of the traversable plant regions) and the masks' precision, and the
+same within the *swept corridor* (:func:`swept_corridor`: what the body box swept along the
+drive, traced at 1 cm instead of by voxel centres): the ground truth counts every leaf in view,
+most of them in rows the body never entered, which no mask of a traversal can label.
+:func:`evaluate_negatives` gives the negative masks' precision and coverage of the non-traversable
 plant pixels.
 """
 
+import json
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple
 
@@ -364,21 +368,110 @@ def mask_frames(mask_dir: PathLike) -> Sequence[int]:
     return sorted(int(p.stem) for p in Path(mask_dir).glob("[0-9]*.png"))
 
 
+#: Cell size [m] of the footprint raster of :func:`swept_corridor`.
+CORRIDOR_RESOLUTION = 0.01
+#: Most cells of that raster; a longer drive gets coarser cells.
+CORRIDOR_MAX_CELLS = 40_000_000
+
+
+@dataclass(frozen=True)
+class SweptCorridor:
+    """The volume the body box swept along a planar drive: the union of its footprints at the
+    resampled poses, rasterised in the map's xy plane (a cell is in when the footprint covers its
+    centre), between ``z_min`` and ``z_max`` [m] in the map frame."""
+
+    origin: np.ndarray  #: (2,) map xy [m] of the centre of cell (row 0, column 0)
+    resolution: float  #: [m] cell size
+    grid: np.ndarray  #: (rows, columns) bool; rows along map y, columns along map x
+    z_min: float
+    z_max: float
+
+    def contains(self, points_map: np.ndarray) -> np.ndarray:
+        """(N,) bool: which (N, 3) map-frame points lie in the corridor."""
+        p = np.asarray(points_map, dtype=np.float64).reshape(-1, 3)
+        cell = np.round((p[:, :2] - self.origin) / self.resolution).astype(np.int64)
+        rows, cols = self.grid.shape
+        ok = (cell[:, 0] >= 0) & (cell[:, 0] < cols) & (cell[:, 1] >= 0) & (cell[:, 1] < rows)
+        ok &= (p[:, 2] >= self.z_min) & (p[:, 2] <= self.z_max)
+        out = np.zeros(p.shape[0], dtype=bool)
+        out[ok] = self.grid[cell[ok, 1], cell[ok, 0]]
+        return out
+
+
+def swept_corridor(T_map_base: np.ndarray, cfg: MaskConfig, resolution: float = CORRIDOR_RESOLUTION) -> SweptCorridor:
+    """What the body box swept along the base trajectory (resampled to ``cfg.sweep_step``), traced
+    at ``resolution`` [m] (coarser where the raster would exceed :data:`CORRIDOR_MAX_CELLS`).
+
+    A ground robot's drive: the box turns with the base's heading only, and its height band
+    ``[body_z_min, body_z_max]`` is measured from the trajectory's median base height.
+    :func:`swept_voxels` decides the same by voxel centres; this is the reference that
+    :func:`evaluate_masks` measures the masks against.
+    """
+    poses = resample_poses(np.asarray(T_map_base, dtype=np.float64).reshape(-1, 4, 4), cfg.sweep_step)
+    if len(poses) == 0:
+        raise ValueError("swept_corridor needs at least one pose")
+    hx, hy = cfg.body_length / 2, cfg.body_width / 2
+    box = np.array([[hx, hy], [hx, -hy], [-hx, -hy], [-hx, hy]]) + (cfg.body_x_offset, 0.0)
+    heading = np.arctan2(poses[:, 1, 0], poses[:, 0, 0])
+    cos, sin = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    corners = np.stack([cos * box[:, 0] - sin * box[:, 1], sin * box[:, 0] + cos * box[:, 1]], -1) + poses[:, None, :2, 3]
+    lo, hi = corners.reshape(-1, 2).min(0), corners.reshape(-1, 2).max(0)
+    area = float(np.prod(hi - lo + 2 * resolution))
+    resolution = max(float(resolution), float(np.sqrt(area / CORRIDOR_MAX_CELLS)))
+    origin = lo - resolution
+    cols, rows = (np.ceil((hi - origin) / resolution).astype(int) + 2).tolist()
+    grid = np.zeros((rows, cols), dtype=np.uint8)
+    shift = 4  # fractional bits of the polygon corners: footprints at a sixteenth of a cell
+    pixels = np.round((corners - origin) / resolution * (1 << shift)).astype(np.int32)
+    for quad in pixels:  # per pose; each footprint is filled by OpenCV
+        cv2.fillConvexPoly(grid, quad, 1, lineType=cv2.LINE_8, shift=shift)
+    z0 = float(np.median(poses[:, 2, 3]))
+    return SweptCorridor(origin, resolution, grid.astype(bool), z0 + cfg.body_z_min, z0 + cfg.body_z_max)
+
+
+def _mask_source(recording_dir: PathLike, mask_dir: Path) -> Tuple[Recording, object, MaskConfig, Optional[np.ndarray]]:
+    """(the recording, the frames' pose source the masks were made with, their config, the sweep's
+    trajectory), from the mask folder's masks.json; the config is None where that file is missing
+    or unreadable (masks of other origin)."""
+    rec = Recording(recording_dir)
+    try:
+        doc = json.loads((mask_dir / "masks.json").read_text())
+        names = {f.name for f in fields(MaskConfig)}
+        cfg = MaskConfig(**{k: v for k, v in doc["config"].items() if k in names})
+        trajectory = doc.get("trajectory")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        log.warning("%s: no readable masks.json (%s); the swept corridor is not measured", mask_dir, e)
+        return rec, rec, None, None
+    if trajectory:
+        source = TrajectoryOverride(rec, trajectory)
+        return rec, source, cfg, source.trajectory
+    return rec, rec, cfg, rec.T_map_base
+
+
 def evaluate_masks(recording_dir: PathLike, mask_dir: Optional[PathLike] = None) -> Dict:
     """Mask coverage and precision against the simulator's ground truth (evaluation only).
 
     coverage = |mask & gt_trav| / |gt_trav| (gt_trav: traversable plant parts); precision =
     |mask & gt_trav| / |mask|. Counts are summed over all frames. Also per-frame means.
+    Within the swept corridor (:func:`swept_corridor` of the masks' own body box and trajectory,
+    from ``masks.json``; NaN without it): ``corridor_coverage`` = |mask & gt_trav & corridor| /
+    |gt_trav & corridor|, ``corridor_share`` = the share of gt_trav pixels in the corridor,
+    ``corridor_mask_share`` = the share of mask pixels in it.
     """
-    rec = Recording(recording_dir)
+    mask_dir = Path(mask_dir) if mask_dir is not None else Path(recording_dir) / MASK_DIR
+    rec, source, cfg, sweep = _mask_source(recording_dir, mask_dir)
     if not rec.has_ground_truth:
         raise RecordingError(f"{recording_dir} has no simulator ground truth (gt_class/, gt_trav/)")
-    mask_dir = Path(mask_dir) if mask_dir is not None else Path(recording_dir) / MASK_DIR
+    corridor = swept_corridor(sweep, cfg) if cfg is not None else None
+    position = {int(f): i for i, f in enumerate(source.frames)} if isinstance(source, TrajectoryOverride) else None
     tp = gt = pos = 0
+    in_gt = in_tp = in_pos = 0
     per_cov, per_prec = [], []
-    for f in mask_frames(mask_dir):
+    frames = mask_frames(mask_dir)
+    for f in frames:
         mask = read_mask(mask_dir, f).astype(bool)
         _, trav = rec.ground_truth(f)
+        trav = trav.astype(bool)
         hit = int((mask & trav).sum())
         tp += hit
         gt += int(trav.sum())
@@ -387,14 +480,29 @@ def evaluate_masks(recording_dir: PathLike, mask_dir: Optional[PathLike] = None)
             per_cov.append(hit / trav.sum())
         if mask.any():
             per_prec.append(hit / mask.sum())
+        i = f if position is None else position.get(f)
+        if corridor is not None and i is not None:
+            points, idx = rec.camera.backproject(source.depth(i))
+            inside = np.zeros(mask.size, dtype=bool)
+            inside[idx[corridor.contains(transform_points(source.T_map_camera[i], points))]] = True
+            inside = inside.reshape(mask.shape)
+            in_gt += int((trav & inside).sum())
+            in_tp += int((mask & trav & inside).sum())
+            in_pos += int((mask & inside).sum())
+    nan = float("nan")
+    measured = corridor is not None
     return {
-        "frames": len(mask_frames(mask_dir)),
-        "coverage": tp / gt if gt else float("nan"),
-        "precision": tp / pos if pos else float("nan"),
-        "coverage_per_frame_mean": float(np.mean(per_cov)) if per_cov else float("nan"),
-        "precision_per_frame_mean": float(np.mean(per_prec)) if per_prec else float("nan"),
+        "frames": len(frames),
+        "coverage": tp / gt if gt else nan,
+        "precision": tp / pos if pos else nan,
+        "coverage_per_frame_mean": float(np.mean(per_cov)) if per_cov else nan,
+        "precision_per_frame_mean": float(np.mean(per_prec)) if per_prec else nan,
         "mask_pixels": pos,
         "gt_traversable_pixels": gt,
+        "corridor_coverage": in_tp / in_gt if measured and in_gt else nan,
+        "corridor_share": in_gt / gt if measured and gt else nan,
+        "corridor_mask_share": in_pos / pos if measured and pos else nan,
+        "corridor_traversable_pixels": in_gt if measured else -1,
     }
 
 
@@ -430,6 +538,6 @@ def evaluate_negatives(recording_dir: PathLike, mask_dir: Optional[PathLike] = N
     }
 
 
-__all__ = ["MaskConfig", "MaskResult", "NEGATIVE_DIR", "body_contains", "build_voxel_map", "evaluate_masks", "evaluate_negatives",
-           "frame_mask", "frame_masks", "make_masks", "mask_frames", "read_mask", "read_negative", "resample_poses",
-           "standing_voxels", "swept_voxels"]
+__all__ = ["CORRIDOR_RESOLUTION", "MaskConfig", "MaskResult", "NEGATIVE_DIR", "SweptCorridor", "body_contains", "build_voxel_map",
+           "evaluate_masks", "evaluate_negatives", "frame_mask", "frame_masks", "make_masks", "mask_frames", "read_mask",
+           "read_negative", "resample_poses", "standing_voxels", "swept_corridor", "swept_voxels"]

@@ -291,7 +291,8 @@ def _make_masks(cfg: Config, out: Path) -> Dict:
         ev = evaluate_masks(recording, out)
         summary.update({f"eval_{k}": v for k, v in ev.items()})
         print(f"masks: {ev['frames']} frames, coverage of traversable plant pixels {100 * ev['coverage']:.1f} % "
-              f"(paper: 40-50 %), precision {100 * ev['precision']:.1f} %")
+              f"(paper: 40-50 %), precision {100 * ev['precision']:.1f} %; in the swept corridor "
+              f"({_pct(_json(ev['corridor_share']))} of them) {_pct(_json(ev['corridor_coverage']))}")
         neg = evaluate_negatives(recording, out)
         summary.update({f"eval_negative_{k}": v for k, v in neg.items()})
         print(f"negative masks: {100 * neg['coverage']:.1f} % of the non-traversable plant pixels, precision "
@@ -603,8 +604,12 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
         lines.append(line + ".")
     evaluation = []
     if "eval_coverage" in m:
-        evaluation.append(f"- Masks: coverage of traversable plant pixels {_pct(m['eval_coverage'])} (paper: 40-50 %), "
-                          f"precision {_pct(m.get('eval_precision'))}.")
+        line = (f"- Masks: coverage of traversable plant pixels {_pct(m['eval_coverage'])} (paper: 40-50 %), "
+                f"precision {_pct(m.get('eval_precision'))}")
+        if m.get("eval_corridor_coverage") is not None:
+            line += (f"; within the corridor the body swept, which holds {_pct(m.get('eval_corridor_share'))} of those pixels, "
+                     f"{_pct(m['eval_corridor_coverage'])} (of the mask pixels {_pct(m.get('eval_corridor_mask_share'))} lie in it)")
+        evaluation.append(line + ".")
     if "eval_negative_coverage" in m:
         evaluation.append(f"- Negative (standing) masks: {_pct(m.get('eval_negative_coverage'))} of the non-traversable plant "
                           f"pixels, precision {_pct(m.get('eval_negative_precision'))}, "
