@@ -11,7 +11,9 @@ probabilities, traversability). Candidates:
                 until 2026-12-18 (TorchScript is deprecated in torch 2.13)
   aoti          load_bundle(bundle, runtime="aoti").predict(rgb): torch.export of the same
                 module, compiled with AOTInductor (trav_nav.model.compiled; g++) into a
-                temporary cache
+                temporary cache, with the runtime's recipe (grouped-conv rewrite, freezing)
+  aoti-plain    the same, exported as it is and compiled with inductor's defaults: the
+                runtime's package until 2026-12-22
   ort           torch.onnx.export (dynamo exporter) of DeployModel; onnxruntime CPU session,
                 2 intra-op threads, intra-op spinning on (its default)
   ort-nospin    the same ONNX file and session, with session.intra_op.allow_spinning = 0
@@ -111,6 +113,20 @@ def build_aoti(bundle_file: str, threads: int, tmp: str) -> Runner:
     return bundle_runner(load_bundle(bundle_file, threads=threads, runtime="aoti", compiled_cache=os.path.join(tmp, "aoti")))
 
 
+def build_aoti_plain(bundle_file: str, threads: int, tmp: str) -> Runner:
+    """The AOTInductor package as the runtime built it until 2026-12-22: the module exported as it
+    is, inductor's defaults (no grouped-conv rewrite, no freezing)."""
+    import torch._inductor as inductor
+
+    from trav_nav.model import compiled
+    from trav_nav.model.bundle import load_bundle
+
+    b = load_bundle(bundle_file, threads=threads)
+    path = compiled.compile_package(b.module, b.meta.input_size, os.path.join(tmp, "plain" + compiled.SUFFIX), optimize=False)
+    b.module = compiled.AotiModule(inductor.aoti_load_package(str(path)), path)
+    return bundle_runner(b)
+
+
 def onnx_file(bundle_file: str, tmp: str) -> str:
     """The bundle's unoptimised inference module exported to ONNX (dynamo) in ``tmp`` (once)."""
     path = os.path.join(tmp, "trav_nav.onnx")
@@ -180,6 +196,7 @@ CANDIDATES: Dict[str, Tuple[Optional[str], Callable[[str, int, str], Runner]]] =
     "reference": (None, build_reference),
     "torchscript": (None, build_torchscript),
     "aoti": (None, build_aoti),
+    "aoti-plain": (None, build_aoti_plain),
     "ort": ("onnxruntime", build_ort),
     "ort-nospin": ("onnxruntime", build_ort_nospin),
     "openvino": ("openvino", build_openvino),

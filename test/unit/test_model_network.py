@@ -131,6 +131,50 @@ def test_dilating_grouped_pointwise_convs_keeps_outputs(net):
             torch.testing.assert_close(a, b, rtol=0, atol=1e-5)
 
 
+@pytest.mark.parametrize("cin,cout,k,stride,dilation,bias", [(80, 16, 3, 1, 1, True), (12, 4, 3, 2, 2, False), (6, 3, 5, 1, 1, True)])
+def test_depthwise_group_sum_equals_the_grouped_conv(cin, cout, k, stride, dilation, bias):
+    from trav_nav.model.runtime import DepthwiseGroupSum
+
+    torch.manual_seed(0)
+    conv = torch.nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2 * dilation, dilation=dilation, groups=cout, bias=bias)
+    x = torch.randn(2, cin, 23, 31)
+    with torch.no_grad():
+        ref = conv(x)
+        got = DepthwiseGroupSum(conv)(x)
+        got_nhwc = DepthwiseGroupSum(conv)(x.contiguous(memory_format=torch.channels_last))
+    assert got.shape == ref.shape
+    torch.testing.assert_close(got, ref, rtol=0, atol=1e-5)
+    torch.testing.assert_close(got_nhwc, ref, rtol=0, atol=1e-5)
+
+
+def test_depthwise_group_sum_refuses_other_convs():
+    from trav_nav.model.runtime import DepthwiseGroupSum
+
+    for conv in (torch.nn.Conv2d(8, 8, 3, groups=8), torch.nn.Conv2d(8, 4, 3, groups=2), torch.nn.Conv2d(8, 4, 3)):
+        with pytest.raises(ValueError, match="one output per group"):
+            DepthwiseGroupSum(conv)
+
+
+def test_grouped_convs_rewritten_in_the_network_keep_its_outputs(trained_like_net):
+    import copy
+
+    from trav_nav.model.runtime import DepthwiseGroupSum, fold_batch_norms, grouped_convs_as_depthwise_sums
+
+    net = trained_like_net(seed=2)
+    fold_batch_norms(net)
+    rewritten = copy.deepcopy(net)
+    # ESPNetv2's pyramid merges (5 pyramids, 5 inputs per group) and the 256 -> 64 level-3 merge at scale 2
+    n = grouped_convs_as_depthwise_sums(rewritten)
+    assert n == sum(isinstance(m, DepthwiseGroupSum) for m in rewritten.modules()) and n >= 5
+    assert isinstance(rewritten.decoder.head.merge[1][0], DepthwiseGroupSum)
+    assert not any(isinstance(m, torch.nn.Conv2d) and 1 < m.groups == m.out_channels < m.in_channels
+                   and m.kernel_size != (1, 1) for m in rewritten.modules())
+    x = torch.randn(1, 3, 40, 56)
+    with torch.no_grad():
+        for a, b in zip(net(x), rewritten(x)):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-4)
+
+
 def test_classify_features_gives_the_fused_logits():
     torch.manual_seed(0)
     net = TravNet(num_classes=3, scale=0.5).eval()

@@ -2,10 +2,14 @@
 :func:`trav_nav.model.bundle.load_bundle`).
 
 ``torch.export`` captures the eager inference module (batch norms folded, the (1, H, W, 3) uint8
-image permuted inside) and AOTInductor compiles it into a package of C++ kernels for this CPU
-(``torch._inductor.aoti_compile_and_package``; it needs a C++ compiler). On the 2-core machine
-of ``bench/bench_formats.py`` that takes about 70 s and runs the network in 0.63-0.73x the
-eager time, outputs within 1e-5 (README, Benchmarks).
+image permuted inside, and the grouped convolutions of one output per group rewritten as
+depth-wise ones plus a sum, :func:`~trav_nav.model.runtime.grouped_convs_as_depthwise_sums`) and
+AOTInductor compiles it into a package of C++ kernels for this CPU
+(``torch._inductor.aoti_compile_and_package``, with ``freezing``: the weights are constants that
+it folds and pre-packs; it needs a C++ compiler). On the 2-core machine of
+``bench/bench_formats.py`` that takes 70-80 s; the network runs in 0.57-0.65x the eager time
+(0.8x that of the plain export without the rewrite and freezing, :data:`RECIPE`), outputs within
+1e-5 (README, Benchmarks).
 
 A compiled package is tied to the torch version, the CPU's instruction set and the weights, so
 it is not part of the bundle: it is built on the machine that runs it and kept in a cache
@@ -19,6 +23,7 @@ Requires torch >= 2.6 (``aoti_compile_and_package``); on older torch, e.g. the n
 Python 3.8 (2.4.1), :func:`unsupported_reason` says so and the eager runtime is the one to use.
 """
 
+import copy
 import hashlib
 import logging
 import os
@@ -33,12 +38,19 @@ from typing import Callable, Optional, Tuple, Union
 import numpy as np
 import torch
 
+from trav_nav.model.runtime import grouped_convs_as_depthwise_sums
+
 LOG = logging.getLogger(__name__)
 PathLike = Union[str, "os.PathLike[str]"]
 
 #: Max abs difference of class probabilities and traversability, compiled vs eager, at load.
 TOLERANCE = 1e-4
 SUFFIX = ".pt2"
+#: How the module is compiled (part of a package's file name, so that a cache built another way
+#: is rebuilt rather than read): "gsum" the grouped-conv rewrite, "frz" inductor's freezing.
+RECIPE = "gsum-frz"
+#: AOTInductor settings of :data:`RECIPE`.
+INDUCTOR_CONFIGS = {"freezing": True}
 
 
 class CompileError(RuntimeError):
@@ -88,7 +100,7 @@ def machine_key() -> str:
 def package_path(cache_dir: PathLike, weights_sha256: str, input_size: Tuple[int, int]) -> Path:
     """The cache file of a bundle's compiled package on this machine."""
     w, h = input_size
-    return Path(cache_dir) / f"{weights_sha256[:16]}-{w}x{h}-{machine_key()}{SUFFIX}"
+    return Path(cache_dir) / f"{weights_sha256[:16]}-{w}x{h}-{RECIPE}-{machine_key()}{SUFFIX}"
 
 
 class NhwcModule(torch.nn.Module):
@@ -102,9 +114,11 @@ class NhwcModule(torch.nn.Module):
         return self.inner(image.permute(0, 3, 1, 2))
 
 
-def compile_package(module: torch.nn.Module, input_size: Tuple[int, int], out: PathLike) -> Path:
+def compile_package(module: torch.nn.Module, input_size: Tuple[int, int], out: PathLike, optimize: bool = True) -> Path:
     """Export the eager inference module for one (1, H, W, 3) uint8 image and compile it with
-    AOTInductor into ``out`` (written atomically). Raises :class:`CompileError`."""
+    AOTInductor into ``out`` (written atomically); ``optimize``: with :data:`RECIPE` (on a copy
+    of ``module``), else the module as it is with inductor's defaults (the benchmark's
+    comparison). Raises :class:`CompileError`."""
     reason = unsupported_reason()
     if reason:
         raise CompileError(f"cannot compile ahead of time: {reason}")
@@ -122,8 +136,12 @@ def compile_package(module: torch.nn.Module, input_size: Tuple[int, int], out: P
             # torch.utils.mkldnn (torch.jit.script_method) and pytree's LeafSpec check
             warnings.filterwarnings("ignore", message=r"`torch\.jit\.script_method` is deprecated", category=DeprecationWarning)
             warnings.filterwarnings("ignore", message=r"`isinstance\(treespec, LeafSpec\)` is deprecated", category=FutureWarning)
+            if optimize:
+                module = copy.deepcopy(module).eval()
+                grouped_convs_as_depthwise_sums(module)
             program = torch.export.export(NhwcModule(module).eval(), (example,))
-            built = inductor.aoti_compile_and_package(program, package_path=tmp)
+            built = inductor.aoti_compile_and_package(program, package_path=tmp,
+                                                      inductor_configs=dict(INDUCTOR_CONFIGS) if optimize else None)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(built, 0o666 & ~umask)  # mkstemp made it private; a cache is readable like any file

@@ -1,5 +1,7 @@
-"""CPU inference settings for the deployed network: heap tuning, BLAS threads, and the eager
-optimisations of the module (batch norms folded into their convolutions, 1x1 kernel choice).
+"""CPU inference settings for the deployed network: heap tuning, BLAS threads, the eager
+optimisations of the module (batch norms folded into their convolutions, 1x1 kernel choice), and
+the rewrite of grouped convolutions that the compiled runtime runs faster
+(:func:`grouped_convs_as_depthwise_sums`).
 
 On the target machines a fresh PyTorch CPU forward spends most of its time in first-touch page
 faults of newly mapped buffers (DESIGN.md). glibc returns large freed blocks to the kernel
@@ -21,6 +23,7 @@ import ctypes.util
 import logging
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
@@ -117,5 +120,51 @@ def fold_batch_norms(module: nn.Module) -> int:
             if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d) and bn.track_running_stats:
                 seq[i] = fuse_conv_bn_eval(conv, bn)
                 seq[i + 1] = nn.Identity()
+                n += 1
+    return n
+
+
+class DepthwiseGroupSum(nn.Module):
+    """A grouped k x k convolution with one output channel per group (``groups == out_channels``)
+    computed as a depth-wise convolution of every input channel with its own slice of the kernel,
+    then the sum of each group's channels, plus the bias. Same result within float rounding.
+
+    oneDNN runs such convolutions (5 input channels per group in ESPNetv2's pyramid merge) far
+    below its depth-wise speed; AOTInductor fuses the sum into the next kernels. Measured
+    2026-12-22 on 2 cores (README, Benchmarks): the compiled network with it 0.81x the time
+    without, the eager one slower with it, so only :mod:`trav_nav.model.compiled` uses it.
+    """
+
+    def __init__(self, conv: nn.Conv2d) -> None:
+        super().__init__()
+        if not (isinstance(conv, nn.Conv2d) and conv.groups == conv.out_channels and conv.in_channels > conv.groups):
+            raise ValueError(f"DepthwiseGroupSum needs a grouped conv with one output per group, got {conv}")
+        if conv.padding_mode != "zeros" or isinstance(conv.padding, str):
+            raise ValueError(f"DepthwiseGroupSum needs explicit zero padding, got {conv}")
+        self.in_channels, self.out_channels = conv.in_channels, conv.out_channels
+        self.per_group = conv.in_channels // conv.groups
+        self.stride, self.padding, self.dilation = conv.stride, conv.padding, conv.dilation
+        # (out, per_group, kh, kw) -> one (1, kh, kw) kernel per input channel, in input order
+        self.register_buffer("weight", conv.weight.detach().reshape(conv.in_channels, 1, *conv.kernel_size).clone())
+        bias = None if conv.bias is None else conv.bias.detach().view(1, -1, 1, 1).clone()
+        self.register_buffer("bias", bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = F.conv2d(x, self.weight, None, self.stride, self.padding, self.dilation, self.in_channels)
+        b, _, h, w = y.shape
+        y = y.view(b, self.out_channels, self.per_group, h, w).sum(2)
+        return y if self.bias is None else y + self.bias
+
+
+def grouped_convs_as_depthwise_sums(module: nn.Module) -> int:
+    """Replace (in place) every grouped convolution of ``module`` with one output channel per
+    group and more than one input channel per group by :class:`DepthwiseGroupSum`; returns how
+    many. 1x1 and depth-wise convolutions stay. For a copy that is deployed (the state dict changes)."""
+    n = 0
+    for parent in list(module.modules()):
+        for name, child in list(parent.named_children()):
+            if (isinstance(child, nn.Conv2d) and child.groups > 1 and child.groups == child.out_channels
+                    and child.in_channels > child.groups and child.kernel_size != (1, 1)):
+                setattr(parent, name, DepthwiseGroupSum(child))
                 n += 1
     return n
