@@ -98,7 +98,9 @@ $(STAMPS)/ws: $(STAMPS)/venv $(STAMPS)/underlay package.xml CMakeLists.txt setup
 # The default bundle compiled for this machine (AOTInductor, about a minute on 2 cores, once per
 # bundle, machine and torch version; kept in ~/.cache/trav_nav/aoti), which the perception node's
 # `runtime: auto` runs. Where it cannot be built, the eager runtime runs and set-up goes on.
-$(STAMPS)/compiled: $(STAMPS)/ws models/trav_nav_default.bundle
+# The compile recipe is part of the package's name: a change of it (compiled.py, runtime.py)
+# needs a new package, or `auto` would fall back to eager.
+$(STAMPS)/compiled: $(STAMPS)/ws models/trav_nav_default.bundle src/trav_nav/model/compiled.py src/trav_nav/model/runtime.py
 	@echo "== the default bundle compiled for this machine (trav_nav bundle-compile)"
 	@if $(RUN_ENV) trav_nav bundle-compile --frames 0; then touch $@; \
 	  else echo "WARNING: no compiled bundle: the perception node runs the eager runtime (see README, The model bundle)"; fi
