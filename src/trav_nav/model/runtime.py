@@ -130,9 +130,10 @@ class DepthwiseGroupSum(nn.Module):
     then the sum of each group's channels, plus the bias. Same result within float rounding.
 
     oneDNN runs such convolutions (5 input channels per group in ESPNetv2's pyramid merge) far
-    below its depth-wise speed; AOTInductor fuses the sum into the next kernels. Measured
-    2026-12-22 on 2 cores (README, Benchmarks): the compiled network with it 0.81x the time
-    without, the eager one slower with it, so only :mod:`trav_nav.model.compiled` uses it.
+    below its depth-wise speed (one 80 -> 16 at 240x128: 8 ms, as depth-wise conv and sum 2.2 ms).
+    Measured 2026-12-22 on 2 cores (README, Benchmarks): the compiled network with it and
+    freezing 0.81x the time of the plain package; the eager network is slower with it, so only
+    :mod:`trav_nav.model.compiled` uses it.
     """
 
     def __init__(self, conv: nn.Conv2d) -> None:
