@@ -65,3 +65,19 @@ def test_command_line_rejects_bad_houses(capsys):
 
     assert main(["unseen-objects", "--houses", "C2", "--model", "plant_everywhere"]) == 2
     assert "houses are <variant><seed>" in capsys.readouterr().err
+
+
+def test_command_line_map_settings(tmp_path, capsys):
+    import json
+
+    from trav_nav.cli import main
+
+    assert main(["unseen-objects", "--model", "plant_everywhere", "--map", "standing_net=false"]) == 2
+    assert "measures the map with the safety net on and off" in capsys.readouterr().err
+    assert main(["unseen-objects", "--model", "plant_everywhere", "--map", "foot_top=0.07"]) == 2
+    assert "unknown voxel map setting 'foot_top'" in capsys.readouterr().err
+    out = tmp_path / "run"
+    assert main(["unseen-objects", "--model", "plant_everywhere", "--houses", "B3", "--objects", "1",
+                 "--closed-loop-houses", "", "--map", "standing_foot_top=0.07", "--out", str(out)]) == 0
+    config = json.loads((out / "unseen_objects.json").read_text())["config"]
+    assert config["voxel_map"]["standing_foot_top"] == 0.07

@@ -8,6 +8,8 @@ from typing import Any, Dict, Tuple
 from ..base.constants import DEFAULT_BUNDLE
 from ..experiments.closed_loop import GroundTruthPerception
 from ..experiments.unseen_objects import PlantEverywhere, UnseenConfig, evaluate
+from ..mapping.voxel_map import VoxelMapConfig
+from .common import map_settings
 
 
 def _houses(text: str) -> Tuple[Tuple[str, int], ...]:
@@ -31,6 +33,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--object-seed", type=int, default=d.object_seed, help="seed of the objects (default: %(default)s)")
     parser.add_argument("--closed-loop-houses", default="A2,B3",
                         help="houses of the closed-loop trials, objects in the path ('' = none; default: %(default)s)")
+    parser.add_argument("--map", dest="map_settings", action="append", default=[], metavar="KEY=VALUE",
+                        help="a setting of the voxel map (a field of trav_nav.mapping.voxel_map.VoxelMapConfig), e.g. "
+                             "--map standing_foot_top=0.07; repeatable; not standing_net: the command measures the map "
+                             "with the safety net on and off")
     parser.add_argument("--out", default="out/unseen_objects", help="output folder (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
 
@@ -38,8 +44,11 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
+        settings = map_settings(args.map_settings)
+        if "standing_net" in settings:
+            raise ValueError("--map standing_net: the command measures the map with the safety net on and off")
         cfg = UnseenConfig(houses=_houses(args.houses), look_seed=args.look_seed, objects_per_house=args.objects,
-                           object_seed=args.object_seed)
+                           object_seed=args.object_seed, voxel_map=VoxelMapConfig(**settings))
         closed_houses = _houses(args.closed_loop_houses)
     except ValueError as e:
         sys.stderr.write(f"trav_nav unseen-objects: {e}\n")
