@@ -39,6 +39,13 @@ def standing_cells(voxel_size: float, min_height: float = STANDING_MIN_HEIGHT,
     return lo, hi
 
 
+def foot_band(foot_height: float = STANDING_FOOT_HEIGHT, foot_top: float = STANDING_FOOT_TOP,
+              min_height: float = STANDING_MIN_HEIGHT) -> Tuple[float, float]:
+    """The heights ``[lo, hi)`` [m] of a column's foot points: ``foot_height`` up to ``foot_top``,
+    or up to the band's bottom ``min_height`` where that is lower."""
+    return foot_height, min(foot_top, min_height)
+
+
 def column_index(keys: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """For (M,) sorted non-empty voxel keys: (M,) bool first voxel of its (x, y) column (the
     lowest), and (M,) int64 column index 0..K-1."""

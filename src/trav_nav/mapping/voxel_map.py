@@ -74,6 +74,7 @@ from trav_nav.base.standing import (
     STANDING_MAX_HEIGHT,
     STANDING_MIN_HEIGHT,
     column_index,
+    foot_band,
     standing_cells,
     standing_columns,
 )
@@ -185,8 +186,9 @@ class VoxelMapConfig:
 
     def foot_band(self) -> Tuple[float, float]:
         """The heights ``[lo, hi)`` [m] of a column's foot points: ``standing_foot_height`` up to
-        ``standing_foot_top``, or up to the band's bottom where that is lower."""
-        return self.standing_foot_height, min(self.standing_foot_top, self.standing_min_height)
+        ``standing_foot_top``, or up to the band's bottom where that is lower
+        (:func:`trav_nav.base.standing.foot_band`)."""
+        return foot_band(self.standing_foot_height, self.standing_foot_top, self.standing_min_height)
 
 
 @dataclass

@@ -53,6 +53,7 @@ from ..base.standing import (
     standing_cells,
     standing_columns,
 )
+from ..base.standing import foot_band as standing_foot_band
 from ..data.recording import Recording, RecordingError, read_tum
 
 log = logging.getLogger(__name__)
@@ -220,7 +221,7 @@ def standing_voxels(map_keys: np.ndarray, foot: np.ndarray, traversed: np.ndarra
 
     Args:
         map_keys: (K,) sorted unique voxel keys of the traversal's map, of side ``voxel_size`` [m].
-        foot: (K,) points per voxel in the foot band ``[STANDING_FOOT_HEIGHT, STANDING_FOOT_TOP)``.
+        foot: (K,) points per voxel in the default foot band (:func:`~trav_nav.base.standing.foot_band`).
     """
     map_keys = np.asarray(map_keys, dtype=np.int64)
     if map_keys.size == 0:
@@ -293,6 +294,15 @@ def _interpolate_pose(stamps: np.ndarray, poses: np.ndarray, t: float) -> np.nda
     return T
 
 
+def _pose_source(rec: Recording, trajectory: Optional[PathLike]) -> Tuple[object, np.ndarray, np.ndarray]:
+    """(the source of the frames' depth and poses, their recording frame indices, the trajectory the
+    body sweeps): the recording itself, or with a TUM ``trajectory`` a :class:`TrajectoryOverride`."""
+    if trajectory is None:
+        return rec, np.arange(len(rec)), rec.T_map_base
+    source = TrajectoryOverride(rec, trajectory)
+    return source, source.frames, source.trajectory
+
+
 @dataclass
 class MaskResult:
     """Where the masks went and what the map held."""
@@ -318,11 +328,9 @@ def make_masks(recording_dir: PathLike, cfg: MaskConfig, out_dir: Optional[PathL
         trajectory: optional TUM file of base_link in the map frame replacing ``base_poses.txt``.
     """
     rec = Recording(recording_dir)
-    source = TrajectoryOverride(rec, trajectory) if trajectory is not None else rec
-    frames = source.frames if trajectory is not None else np.arange(len(rec))
-    sweep_poses = source.trajectory if trajectory is not None else rec.T_map_base
+    source, frames, sweep_poses = _pose_source(rec, trajectory)
     out = Path(out_dir) if out_dir is not None else Path(recording_dir) / MASK_DIR
-    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=(STANDING_FOOT_HEIGHT, STANDING_FOOT_TOP))
+    map_keys, foot = build_voxel_map(source, cfg, show, foot_band=standing_foot_band())
     traversed = swept_voxels(map_keys, sweep_poses, cfg)
     standing = standing_voxels(map_keys, foot, traversed, cfg.voxel_size)
     log.info("voxel map: %d voxels, %d traversed, %d standing", map_keys.size, traversed.size, standing.size)
@@ -429,10 +437,10 @@ def swept_corridor(T_map_base: np.ndarray, cfg: MaskConfig, resolution: float = 
     return SweptCorridor(origin, resolution, grid.astype(bool), z0 + cfg.body_z_min, z0 + cfg.body_z_max)
 
 
-def _mask_source(recording_dir: PathLike, mask_dir: Path) -> Tuple[Recording, object, MaskConfig, Optional[np.ndarray]]:
-    """(the recording, the frames' pose source the masks were made with, their config, the sweep's
-    trajectory), from the mask folder's masks.json; the config is None where that file is missing
-    or unreadable (masks of other origin)."""
+def _mask_source(recording_dir: PathLike, mask_dir: Path) -> Tuple[Recording, object, np.ndarray, Optional[MaskConfig], np.ndarray]:
+    """(the recording, the source of the frames' depth and poses the masks were made with, their
+    recording frame indices, their config, the sweep's trajectory), from the mask folder's
+    masks.json; the config is None where that file is missing or unreadable (masks of other origin)."""
     rec = Recording(recording_dir)
     try:
         doc = json.loads((mask_dir / "masks.json").read_text())
@@ -441,11 +449,9 @@ def _mask_source(recording_dir: PathLike, mask_dir: Path) -> Tuple[Recording, ob
         trajectory = doc.get("trajectory")
     except (OSError, ValueError, KeyError, TypeError) as e:
         log.warning("%s: no readable masks.json (%s); the swept corridor is not measured", mask_dir, e)
-        return rec, rec, None, None
-    if trajectory:
-        source = TrajectoryOverride(rec, trajectory)
-        return rec, source, cfg, source.trajectory
-    return rec, rec, cfg, rec.T_map_base
+        cfg, trajectory = None, None
+    source, frames, sweep = _pose_source(rec, trajectory)
+    return rec, source, frames, cfg, sweep
 
 
 def evaluate_masks(recording_dir: PathLike, mask_dir: Optional[PathLike] = None) -> Dict:
@@ -459,11 +465,11 @@ def evaluate_masks(recording_dir: PathLike, mask_dir: Optional[PathLike] = None)
     ``corridor_mask_share`` = the share of mask pixels in it.
     """
     mask_dir = Path(mask_dir) if mask_dir is not None else Path(recording_dir) / MASK_DIR
-    rec, source, cfg, sweep = _mask_source(recording_dir, mask_dir)
+    rec, source, source_frames, cfg, sweep = _mask_source(recording_dir, mask_dir)
     if not rec.has_ground_truth:
         raise RecordingError(f"{recording_dir} has no simulator ground truth (gt_class/, gt_trav/)")
     corridor = swept_corridor(sweep, cfg) if cfg is not None else None
-    position = {int(f): i for i, f in enumerate(source.frames)} if isinstance(source, TrajectoryOverride) else None
+    position = {int(f): i for i, f in enumerate(source_frames)}  # recording frame -> index into source
     tp = gt = pos = 0
     in_gt = in_tp = in_pos = 0
     per_cov, per_prec = [], []
@@ -480,7 +486,7 @@ def evaluate_masks(recording_dir: PathLike, mask_dir: Optional[PathLike] = None)
             per_cov.append(hit / trav.sum())
         if mask.any():
             per_prec.append(hit / mask.sum())
-        i = f if position is None else position.get(f)
+        i = position.get(f)
         if corridor is not None and i is not None:
             points, idx = rec.camera.backproject(source.depth(i))
             inside = np.zeros(mask.size, dtype=bool)
