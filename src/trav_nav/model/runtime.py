@@ -138,7 +138,7 @@ class DepthwiseGroupSum(nn.Module):
 
     def __init__(self, conv: nn.Conv2d) -> None:
         super().__init__()
-        if not (isinstance(conv, nn.Conv2d) and conv.groups == conv.out_channels and conv.in_channels > conv.groups):
+        if not self.applies_to(conv):
             raise ValueError(f"DepthwiseGroupSum needs a grouped conv with one output per group, got {conv}")
         if conv.padding_mode != "zeros" or isinstance(conv.padding, str):
             raise ValueError(f"DepthwiseGroupSum needs explicit zero padding, got {conv}")
@@ -149,6 +149,12 @@ class DepthwiseGroupSum(nn.Module):
         self.register_buffer("weight", conv.weight.detach().reshape(conv.in_channels, 1, *conv.kernel_size).clone())
         bias = None if conv.bias is None else conv.bias.detach().view(1, -1, 1, 1).clone()
         self.register_buffer("bias", bias)
+
+    @staticmethod
+    def applies_to(module: nn.Module) -> bool:
+        """Whether ``module`` is a convolution with one output channel per group and more than one
+        input channel per group."""
+        return isinstance(module, nn.Conv2d) and module.groups == module.out_channels and module.in_channels > module.groups
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = F.conv2d(x, self.weight, None, self.stride, self.padding, self.dilation, self.in_channels)
@@ -164,8 +170,7 @@ def grouped_convs_as_depthwise_sums(module: nn.Module) -> int:
     n = 0
     for parent in list(module.modules()):
         for name, child in list(parent.named_children()):
-            if (isinstance(child, nn.Conv2d) and child.groups > 1 and child.groups == child.out_channels
-                    and child.in_channels > child.groups and child.kernel_size != (1, 1)):
+            if DepthwiseGroupSum.applies_to(child) and child.groups > 1 and child.kernel_size != (1, 1):
                 setattr(parent, name, DepthwiseGroupSum(child))
                 n += 1
     return n
