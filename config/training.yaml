@@ -25,6 +25,8 @@ simulate:                        # stand-in data from the simulator (`trav_nav s
   camera_height: 480
   traversal_rate: 2.0            # camera rate of the recorded traversal of Greenhouse B [Hz]
   traversal_max_time: 0.0        # stop the traversal after this much sim time [s] (0 = the whole traversal)
+  extra_traversals: []           # further dates of the house driven the same way, each data/traversal_<date> (e.g. [A]);
+                                 # with masks.recording unset they are drives of the TEM too ([] = B's drive only)
 
 drive:                           # a robot's own drive as the training data (`trav_nav build-model --bag`)
   bag: ""                        # rosbag of the drive: its frames are the target images and the traversal ("" = simulate)
@@ -82,6 +84,8 @@ ssm:                             # the SSM on the pseudo-labelled target images 
 masks:                           # traversability masks of the recorded traversal (`trav_nav make-masks`)
   recording: ""                  # traversal recording; default <work_dir>/data/greenhouse_B (drive.bag: data/drive)
   trajectory: ""                 # optional TUM file of base_link (e.g. RTAB-Map) replacing base_poses.txt
+  more_recordings: []            # recording folders of further drives (other paths, dates, houses): masks_<k>/ each,
+                                 # the TEM and P(z_tau|tau) learn from all drives together
   voxel_size: 0.05               # [m]
   body_length: 0.60              # [m] robot body box along base_link x
   body_width: 0.50               # [m] along y

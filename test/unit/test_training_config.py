@@ -115,6 +115,32 @@ def test_validation_lists_every_problem(tmp_path):
         validate_config(bad)
     missing = config_problems(update_config(TrainingConfig(), {"work_dir": str(tmp_path)}), require_data=True)
     assert len(missing) == 5 and all("no such folder" in m for m in missing)  # 3 source datasets, Greenhouse A and B
+    more = config_problems(update_config(TrainingConfig(), {"work_dir": str(tmp_path), "simulate": {"extra_traversals": ["A"]}}),
+                           require_data=True)
+    assert len(more) == 6 and f"simulate.extra_traversals: A (default): no such folder {tmp_path / 'data' / 'traversal_A'}" in more
+
+
+def test_further_drives_are_checked_and_resolved_in_order(tmp_path):
+    from trav_nav.base.constants import GREENHOUSE_DATES
+    from trav_nav.sim.greenhouse import _VARIANTS
+
+    assert tuple(_VARIANTS) == GREENHOUSE_DATES  # the dates extra_traversals may name are the simulator's
+    problems = "\n".join(config_problems(load_config(overrides=[
+        "simulate.extra_traversals=[B, C]", f"masks.more_recordings=[{tmp_path}, {tmp_path}, {tmp_path / 'none'}]"])))
+    for text in ("simulate.extra_traversals: 'B' is not a further date of the house; choose from A",
+                 "simulate.extra_traversals: 'C' is not", f"masks.more_recordings[2]: no such folder {tmp_path / 'none'}",
+                 "masks.more_recordings names a folder twice"):
+        assert text in problems
+    assert "names a date twice" in "\n".join(config_problems(load_config(overrides=["simulate.extra_traversals=[A, A]"])))
+    work = tmp_path / "run"
+    cfg = load_config(overrides=[f"work_dir={work}", "simulate.extra_traversals=[A]", f"masks.more_recordings=[{tmp_path / 'x'}]"])
+    assert pipeline.traversal_dirs(cfg) == [work / "data" / "greenhouse_B", work / "data" / "traversal_A", tmp_path / "x"]
+    assert pipeline.mask_dirs(cfg) == [work / "masks", work / "masks_1", work / "masks_2"]
+    # a drive of one's own as the first: the simulator's other dates are of another house, so they do not join
+    own = apply_overrides(cfg, [f"masks.recording={tmp_path / 'own'}"])
+    assert pipeline.traversal_dirs(own) == [tmp_path / "own", tmp_path / "x"]
+    assert pipeline.traversal_dirs(apply_overrides(cfg, ["drive.bag=run.bag"])) == [work / "data" / "drive", tmp_path / "x"]
+    assert pipeline.traversal_dirs(TrainingConfig()) == [pipeline.traversal_dir(TrainingConfig())]
 
 
 def test_build_model_rejects_a_bad_config_before_any_step(tmp_path, capsys):

@@ -120,3 +120,23 @@ def test_source_stand_in_in_several_scenes(tmp_path):
     assert len(data) == 3
     first = data[0].rgb.astype(int)
     assert all(np.abs(data[i].rgb.astype(int) - first).mean() > 3 for i in (1, 2))
+
+
+def test_simulated_data_records_the_extra_dates_like_greenhouse_b(tmp_path):
+    # simulate.extra_traversals: [A] drives the same house's date A as B's traversal is driven,
+    # into data/traversal_A; a rerun with the same settings keeps it (marker), as every part.
+    from trav_nav.datagen.simdata import simulate_training_data
+
+    cfg = update_config(TrainingConfig(), {
+        "input_width": 32, "input_height": 24,
+        "simulate": {"target_frames": 1, "source_frames": 1, "camera_width": 32, "camera_height": 24, "traversal_rate": 2.0,
+                     "traversal_max_time": 0.6, "extra_traversals": ["A"]},
+    })
+    summary = simulate_training_data(cfg, tmp_path)
+    b, a = Recording(tmp_path / "greenhouse_B"), Recording(tmp_path / "traversal_A")
+    assert summary["traversal_A"] == len(a) == len(b) > 0  # the same drive and rate, another date
+    assert a.meta["greenhouse"] == "A" and b.meta["greenhouse"] == "B"
+    np.testing.assert_allclose(np.stack([f.T_map_base for f in a]), np.stack([f.T_map_base for f in b]))
+    stamp = (tmp_path / "traversal_A" / ".simulated.json").stat().st_mtime_ns
+    simulate_training_data(cfg, tmp_path)
+    assert (tmp_path / "traversal_A" / ".simulated.json").stat().st_mtime_ns == stamp

@@ -116,3 +116,32 @@ def test_camera_effect_copies_train_the_tem_and_stay_out_of_calibration(run):
     assert json.loads((work / "tem" / "features.json").read_text())["copies"] == 1
     cal = pipeline.step_calibrate(cfg)
     assert cal["mask_frames"] == frames
+
+
+def test_a_second_drive_joins_the_masks_the_tem_and_the_tables(run, tmp_path):
+    # masks.more_recordings: the other date of the house, driven the same way; its masks go to
+    # masks_1/, the TEM's cache and loss hold both drives' frames in order, the tables count both.
+    cfg, _ = run
+    work = pipeline.work_dir(cfg)
+    second = tmp_path / "traversal_A"
+    record_straight_drive("A", second, 0, 128, 96, step=0.9, paths=1)
+    cfg = apply_overrides(cfg, [f"masks.more_recordings=[{second}]", "tem.epochs=1"])
+    masks = pipeline.step_make_masks(cfg)
+    first, other = (len(pipeline.mask_frames(d)) for d in pipeline.mask_dirs(cfg))
+    assert pipeline.mask_dirs(cfg)[1] == work / "masks_1" and first > 0 and other > 0
+    assert masks["frames"] == first + other and masks["recordings"] == [str(pipeline.traversal_dir(cfg)), str(second)]
+    assert [d["frames"] for d in masks["drives"]] == [first, other]
+    fractions = [d["positive_pixel_fraction"] for d in masks["drives"]]
+    assert masks["positive_pixel_fraction"] == pytest.approx((first * fractions[0] + other * fractions[1]) / (first + other))
+    assert json.loads((work / "masks_summary.json").read_text())["frames"] == first + other
+    tem = pipeline.step_train_tem(cfg)
+    assert tem["train_frames"] + tem["heldout_frames"] == first + other
+    feats = np.load(str(work / "tem" / "features.npy"), mmap_mode="r")
+    assert len(feats) == first + other
+    assert [d[0] for d in json.loads((work / "tem" / "features.json").read_text())["drives"]] == masks["recordings"]
+    cal = pipeline.step_calibrate(cfg)
+    assert cal["mask_frames"] == first + other
+    assert cal["trav_counts"].sum() == pytest.approx((first + other) * 64 * 96 * (1.0 - tem["ignored_pixel_fraction"]))
+    report = (work / "test.report.md")
+    pipeline.write_training_report(cfg, pipeline.report_path(cfg))
+    assert "The masks' 2 drives" in report.read_text()

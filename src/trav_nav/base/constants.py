@@ -19,6 +19,9 @@ import numpy as np
 #: Equal-width bins of the normalised traversability in [0, 1]: bin b holds [b / 20, (b + 1) / 20).
 TRAV_BINS = 20
 
+#: The dates of a simulated house (:mod:`trav_nav.sim.greenhouse`): A the earlier, B the later, denser one.
+GREENHOUSE_DATES = ("A", "B")
+
 #: The paper's operating threshold of the TEM output (traversable above it).
 PAPER_THRESHOLD = 0.75
 

@@ -8,7 +8,9 @@
   in one look or several (``simulate.target_looks``)
   (a recording folder; its ground truth is stored apart and used only to evaluate);
 - ``greenhouse_B/``: the recorded traversal of Greenhouse B (:mod:`trav_nav.datagen.record`), from which the
-  traversability masks are built.
+  traversability masks are built;
+- ``traversal_<date>/``: the same traversal on the house's other dates (``simulate.extra_traversals``),
+  further drives for the masks and the TEM.
 
 A run on a robot's own drive (``build-model --bag``) needs only the source stand-ins of the
 domains that ``sources.roots`` leaves unset (:func:`step_source_stand_ins`).
@@ -191,10 +193,11 @@ def simulate_training_data(cfg: "TrainingConfig", data_dir: Path) -> Dict:
     summary["greenhouse_A"] = key["n"]
     rate, max_time = sc.traversal_rate, sc.traversal_max_time
     key = {"seed": seed, "size": [cw, ch], "rate": rate, "max_time": max_time}
-    if not _done(data_dir / "greenhouse_B", key):
-        record_traversal("B", data_dir / "greenhouse_B", seed, cw, ch, rate, max_time)
-        _mark(data_dir / "greenhouse_B", key)
-    summary["greenhouse_B"] = json.loads((data_dir / "greenhouse_B" / "meta.json").read_text())["num_frames"]
+    for variant, name in [("B", "greenhouse_B")] + [(v, f"traversal_{v}") for v in sc.extra_traversals]:
+        if not _done(data_dir / name, key):
+            record_traversal(variant, data_dir / name, seed, cw, ch, rate, max_time)
+            _mark(data_dir / name, key)
+        summary[name] = json.loads((data_dir / name / "meta.json").read_text())["num_frames"]
     return summary
 
 

@@ -30,7 +30,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 import yaml
 
-from ..base.constants import PAPER_THRESHOLD
+from ..base.constants import GREENHOUSE_DATES, PAPER_THRESHOLD
 from ..base.io_utils import PathLike, write_text_atomic
 from .common import DERIVED, FitConfig
 from .masks import MaskConfig
@@ -48,6 +48,11 @@ class ConfigError(ValueError):
 
 
 # ----------------------------------------------------------------------------- the tree
+#: Dates of the simulated house that ``simulate.extra_traversals`` may add: all but B, whose
+#: traversal (``data/greenhouse_B``) is always recorded.
+EXTRA_TRAVERSAL_DATES = tuple(v for v in GREENHOUSE_DATES if v != "B")
+
+
 @dataclass(frozen=True)
 class SimulateConfig:
     """Stand-in data from the simulator (``trav_nav simulate-data``)."""
@@ -66,6 +71,10 @@ class SimulateConfig:
     camera_height: int = 480
     traversal_rate: float = 2.0  #: camera rate of the recorded traversal of Greenhouse B [Hz]
     traversal_max_time: float = 0.0  #: stop the traversal after this much simulated time [s]; 0 = the whole traversal
+    #: dates of further traversals of the same house, each recorded like Greenhouse B's into
+    #: ``data/traversal_<date>``; with ``masks.recording`` unset they join the TEM's drives
+    #: (:func:`trav_nav.training.pipeline.traversal_dirs`); [] = Greenhouse B's drive only
+    extra_traversals: List[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -124,6 +133,10 @@ class MasksConfig(MaskConfig):
 
     recording: str = ""  #: recording folder of the traversal; default <work_dir>/data/greenhouse_B (drive.bag: data/drive)
     trajectory: str = ""  #: TUM file of base_link replacing the recording's base_poses.txt; "" = none
+    #: recording folders of further drives (other paths, dates, houses): each gets its own masks
+    #: (``masks_<k>/``), and the TEM trains and calibrates on all of them together; their
+    #: trajectories are their own base_poses.txt
+    more_recordings: List[str] = field(default_factory=list)
 
     def mask_config(self) -> MaskConfig:
         """The :class:`MaskConfig` part (what :func:`~trav_nav.training.masks.make_masks` takes)."""
@@ -420,6 +433,12 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
         p.append(f"simulate.source_scenes ({s.source_scenes}) must not exceed simulate.source_frames ({s.source_frames})")
     positive("simulate.traversal_rate", s.traversal_rate)
     at_least("simulate.traversal_max_time", s.traversal_max_time, 0)
+    for v in s.extra_traversals:
+        if v not in EXTRA_TRAVERSAL_DATES:
+            p.append(f"simulate.extra_traversals: {v!r} is not a further date of the house; choose from "
+                     f"{', '.join(EXTRA_TRAVERSAL_DATES)} (B is the main traversal, data/greenhouse_B)")
+    if len(set(s.extra_traversals)) != len(s.extra_traversals):
+        p.append(f"simulate.extra_traversals names a date twice: {s.extra_traversals}")
 
     dr = cfg.drive
     if dr.bag and not Path(dr.bag).is_file():
@@ -473,6 +492,10 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
         folder("masks.recording", m.recording)
     if m.trajectory and not Path(m.trajectory).is_file():
         p.append(f"masks.trajectory: no such file {m.trajectory}")
+    for k, r in enumerate(m.more_recordings):
+        folder(f"masks.more_recordings[{k}]", r)
+    if len(set(m.more_recordings)) != len(m.more_recordings):
+        p.append(f"masks.more_recordings names a folder twice: {m.more_recordings}")
     for name in ("voxel_size", "body_length", "body_width", "sweep_step", "max_range"):
         positive(f"masks.{name}", getattr(m, name))
     if not m.body_z_max > m.body_z_min:
@@ -511,6 +534,8 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
                 folder("pseudo_labels.target (default)", str(data / "greenhouse_A"))
             if not m.recording:
                 folder("masks.recording (default)", str(data / "greenhouse_B"))
+                for v in s.extra_traversals:
+                    folder(f"simulate.extra_traversals: {v} (default)", str(data / f"traversal_{v}"))
     return p
 
 

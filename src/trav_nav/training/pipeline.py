@@ -19,11 +19,13 @@ Layout of ``work_dir``::
     data/sources/<domain>/      labelled source datasets (simulator stand-ins, published formats)
     data/greenhouse_A/          recording of Greenhouse A (its RGB = the unlabeled target images)
     data/greenhouse_B/          recording of the traversal of Greenhouse B (TEM training)
+    data/traversal_<date>/      simulate.extra_traversals: the same traversal on another date (TEM training)
     data/drive/                 with drive.bag: the bag's recording, in place of both greenhouses
     source_models/<domain>/     model.pt + checkpoints/
     pseudo_labels/              <frame>.png, split.json, stats.json
     ssm/                        model.pt + checkpoints/
     masks/                      <frame>.png, masks.json, report.json; standing/<frame>.png (negative masks)
+    masks_<k>/                  the same for the k-th further drive (traversal_dirs; masks_summary.json: all drives)
     tem/                        features.npy (cache), model.pt + checkpoints/
     calibration.json            c, P(z_o | l), P(z_tau | tau)
     report.json                 summaries of all steps, ``warnings`` about weak steps
@@ -98,6 +100,22 @@ def traversal_dir(cfg: Config) -> Path:
     if cfg.masks.recording:
         return Path(cfg.masks.recording)
     return drive_dir(cfg) if cfg.drive.bag else work_dir(cfg) / "data" / "greenhouse_B"
+
+
+def traversal_dirs(cfg: Config) -> List[Path]:
+    """Every drive the masks and the TEM learn from: :func:`traversal_dir` first, then the
+    simulator's traversals of the house's other dates (``simulate.extra_traversals``,
+    ``data/traversal_<date>``; only where the first drive is the simulator's, neither
+    ``masks.recording`` nor ``drive.bag`` set), then ``masks.more_recordings``."""
+    dirs = [traversal_dir(cfg)]
+    if not cfg.masks.recording and not cfg.drive.bag:
+        dirs += [work_dir(cfg) / "data" / f"traversal_{v}" for v in cfg.simulate.extra_traversals]
+    return dirs + [Path(r) for r in cfg.masks.more_recordings]
+
+
+def mask_dirs(cfg: Config) -> List[Path]:
+    """The masks folder of each drive of :func:`traversal_dirs`: ``masks/``, ``masks_1/``, ``masks_2/``, ..."""
+    return [work_dir(cfg) / ("masks" if k == 0 else f"masks_{k}") for k in range(len(traversal_dirs(cfg)))]
 
 
 def source_root(cfg: Config, domain: str) -> Path:
@@ -266,19 +284,51 @@ def step_train_ssm(cfg: Config, resume: bool = False) -> Dict:
 
 
 def step_make_masks(cfg: Config) -> Dict:
-    """Traversability masks of the recorded traversal; coverage/precision against the simulator's GT if present.
+    """Traversability masks of every drive (:func:`traversal_dirs`, each into its folder of
+    :func:`mask_dirs`); coverage/precision against the simulator's GT where a drive has it.
+    Several drives: :func:`combine_mask_summaries`.
 
     Distributed: rank 0 makes them, the others wait and return its summary."""
     ctx = start_step(cfg, "make-masks")
-    out = work_dir(cfg) / "masks"
+    summary_path = work_dir(cfg) / "masks_summary.json"
     if ctx.is_main:
-        summary = _make_masks(cfg, out)
+        drives = list(zip(traversal_dirs(cfg), mask_dirs(cfg)))
+        per = [_make_masks(cfg, rec, out, (cfg.masks.trajectory or None) if k == 0 else None, k, len(drives))
+               for k, (rec, out) in enumerate(drives)]
+        summary = per[0] if len(per) == 1 else combine_mask_summaries(per)
+        write_json_atomic(summary_path, _json(summary))
+        print_warnings(update_report(cfg, "masks", summary), "masks")
     barrier(ctx)
-    return summary if ctx.is_main else json.loads((out / "report.json").read_text())
+    return summary if ctx.is_main else json.loads(summary_path.read_text())
 
 
-def _make_masks(cfg: Config, out: Path) -> Dict:
-    recording, trajectory = traversal_dir(cfg), cfg.masks.trajectory or None
+#: Counts of a drive's masks summary that :func:`combine_mask_summaries` adds up.
+_SUMMED_MASK_KEYS = ("frames", "map_voxels", "traversed_voxels", "standing_voxels", "seconds")
+#: Pixel fractions that it averages over the drives, weighted by their frames.
+_AVERAGED_MASK_KEYS = ("positive_pixel_fraction", "negative_pixel_fraction")
+
+
+def combine_mask_summaries(per: List[Dict[str, Any]]) -> Dict[str, Any]:
+    """One masks summary of several drives: the first drive's, with the counts of
+    :data:`_SUMMED_MASK_KEYS` summed and the fractions of :data:`_AVERAGED_MASK_KEYS` averaged
+    weighted by frames (what the TEM trains on); ``recordings`` and ``drives`` (every drive's own
+    summary) added. The ground-truth figures (``eval_*``) stay the first drive's; ``drives`` has
+    each one's."""
+    if not per:
+        raise ValueError("no drives to combine")
+    out = dict(per[0])
+    frames = np.array([float(d["frames"]) for d in per])
+    for k in _SUMMED_MASK_KEYS:
+        out[k] = type(per[0][k])(sum(d[k] for d in per))
+    for k in _AVERAGED_MASK_KEYS:
+        out[k] = float(np.dot(frames, [float(d[k]) for d in per]) / max(frames.sum(), 1.0))
+    out["recordings"] = [d["recording"] for d in per]
+    out["drives"] = per
+    return out
+
+
+def _make_masks(cfg: Config, recording: Path, out: Path, trajectory: Optional[str], drive: int = 0, drives: int = 1) -> Dict:
+    """The masks of drive ``drive`` (of ``drives``, from 0): ``recording`` into ``out``, its summary (``report.json`` there)."""
     t0 = time.time()
     result = make_masks(recording, cfg.masks.mask_config(), out, trajectory)
     summary: Dict[str, Any] = {"recording": str(recording), "frames": int(len(result.frames)), "map_voxels": result.num_map_voxels,
@@ -287,58 +337,68 @@ def _make_masks(cfg: Config, out: Path) -> Dict:
                                "seconds": time.time() - t0}
     from ..data.recording import Recording
 
+    which = f" (drive {drive + 1} of {drives}: {recording})" if drives > 1 else ""
     if Recording(recording).has_ground_truth:
         ev = evaluate_masks(recording, out)
         summary.update({f"eval_{k}": v for k, v in ev.items()})
-        print(f"masks: {ev['frames']} frames, coverage of traversable plant pixels {100 * ev['coverage']:.1f} % "
+        print(f"masks{which}: {ev['frames']} frames, coverage of traversable plant pixels {100 * ev['coverage']:.1f} % "
               f"(paper: 40-50 %), precision {100 * ev['precision']:.1f} %; in the swept corridor "
               f"({_pct(_json(ev['corridor_share']))} of them) {_pct(_json(ev['corridor_coverage']))}")
         neg = evaluate_negatives(recording, out)
         summary.update({f"eval_negative_{k}": v for k, v in neg.items()})
-        print(f"negative masks: {100 * neg['coverage']:.1f} % of the non-traversable plant pixels, precision "
+        print(f"negative masks{which}: {100 * neg['coverage']:.1f} % of the non-traversable plant pixels, precision "
               f"{100 * neg['precision']:.1f} %, {100 * neg['traversable_hit']:.2f} % of the traversable plant pixels")
+    elif which:
+        print(f"masks{which}: {summary['frames']} frames, {100 * summary['positive_pixel_fraction']:.2f} % of their pixels")
     write_json_atomic(out / "report.json", _json(summary))
-    print_warnings(update_report(cfg, "masks", summary), "masks")
     return summary
 
 
 def _tem_data(cfg: Config, net, ctx: DistContext,
               negatives: bool = False) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray], int]:
     """Cached TEM features, the masks of the traversal frames, (``negatives``) their negative
-    masks, else None (features computed once), and the number of recorded frames. With
-    ``tem.photometric`` > 0 the cache holds the frames and then ``tem.photometric_copies``
-    camera-effect copies of them (:func:`~trav_nav.training.tem.copy_split`), and the masks repeat
-    for the copies: the first rows, as many as the recorded frames, are those frames."""
+    masks, else None (features computed once), and the number of recorded frames. The frames are
+    those of every drive (:func:`traversal_dirs`), in order, each with its masks
+    (:func:`mask_dirs`). With ``tem.photometric`` > 0 the cache holds the frames and then
+    ``tem.photometric_copies`` camera-effect copies of them
+    (:func:`~trav_nav.training.tem.copy_split`), and the masks repeat for the copies: the first
+    rows, as many as the recorded frames, are those frames."""
     from .common import photometric_jitter
 
     w, h = input_size(cfg)
-    mask_dir = work_dir(cfg) / "masks"
-    frames = mask_frames(mask_dir)
-    if not frames:
-        raise FileNotFoundError(f"no masks in {mask_dir}; run `trav_nav make-masks` first")
+    drives = list(zip(traversal_dirs(cfg), mask_dirs(cfg)))
+    frames = [mask_frames(mask_dir) for _, mask_dir in drives]
+    for (_, mask_dir), f in zip(drives, frames):
+        if not f:
+            raise FileNotFoundError(f"no masks in {mask_dir}; run `trav_nav make-masks` first")
     copies = cfg.tem.copies
-    masks = np.tile(load_masks(mask_dir, frames, w, h), (copies + 1, 1, 1))
-    negatives = np.tile(load_masks(mask_dir, frames, w, h, negative=True), (copies + 1, 1, 1)) if negatives else None
+    masks = np.tile(np.concatenate([load_masks(d, f, w, h) for (_, d), f in zip(drives, frames)]), (copies + 1, 1, 1))
+    if negatives:
+        negatives = np.tile(np.concatenate([load_masks(d, f, w, h, negative=True) for (_, d), f in zip(drives, frames)]),
+                            (copies + 1, 1, 1))
+    else:
+        negatives = None
+    n = sum(len(f) for f in frames)
     path = work_dir(cfg) / "tem" / "features.npy"
     meta_path = path.with_suffix(".json")
     ssm_path = work_dir(cfg) / "ssm" / MODEL_FILE
-    key = {"frames": list(frames), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h],
-           **({"photometric": cfg.tem.photometric, "copies": copies, "seed": cfg.seed} if copies else {})}
+    key = {"frames": list(frames[0]), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h],
+           **({"photometric": cfg.tem.photometric, "copies": copies, "seed": cfg.seed} if copies else {}),
+           **({"drives": [[str(r), list(f)] for (r, _), f in zip(drives, frames)]} if len(drives) > 1 else {})}
     if path.is_file() and meta_path.is_file() and json.loads(meta_path.read_text()) == key:
-        return np.load(str(path), mmap_mode="r"), masks, negatives, len(frames)
+        return np.load(str(path), mmap_mode="r"), masks, negatives, n
     if ctx.is_main:
         from ..data.recording import Recording
         from .images import resize_rgb
 
-        rec = Recording(traversal_dir(cfg))
-        images = np.stack([resize_rgb(rec.rgb(f), w, h) for f in frames])
+        images = np.stack([resize_rgb(rec.rgb(i), w, h) for (r, _), f in zip(drives, frames) for rec in [Recording(r)] for i in f])
         if copies:  # the same frames through other cameras: one draw per copy and frame, seeded
             images = np.concatenate([images] + [photometric_jitter(images, np.random.default_rng([cfg.seed, 3000, k]),
                                                                    cfg.tem.photometric) for k in range(copies)])
         cache_features(net, images, path, ctx.device)
         write_json_atomic(meta_path, key)
     barrier(ctx)
-    return np.load(str(path), mmap_mode="r"), masks, negatives, len(frames)
+    return np.load(str(path), mmap_mode="r"), masks, negatives, n
 
 
 def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
@@ -567,6 +627,11 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
             line += (f"; negative (standing) masks: {m['standing_voxels']} voxels, "
                      f"{_pct(m.get('negative_pixel_fraction'), 2)} of the pixels")
         lines.append(line + ".")
+        drives = m.get("drives") or []
+        if len(drives) > 1:
+            lines.append(f"- The masks' {len(drives)} drives (the TEM and P(z_tau | tau) learn from all of them): "
+                         + "; ".join(f"`{d.get('recording')}` {d.get('frames')} frames, {_pct(d.get('positive_pixel_fraction'), 2)} "
+                                     "of their pixels" for d in drives) + ".")
     t = report.get("train_tem", {})
     if t:
         lines.append(f"- TEM: best held-out loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; "
@@ -604,12 +669,17 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
         lines.append(line + ".")
     evaluation = []
     if "eval_coverage" in m:
-        line = (f"- Masks: coverage of traversable plant pixels {_pct(m['eval_coverage'])} (paper: 40-50 %), "
+        first = " (the first drive)" if len(m.get("drives") or []) > 1 else ""
+        line = (f"- Masks{first}: coverage of traversable plant pixels {_pct(m['eval_coverage'])} (paper: 40-50 %), "
                 f"precision {_pct(m.get('eval_precision'))}")
         if m.get("eval_corridor_coverage") is not None:
             line += (f"; within the corridor the body swept, which holds {_pct(m.get('eval_corridor_share'))} of those pixels, "
                      f"{_pct(m['eval_corridor_coverage'])} (of the mask pixels {_pct(m.get('eval_corridor_mask_share'))} lie in it)")
         evaluation.append(line + ".")
+    for d in (m.get("drives") or [])[1:]:
+        if "eval_coverage" in d:
+            evaluation.append(f"- Masks of `{d.get('recording')}`: coverage {_pct(d['eval_coverage'])}, precision "
+                              f"{_pct(d.get('eval_precision'))}, in the swept corridor {_pct(d.get('eval_corridor_coverage'))}.")
     if "eval_negative_coverage" in m:
         evaluation.append(f"- Negative (standing) masks: {_pct(m.get('eval_negative_coverage'))} of the non-traversable plant "
                           f"pixels, precision {_pct(m.get('eval_negative_precision'))}, "
