@@ -113,6 +113,12 @@ tem:                             # the TEM on frozen SSM features and the masks 
   negatives: none                # known negatives in the loss: none (paper) | standing (masks step: columns standing on
                                  # the floor that the body never swept, mostly stems; target 0 on the counted pixels)
   negative_weight: 20.0          # BCE weight of a known negative pixel (an unlabelled pixel weighs 1; 1 = the loss of none)
+  loss: bce                      # bce (paper: unlabelled pixels as s = 0, output / c) | nnpu (non-negative PU risk, Kiryo et al.
+                                 # 2017, with tem.prior; the output is p(traversable) itself, c = 1; no known negatives)
+  prior: 0.0                     # nnpu: share of traversable pixels among the counted ones (mask + unlabelled), in (0, 1); a bce
+                                 # run's report gives the prior its c implies (train_tem.implied_prior)
+  nnpu_beta: 0.0                 # nnpu: how far below 0 the negative risk may go before the correction step (paper: 0)
+  nnpu_gamma: 1.0                # nnpu: step factor of the correction step (paper: 1)
   photometric: 0.0               # camera effects (as ssm.fit.photometric) on copies of the traversal frames, whose features
                                  # train with the frames' masks (0 = no copies; held-out frames and calibration: no copies)
   photometric_copies: 2          # copies per frame (with photometric > 0; each is a cached feature frame, 7.9 MB)

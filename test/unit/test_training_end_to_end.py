@@ -118,6 +118,28 @@ def test_camera_effect_copies_train_the_tem_and_stay_out_of_calibration(run):
     assert cal["mask_frames"] == frames
 
 
+def test_the_nnpu_risk_runs_through_training_calibration_and_the_bundle(run, tmp_path):
+    # tem.loss nnpu: the TEM's output is p(traversable) itself, so c is 1 from the TEM to the
+    # bundle; the report names the loss and its prior; a bce run's report gives the implied prior.
+    cfg, _ = run
+    work = pipeline.work_dir(cfg)
+    bce = json.loads((work / "report.json").read_text())["train_tem"]
+    assert bce["loss"] == "bce" and bce["implied_prior"] == pytest.approx(min(bce["labelled_share"] / bce["c"], 1.0))
+    cfg = apply_overrides(cfg, ["tem.loss=nnpu", "tem.epochs=2", "tem.unlabeled=all", "tem.negatives=none",
+                                "calibration.negative_share=0", f"bundle.path={tmp_path / 'nnpu.bundle'}",
+                                f"bundle.report={tmp_path / 'nnpu.report.json'}"])
+    with pytest.raises(ValueError, match="tem.loss nnpu needs tem.prior"):
+        pipeline.step_train_tem(cfg)
+    cfg = apply_overrides(cfg, ["tem.prior=0.3"])
+    summary = pipeline.step_train_tem(cfg)
+    assert summary["loss"] == "nnpu" and summary["c"] == 1.0 and summary["prior"] == 0.3 and summary["best_loss"] >= 0.0
+    assert 0.0 < summary["c_estimate"] < 1.0
+    assert pipeline.step_calibrate(cfg)["c"] == 1.0
+    pipeline.step_bundle(cfg)
+    assert load_bundle(tmp_path / "nnpu.bundle").meta.c == 1.0
+    assert "TEM (nnPU, prior 0.300): best held-out risk" in (tmp_path / "nnpu.report.md").read_text()
+
+
 def test_a_second_drive_joins_the_masks_the_tem_and_the_tables(run, tmp_path):
     # masks.more_recordings: the other date of the house, driven the same way; its masks go to
     # masks_1/, the TEM's cache and loss hold both drives' frames in order, the tables count both.

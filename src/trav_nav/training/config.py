@@ -34,7 +34,7 @@ from ..base.constants import GREENHOUSE_DATES, PAPER_THRESHOLD
 from ..base.io_utils import PathLike, write_text_atomic
 from .common import DERIVED, FitConfig
 from .masks import MaskConfig
-from .tem import NEGATIVES_CHOICES, UNLABELED_CHOICES, TemConfig
+from .tem import NEGATIVES_CHOICES, UNLABELED_CHOICES, TemConfig, loss_problem
 
 #: The shipped defaults (repository root / config / training.yaml).
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parents[3] / "config" / "training.yaml"
@@ -517,6 +517,9 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
     if t.negatives not in NEGATIVES_CHOICES:
         p.append(f"tem.negatives must be one of {', '.join(NEGATIVES_CHOICES)}, got {t.negatives!r}")
     positive("tem.negative_weight", t.negative_weight)
+    problem = loss_problem(t.loss, t.prior, t.negatives, t.nnpu_beta, t.nnpu_gamma)
+    if problem:
+        p.append(problem)
 
     positive("calibration.prior", cfg.calibration.prior)
     if not 0.0 <= cfg.calibration.negative_share <= 1.0:

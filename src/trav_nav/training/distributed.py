@@ -92,6 +92,15 @@ def reduce_mean(value: float, weight: float, ctx: DistContext) -> float:
     return float(t[0] / max(float(t[1]), 1e-12))
 
 
+def reduce_sum(values: torch.Tensor, ctx: DistContext) -> torch.Tensor:
+    """``values`` (a tensor of sums) summed over all processes (a copy; the tensor itself without distribution)."""
+    if not ctx.distributed:
+        return values
+    out = values.clone()
+    dist.all_reduce(out)
+    return out
+
+
 def broadcast_state(module: nn.Module, ctx: DistContext, buffers_only: bool = False) -> None:
     """Copy rank 0's buffers (and parameters unless ``buffers_only``) of ``module`` to every process."""
     if not ctx.distributed:

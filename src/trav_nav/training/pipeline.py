@@ -417,7 +417,8 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     summary["mask_plant_share"] = mask_plant_share(plant[:n], masks[:n])
     if ctx.is_main:
         save_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, {"model": net.state_dict(), "net_config": net.config(), "c": summary["c"]})
-        print(f"TEM: c = {summary['c']:.4f}, best held-out BCE {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
+        loss = "nnPU risk" if tem_cfg.loss == "nnpu" else "BCE"
+        print(f"TEM: c = {summary['c']:.4f}, best held-out {loss} {summary['best_loss']:.4f} at epoch {summary['best_epoch']}")
         print_warnings(update_report(cfg, "train_tem", summary), "train_tem")
     barrier(ctx)  # tem/model.pt exists for every rank once this returns
     return summary
@@ -634,8 +635,15 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
                                      "of their pixels" for d in drives) + ".")
     t = report.get("train_tem", {})
     if t:
-        lines.append(f"- TEM: best held-out loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; "
-                     f"c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels).")
+        if t.get("loss") == "nnpu":
+            lines.append(f"- TEM (nnPU, prior {t.get('prior'):.3f}): best held-out risk {_loss(t.get('best_loss'))} at epoch "
+                         f"{t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; c = 1 (the output is p(traversable)); mean output "
+                         f"over held-out mask pixels {t.get('c_estimate', float('nan')):.4f}.")
+        else:
+            lines.append(f"- TEM: best held-out loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, "
+                         f"{t.get('seconds', 0):.0f} s; c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels)"
+                         + (f"; the prior it implies (mask pixels {_pct(t['labelled_share'], 2)} of the counted ones / c): "
+                            f"{t['implied_prior']:.3f}." if "implied_prior" in t else "."))
         if t.get("mask_plant_share") is not None:
             lines.append(f"- Mask pixels that the SSM calls plant: {_pct(t['mask_plant_share'])}.")
         if "unlabeled" in t:

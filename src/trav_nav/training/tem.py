@@ -24,6 +24,13 @@ then trains on those features only:
 * c = p(s = 1 | y = 1) ~ mean of sigmoid(logit) over the mask pixels of a held-out split
   (frames in blocks, so that near-duplicate neighbouring frames do not straddle the split);
   deployment uses clamp(sigmoid / c, 0, 1);
+* the loss (``loss``): ``bce`` above (the paper), or ``nnpu``, the non-negative PU risk of
+  Kiryo et al. 2017 ("Positive-unlabeled learning with non-negative risk estimator") with the
+  class prior ``prior`` (share of traversable pixels among the counted ones): the mask pixels are
+  the positive sample, every counted pixel (mask pixels included) the sample of the whole
+  distribution, and the classifier models p(y = 1 | x) itself, so c is 1 (``c_estimate`` keeps
+  the held-out mean for the report). No known negatives with it. A ``bce`` run reports the prior
+  its c implies under SCAR (``implied_prior`` = share of mask pixels among the counted ones / c);
 * learning rate: the paper's cyclical schedule (Smith 2017, triangular): from ``lr`` up by
   ``lr_factor`` (x10) over ``lr_up_epochs`` and back over ``lr_down_epochs``, repeated. The
   paper used 10 and 20 epochs of a 200-epoch run; shorter runs scale both by epochs / 200;
@@ -50,7 +57,7 @@ from ..model.network import TEM_IN_CHANNELS, TravNet
 from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
 from .common import DERIVED, predict_batches
-from .distributed import DistContext, average_gradients, barrier, broadcast_state, reduce_mean
+from .distributed import DistContext, average_gradients, barrier, broadcast_state, reduce_mean, reduce_sum
 from .masks import read_mask, read_negative
 
 log = logging.getLogger(__name__)
@@ -61,6 +68,7 @@ IGNORE = 2
 NEGATIVE = 3
 UNLABELED_CHOICES = ("all", "plant")
 NEGATIVES_CHOICES = ("none", "standing")
+LOSS_CHOICES = ("bce", "nnpu")
 
 
 @dataclass(frozen=True)
@@ -81,6 +89,10 @@ class TemConfig:
     unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
     negatives: str = "none"  #: known negatives: none (paper) | standing (the masks step's standing columns)
     negative_weight: float = 20.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1; 1 = the loss of none)
+    loss: str = "bce"  #: bce (paper: unlabelled = 0, then c) | nnpu (non-negative PU risk with ``prior``; c = 1)
+    prior: float = 0.0  #: nnpu: share of traversable pixels among the counted ones, in (0, 1)
+    nnpu_beta: float = 0.0  #: nnpu: the negative risk may go down to -beta before the correction step
+    nnpu_gamma: float = 1.0  #: nnpu: step size factor of the correction step (gradient of -gamma * negative risk)
     #: strength in [0, 1] of the camera effects on the traversal frames' copies (0 = no copies); the
     #: copies' features are cached beside the frames' and train with the frames' masks
     photometric: float = 0.0
@@ -94,6 +106,8 @@ class TemConfig:
             raise ValueError(f"tem.negatives must be one of {', '.join(NEGATIVES_CHOICES)}, got {self.negatives!r}")
         if not (self.negative_weight > 0 and math.isfinite(self.negative_weight)):
             raise ValueError(f"tem.negative_weight must be a positive number, got {self.negative_weight!r}")
+        if self.loss not in LOSS_CHOICES:  # the settings that go with nnpu: loss_problem (they may be set one by one)
+            raise ValueError(f"tem.loss must be one of {', '.join(LOSS_CHOICES)}, got {self.loss!r}")
         if not 0.0 <= self.photometric <= 1.0:
             raise ValueError(f"tem.photometric must be in [0, 1], got {self.photometric!r}")
         if self.photometric_copies < 1:
@@ -103,6 +117,24 @@ class TemConfig:
     def copies(self) -> int:
         """Camera-effect copies per frame in the feature cache: ``photometric_copies``, or 0 without ``photometric``."""
         return self.photometric_copies if self.photometric > 0 else 0
+
+
+def loss_problem(loss: str, prior: float, negatives: str, beta: float, gamma: float) -> Optional[str]:
+    """What is wrong with the TEM loss settings (``tem.loss``, ``tem.prior``, ...), or None."""
+    if loss not in LOSS_CHOICES:
+        return f"tem.loss must be one of {', '.join(LOSS_CHOICES)}, got {loss!r}"
+    if loss != "nnpu":
+        return None
+    if not 0.0 < prior < 1.0:
+        return (f"tem.loss nnpu needs tem.prior, the share of traversable pixels among the counted ones, in (0, 1), got "
+                f"{prior!r} (a bce run's report gives the prior its c implies: train_tem.implied_prior)")
+    if negatives != "none":
+        return f"tem.loss nnpu takes no known negatives: set tem.negatives: none (got {negatives!r})"
+    if not (beta >= 0 and math.isfinite(beta)):
+        return f"tem.nnpu_beta must be a number >= 0, got {beta!r}"
+    if not (gamma > 0 and math.isfinite(gamma)):
+        return f"tem.nnpu_gamma must be a positive number, got {gamma!r}"
+    return None
 
 
 def cyclical_lr(epoch: float, base: float, factor: float, up: float, down: float) -> float:
@@ -193,6 +225,40 @@ def pu_bce(logit: torch.Tensor, target: torch.Tensor, reduction: str = "mean", n
     raise ValueError(f"reduction must be mean or sum, got {reduction!r}")
 
 
+def nnpu_sums(logit: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The five sums the non-negative PU risk is made of, over one batch: sum softplus(-f) and sum
+    softplus(f) over the mask pixels (target 1), their number, sum softplus(f) over the counted
+    pixels (every target but :data:`IGNORE`, mask pixels included), their number."""
+    if bool((target == NEGATIVE).any()):
+        raise ValueError("the nnPU risk takes no known negatives (tem.negatives: none)")
+    pos = (target == 1).to(logit.dtype)
+    counted = (target != IGNORE).to(logit.dtype)
+    as_neg = F.softplus(logit)
+    return torch.stack([(F.softplus(-logit) * pos).sum(), (as_neg * pos).sum(), pos.sum(), (as_neg * counted).sum(), counted.sum()])
+
+
+def nnpu_parts(sums: torch.Tensor, prior: float) -> Tuple[torch.Tensor, torch.Tensor]:
+    """(positive risk prior * E_P[softplus(-f)], negative risk E_U[softplus(f)] - prior * E_P[softplus(f)])
+    from :func:`nnpu_sums`; a sample without mask pixels has positive terms 0."""
+    n_p, n_u = sums[2].clamp(min=1.0), sums[4].clamp(min=1.0)
+    return prior * sums[0] / n_p, sums[3] / n_u - prior * sums[1] / n_p
+
+
+def nnpu_loss(logit: torch.Tensor, target: torch.Tensor, prior: float, beta: float = 0.0,
+              gamma: float = 1.0) -> Tuple[torch.Tensor, float]:
+    """Non-negative PU risk of Kiryo et al. 2017 (logistic loss) on one batch: (the tensor to
+    back-propagate, the risk's value ``positive + max(0, negative)``).
+
+    While the negative risk stays at or above ``-beta`` the tensor is the risk, positive + negative;
+    below it, the tensor is ``-gamma * negative`` (their Algorithm 1: a step that raises the
+    negative risk back instead of overfitting the unlabelled pixels as negatives)."""
+    positive, negative = nnpu_parts(nnpu_sums(logit, target), prior)
+    value = float(positive.detach() + negative.detach().clamp(min=0.0))
+    if float(negative.detach()) < -beta:
+        return -gamma * negative, value
+    return positive + negative, value
+
+
 def _pixel_weights(target: torch.Tensor, negative_weight: float, dtype: torch.dtype) -> torch.Tensor:
     """Per-pixel loss weights: 0 for :data:`IGNORE`, ``negative_weight`` for :data:`NEGATIVE`, else 1."""
     counted = (target != IGNORE).to(dtype)
@@ -265,6 +331,15 @@ def known_negatives_only(targets: np.ndarray) -> np.ndarray:
 
 @torch.no_grad()
 def heldout_loss(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.ndarray, cfg: TemConfig, ctx: DistContext) -> float:
+    """The held-out loss of ``cfg.loss``: the BCE's weighted mean, or the non-negative PU risk over all held-out pixels."""
+    if cfg.loss == "nnpu":
+        sums = torch.zeros(5, dtype=torch.float64, device=ctx.device)
+        for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
+            logit = _tem_logits(net, features[np.sort(b)], ctx.device)
+            y = torch.from_numpy(masks[np.sort(b)].astype(np.float32)).to(ctx.device)[:, None]
+            sums += nnpu_sums(logit, y).to(torch.float64)
+        positive, negative = nnpu_parts(reduce_sum(sums, ctx), cfg.prior)
+        return float(positive + negative.clamp(min=0.0))
     total, count = 0.0, 0
     for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
         logit = _tem_logits(net, features[np.sort(b)], ctx.device)
@@ -310,6 +385,9 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     counting resumed ones; equal to ``best_epoch`` when the held-out loss was still falling), c and
     the split.
     """
+    problem = loss_problem(cfg.loss, cfg.prior, cfg.negatives, cfg.nnpu_beta, cfg.nnpu_gamma)
+    if problem:
+        raise ValueError(problem)
     ckpt_dir = Path(ckpt_dir)
     net.to(ctx.device)
     net.freeze_ssm()
@@ -366,10 +444,14 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
                 f, m = _crop(features, masks, b, mine, cfg.crop_width, cfg.crop_height)
                 logit = _tem_logits(net, f, ctx.device)
                 y = torch.from_numpy(m.astype(np.float32)).to(ctx.device)[:, None]
-                loss = pu_bce(logit, y, negative_weight=cfg.negative_weight)
+                if cfg.loss == "nnpu":
+                    loss, value = nnpu_loss(logit, y, cfg.prior, cfg.nnpu_beta, cfg.nnpu_gamma)
+                else:
+                    loss = pu_bce(logit, y, negative_weight=cfg.negative_weight)
+                    value = float(loss.detach())
                 loss.backward()
                 counted = counted_weight(y, cfg.negative_weight)
-                total += float(loss.detach()) * len(b)
+                total += value * len(b)
                 count += len(b)
             average_gradients(tem_params, counted, ctx)
             opt.step()
@@ -395,10 +477,17 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
             break
     if (ckpt_dir / "best.pt").is_file():
         net.tem.load_state_dict(load_checkpoint(ckpt_dir / "best.pt", map_location=ctx.device)["tem"])
-    c = estimate_c(net, features, masks, held_idx, ctx.device, cfg.batch_size)
-    c = float(min(max(c, 1e-3), 1.0))
+    c_estimate = estimate_c(net, features, masks, held_idx, ctx.device, cfg.batch_size)
+    counted = int((masks[:n] != IGNORE).sum())
+    labelled = float((masks[:n] == 1).sum() / counted) if counted else 0.0
+    if cfg.loss == "nnpu":  # the TEM models p(y = 1 | x) itself
+        c, prior = 1.0, {"prior": cfg.prior}
+    else:
+        c = float(min(max(c_estimate, 1e-3), 1.0))
+        prior = {"implied_prior": min(labelled / c, 1.0)}
     return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "epochs_run": epochs_run,
-            "last_epoch": start + epochs_run, "c": c, "seconds": time.time() - t0,
+            "last_epoch": start + epochs_run, "loss": cfg.loss, "c": c, "c_estimate": c_estimate,
+            "labelled_share": labelled, **prior, "seconds": time.time() - t0,
             "train_frames": int(len(train_idx)) // (copies + 1), "heldout_frames": int(len(held_idx)),
             "copies_per_frame": copies,
             "mask_pixel_fraction": float((masks == 1).mean()) if masks.size else 0.0,
