@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import Callable, List
 
-from ..base.constants import DEFAULT_BUNDLE, PAPER_THRESHOLD
+from ..base.constants import DEFAULT_BUNDLE, GREENHOUSE_DATES, PAPER_THRESHOLD
 from ..mapping.voxel_map import VoxelMapConfig
 
 
@@ -15,7 +15,7 @@ def add_common_arguments(parser: argparse.ArgumentParser, trials: int, out: str)
                         help="model bundle, or 'ground_truth' for perfect perception from the simulator (default: %(default)s)")
     parser.add_argument("--trials", type=int, default=trials, help="trials per method (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first trial (sensor noise, start jitter)")
-    parser.add_argument("--variant", default="A", choices=("A", "B"), help="greenhouse variant (default: %(default)s)")
+    parser.add_argument("--variant", default="A", choices=GREENHOUSE_DATES, help="greenhouse variant (default: %(default)s)")
     parser.add_argument("--path-length", type=float, default=7.5, help="path length [m] (default: %(default)s, as in the paper)")
     parser.add_argument("--house-seed", type=int, default=0, help="greenhouse layout seed (default: %(default)s)")
     parser.add_argument("--path", type=int, default=0, help="which path of the house to drive, 0-2 (default: %(default)s)")

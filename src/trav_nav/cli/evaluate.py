@@ -6,7 +6,7 @@ from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from ..base.constants import DEFAULT_BUNDLE_NAME, PAPER_THRESHOLD
+from ..base.constants import DEFAULT_BUNDLE_NAME, GREENHOUSE_DATES, PAPER_THRESHOLD
 from ..experiments.evaluate import (
     BundleTemPredictor,
     evaluate_kim,
@@ -30,7 +30,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--test-seed", type=int, default=1000, help="seed of a newly rendered test set (default %(default)s)")
     parser.add_argument("--test-house", type=int, default=None,
                         help="house seed of the test set (default: the bundle's training house); another one holds it out")
-    parser.add_argument("--test-variant", default="A", choices=("A", "B"),
+    parser.add_argument("--test-variant", default="A", choices=GREENHOUSE_DATES,
                         help="date of the test set (default %(default)s, the paper's test date)")
     parser.add_argument("--test-look", type=int, default=None,
                         help="look of the test set's house (floor, soil, paints, plant hue, light) drawn from this seed "

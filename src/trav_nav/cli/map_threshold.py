@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 from typing import List, Optional
 
-from ..base.constants import DEFAULT_BUNDLE
+from ..base.constants import DEFAULT_BUNDLE, GREENHOUSE_DATES
 from ..experiments.map_threshold import MapThresholdConfig, evaluate, evaluate_houses
 from ..mapping.voxel_map import VoxelMapConfig
 from .common import comma_ints, comma_words, load
@@ -15,7 +15,7 @@ def add_arguments(parser) -> None:
     d = MapThresholdConfig()
     parser.add_argument("--model", default=str(DEFAULT_BUNDLE),
                         help="model bundle, or 'ground_truth' for perfect perception (default: %(default)s)")
-    parser.add_argument("--variant", default=d.variant, choices=("A", "B"), help="greenhouse variant (default: %(default)s)")
+    parser.add_argument("--variant", default=d.variant, choices=GREENHOUSE_DATES, help="greenhouse variant (default: %(default)s)")
     parser.add_argument("--house-seed", type=int, default=d.house_seed, help="house layout seed (default: %(default)s; the demo uses 0)")
     parser.add_argument("--houses", default=None, help="several house seeds, comma-separated (with --variants: every pair); "
                         "each gets its own folder under --out, and a summary table and PNG compare them")
@@ -66,8 +66,8 @@ def run(args) -> int:
         houses = comma_ints(args.houses if args.houses is not None else args.house_seed)
         variants = comma_words(args.variants if args.variants is not None else args.variant)
         for v in variants:
-            if v not in ("A", "B"):
-                raise ValueError(f"unknown variant {v!r}; choose from A, B")
+            if v not in GREENHOUSE_DATES:
+                raise ValueError(f"unknown variant {v!r}; choose from {', '.join(GREENHOUSE_DATES)}")
         looks = parse_looks(args.looks) if args.looks is not None else [args.look_seed]
         if not houses or not variants or not looks:
             raise ValueError("--houses, --variants and --looks need at least one value each")

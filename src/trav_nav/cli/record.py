@@ -2,13 +2,14 @@
 
 import argparse
 
+from ..base.constants import GREENHOUSE_DATES
 from ..datagen.record import TraversalConfig, record
 from ..sim.render import SensorRig
 from ..sim.simulator import SimulatorConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--greenhouse", choices=("A", "B"), default="B", help="which date of the house (default B)")
+    parser.add_argument("--greenhouse", choices=GREENHOUSE_DATES, default="B", help="which date of the house (default B)")
     parser.add_argument("--out", help="recording folder to write")
     parser.add_argument("--bag", help="rosbag file to write (RGB-D driver topics, /scan, /odom, /tf, /tf_static)")
     parser.add_argument("--width", type=int, default=320, help="image width [px] (default 320)")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..base.constants import GREENHOUSE_DATES
 from ..ros.rviz_screenshot import xwd_to_rgb
 
 
@@ -21,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--delay", type=float, default=40.0,
                         help="wall seconds after the start before the shot (default: %(default)s; the trial ends after about 70)")
     parser.add_argument("--house-seed", type=int, default=2, help="house (default: %(default)s; the bundle was trained on 0)")
-    parser.add_argument("--variant", default="A", choices=("A", "B"))
+    parser.add_argument("--variant", default="A", choices=GREENHOUSE_DATES)
     parser.add_argument("--size", default="1312x900", help="screen size WxH (default: %(default)s, the rviz config's window)")
     parser.add_argument("--display", type=int, default=97, help="X display number for Xvfb (default: %(default)s)")
 

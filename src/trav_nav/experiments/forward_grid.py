@@ -21,6 +21,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import numpy as np
 
+from trav_nav.base.constants import GREENHOUSE_DATES
 from trav_nav.experiments.map_threshold import finish_figure, house_folder, look_name
 
 log = logging.getLogger(__name__)
@@ -50,8 +51,8 @@ def grid_cells(houses: Sequence[int], variants: Sequence[str], paths: Sequence[i
     if not houses or not variants or not paths or not looks:
         raise ValueError("houses, dates, paths and looks need at least one value each")
     for v in variants:
-        if v not in ("A", "B"):
-            raise ValueError(f"unknown date (variant) {v!r}; choose from A, B")
+        if v not in GREENHOUSE_DATES:
+            raise ValueError(f"unknown date (variant) {v!r}; choose from {', '.join(GREENHOUSE_DATES)}")
     return [Cell(int(h), v, int(p), None if k is None else int(k)) for h in houses for v in variants for k in looks for p in paths]
 
 

@@ -36,6 +36,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..base.constants import GREENHOUSE_DATES
+
 log = logging.getLogger(__name__)
 
 SCENARIOS = ("leaves", "post", "kill")
@@ -155,8 +157,8 @@ class SubgoalTrialConfig:
             raise ValueError(f"scenario must be one of {SCENARIOS}, got {self.scenario!r}")
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        if self.variant not in ("A", "B"):
-            raise ValueError(f"variant must be A or B, got {self.variant!r}")
+        if self.variant not in GREENHOUSE_DATES:
+            raise ValueError(f"variant must be one of {', '.join(GREENHOUSE_DATES)}, got {self.variant!r}")
         if not (0 <= self.path_index < 3):
             raise ValueError(f"path_index must be 0, 1 or 2 (the simulated house has 3 paths), got {self.path_index}")
         if self.subgoal_spacing <= 0 or self.real_time_factor <= 0:
@@ -312,7 +314,7 @@ def summarize(cfg: SubgoalTrialConfig, data: Dict[str, Any]) -> Dict[str, Any]:
     return s
 
 
-def full_plan(houses: Sequence[int] = (2, 3, 4), variants: Sequence[str] = ("A", "B"), paths: Sequence[int] = (0, 1, 2),
+def full_plan(houses: Sequence[int] = (2, 3, 4), variants: Sequence[str] = GREENHOUSE_DATES, paths: Sequence[int] = (0, 1, 2),
               extra: Sequence[Tuple[int, str, int]] = ((5, "A", 0), (5, "B", 0)), baseline: bool = True,
               baseline_trials: int = 0, safety: bool = True, **overrides) -> List[SubgoalTrialConfig]:
     """The report's trials: leaves on every (house, date, path) plus ``extra`` (>= 20 in all by

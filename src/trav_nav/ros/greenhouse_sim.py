@@ -32,6 +32,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
 
+from trav_nav.base.constants import GREENHOUSE_DATES
 from trav_nav.sim.render import SensorRig
 from trav_nav.sim.scene import Obstacle
 from trav_nav.sim.simulator import Simulator, SimulatorConfig
@@ -81,8 +82,8 @@ class GreenhouseSimParams:
         return load_params(cls, "greenhouse_sim")
 
     def simulator_config(self) -> SimulatorConfig:
-        if self.greenhouse not in ("A", "B"):
-            raise ValueError(f"~greenhouse must be 'A' or 'B', got {self.greenhouse!r}")
+        if self.greenhouse not in GREENHOUSE_DATES:
+            raise ValueError(f"~greenhouse must be one of {', '.join(GREENHOUSE_DATES)}, got {self.greenhouse!r}")
         if self.depth_encoding not in ("32FC1", "16UC1"):
             raise ValueError(f"~depth_encoding must be 32FC1 or 16UC1, got {self.depth_encoding!r}")
         for name in ("camera_rate", "scan_rate", "control_rate"):

@@ -10,6 +10,7 @@ This module is the entry point for building worlds::
 from dataclasses import replace
 from typing import Optional, Union
 
+from ..base.constants import GREENHOUSE_DATES
 from .greenhouse import GreenhouseConfig, build_greenhouse, greenhouse_scene, path_start_pose
 from .scene import Obstacle, PathSegment, Scene, look_pose
 from .sources import DOMAINS, SourceDomainConfig, build_source_scene
@@ -28,9 +29,9 @@ def build_scene(name: Union[str, GreenhouseConfig, SourceDomainConfig], seed: in
     if isinstance(name, GreenhouseConfig):
         return build_greenhouse(name if look_seed is None else replace(name, look_seed=look_seed))
     key = name.domain if isinstance(name, SourceDomainConfig) else str(name)
-    if key in ("A", "B"):
+    if key in GREENHOUSE_DATES:
         key = "greenhouse_" + key
-    if look_seed is not None and key not in ("greenhouse_A", "greenhouse_B"):
+    if look_seed is not None and key not in tuple("greenhouse_" + d for d in GREENHOUSE_DATES):
         raise ValueError(f"look_seed applies to the greenhouses only, not to {key!r}")
     if isinstance(name, SourceDomainConfig):
         return build_source_scene(name, seed)
