@@ -167,3 +167,12 @@ def test_a_second_drive_joins_the_masks_the_tem_and_the_tables(run, tmp_path):
     report = (work / "test.report.md")
     pipeline.write_training_report(cfg, pipeline.report_path(cfg))
     assert "The masks' 2 drives" in report.read_text()
+    # the segmentation baseline trains on the TEM's data: both drives, the second one's pseudo-labels named apart
+    from trav_nav.experiments.baselines.segmentation_data import load_training_data
+
+    frames, images, pseudo, base_masks, _ = load_training_data(cfg)
+    assert len(frames) == len(images) == len(pseudo) == len(base_masks) == first + other
+    assert [k for k, _ in frames] == [0] * first + [1] * other
+    np.testing.assert_array_equal(base_masks[first:], pipeline.load_masks(pipeline.mask_dirs(cfg)[1],
+                                                                          pipeline.mask_frames(pipeline.mask_dirs(cfg)[1]), 96, 64))
+    assert (work / "baseline_segmentation" / "pseudo_labels_B" / f"d1_{frames[first][1]:06d}.png").is_file()

@@ -1,9 +1,11 @@
 """Training data and schedule of the segmentation baseline, taken from the training pipeline's work folder.
 
-Data (as in the paper, the TEM training set): the frames of the Greenhouse B traversal that have
-traversability masks (``<work_dir>/masks``), their RGB from the traversal recording, and their
-pseudo-labels by the pipeline's source models (the same vote as for the SSM's target images;
-written to ``<work_dir>/baseline_segmentation/pseudo_labels_B`` once, then reused).
+Data (as in the paper, the TEM training set): the frames of the traversal that have
+traversability masks (``<work_dir>/masks``), and those of every further drive the TEM learns from
+(:func:`~trav_nav.training.pipeline.traversal_dirs`, masks in ``masks_1/``, ...), their RGB from
+the recordings, and their pseudo-labels by the pipeline's source models (the same vote as for the
+SSM's target images; written to ``<work_dir>/baseline_segmentation/pseudo_labels_B`` once, then
+reused; a further drive's frames are named ``d<k>_<frame>`` there).
 
 Schedule: the paper trains the baseline with a constant learning rate of 1e-4 for 50 epochs and
 the SSM with a constant 5e-5 for 200 epochs. The pipeline scales the SSM's schedule to this
@@ -43,28 +45,32 @@ def baseline_fit_config(cfg: "TrainingConfig") -> "FitConfig":
 
 
 def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
-    """(frames, images (N, H, W, 3) uint8, pseudo-labels (N, H, W) uint8, masks (N, H, W) uint8, stats)."""
+    """(frames, images (N, H, W, 3) uint8, pseudo-labels (N, H, W) uint8, masks (N, H, W) uint8, stats), the
+    drives in the TEM's order; ``frames``: (drive index, frame index) per row."""
     import torch
 
     from ...data.recording import Recording
     from ...training.images import resize_rgb
     from ...training.masks import mask_frames
-    from ...training.pipeline import input_size, traversal_dir, work_dir
+    from ...training.pipeline import input_size, mask_dirs, traversal_dirs, work_dir
     from ...training.pseudo_labels import generate_pseudo_labels, load_pseudo_labels
     from ...training.sources import MODEL_FILE, load_model_file
     from ...training.tem import load_masks
 
     work = work_dir(cfg)
-    mask_dir = work / "masks"
-    frames = list(mask_frames(mask_dir)) if mask_dir.is_dir() else []
-    if not frames:
-        raise FileNotFoundError(f"no traversability masks in {mask_dir}: run the training pipeline first (make model / "
-                                "trav_nav build-model), or pass --segmentation with an existing baseline bundle")
     w, h = input_size(cfg)
-    masks = load_masks(mask_dir, frames, w, h)
-    rec = Recording(traversal_dir(cfg))
-    images = np.stack([resize_rgb(rec.rgb(int(f)), w, h) for f in frames])
-    names = [f"{int(f):06d}" for f in frames]
+    frames, masks, images, names = [], [], [], []
+    for k, (recording, mask_dir) in enumerate(zip(traversal_dirs(cfg), mask_dirs(cfg))):
+        drive = list(mask_frames(mask_dir)) if mask_dir.is_dir() else []
+        if not drive:
+            raise FileNotFoundError(f"no traversability masks in {mask_dir}: run the training pipeline first (make model / "
+                                    "trav_nav build-model), or pass --segmentation with an existing baseline bundle")
+        rec = Recording(recording)
+        frames += [(k, int(f)) for f in drive]
+        masks.append(load_masks(mask_dir, drive, w, h))
+        images += [resize_rgb(rec.rgb(int(f)), w, h) for f in drive]
+        names += [f"{int(f):06d}" if k == 0 else f"d{k}_{int(f):06d}" for f in drive]
+    masks, images = np.concatenate(masks), np.stack(images)
     label_dir = work / "baseline_segmentation" / "pseudo_labels_B"
     stats_path = label_dir / "stats.json"
     if stats_path.is_file() and all((label_dir / f"{n}.png").is_file() for n in names):
@@ -80,7 +86,7 @@ def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
 
 def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional["TrainingConfig"] = None, device: str = "cpu",
                         resume: bool = True) -> Path:
-    """Train the segmentation baseline on the pipeline's Greenhouse B data; writes the bundle ``out_path``.
+    """Train the segmentation baseline on the pipeline's traversal data (every drive of the TEM); writes the bundle ``out_path``.
 
     Args:
         tem_bundle: the trained TEM bundle; its SSM (trained on Greenhouse A) initializes the baseline.
@@ -104,8 +110,10 @@ def train_from_pipeline(tem_bundle: PathLike, out_path: PathLike, cfg: Optional[
         cfg = update_config(cfg, {"ssm": {"fit": {k: v for k, v in ssm_fit.items() if k in known}}})
     frames, images, pseudo, masks, stats = load_training_data(cfg, device)
     fit = baseline_fit_config(cfg)
-    log.info("segmentation baseline: %d Greenhouse B frames, %d epochs at constant lr %.2g", len(frames), fit.epochs, fit.lr)
-    provenance = {"data": f"Greenhouse B traversal frames with masks ({len(frames)}), pseudo-labels by the source models",
+    log.info("segmentation baseline: %d traversal frames, %d epochs at constant lr %.2g", len(frames), fit.epochs, fit.lr)
+    drives = len({k for k, _ in frames})
+    provenance = {"data": f"traversal frames with masks ({len(frames)}, {drives} drive{'s' if drives > 1 else ''}), pseudo-labels by "
+                          "the source models",
                   "pseudo_labels": {k: stats.get(k) for k in ("labelled_fraction", "mode")},
                   "schedule": f"paper ratios to the SSM: lr x{LR_RATIO}, epochs x{EPOCH_RATIO} (min {MIN_EPOCHS})"}
     ckpt = work_dir(cfg) / "baseline_segmentation" / "checkpoints"
