@@ -189,3 +189,64 @@ def test_looks_get_their_own_rows_and_folders(tmp_path, capsys):
     assert "| 2 | A | 1003 | 2 |" in capsys.readouterr().out
     assert main(["map-threshold", "--model", "ground_truth", "--looks", "default,grey", "--out", str(tmp_path)]) == 2
     assert "unknown look 'grey'" in capsys.readouterr().err
+
+
+def _snapshot(centroids, labels, obstacle=None):
+    from trav_nav.mapping.voxel_map import VoxelSnapshot
+
+    n = len(labels)
+    keys = np.arange(n, dtype=np.int64)
+    flags = np.zeros(n, bool)
+    return VoxelSnapshot(keys, np.array(centroids, np.float32), np.zeros((n, NUM_SSM_CLASSES), np.float32),
+                         np.array(labels, np.uint8), np.full(n, 0.5, np.float32), flags.copy(), flags.copy(),
+                         np.array(obstacle if obstacle is not None else flags, bool), flags.copy(), np.ones(n, np.int64))
+
+
+def test_score_counts_the_safety_box_obstacles_and_the_truths_blocking_voxels():
+    # Safety box: x 0.2-0.8, |y| <= 0.3, z 0.1-1.0 (base_link = map here). The region scored for
+    # the curve reaches 2 m ahead; the holds count the safety box only.
+    cfg = mt.MapThresholdConfig()
+    inside, ahead, low = [0.5, 0.0, 0.5], [1.5, 0.0, 0.5], [0.5, 0.0, 0.05]
+    deployed = _snapshot([inside, inside, ahead, inside, low], [1, 1, 1, 1, 1], obstacle=[True, True, True, False, True])
+    truth = _snapshot([inside, inside, inside, ahead, inside, inside],
+                      [STEM, LEAF, POST, POST, PART_IDS["path"], PART_IDS["unseen"]])
+    s = mt._score(cfg, deployed, truth, np.eye(4))
+    assert s.box_obstacles.tolist() == [2]  # the one ahead and the one under the box do not count
+    assert s.box_blocking.tolist() == [3]  # stem, post, unseen object; not the leaf, the walkway or the post ahead
+    assert s.frames == 1 and len(s.part) == 4  # the curve's region still holds the voxel ahead
+
+
+def test_blocking_parts_are_what_the_robot_must_stop_for():
+    blocks = {name for name, i in PART_IDS.items() if mt.PART_BLOCKS[i]}
+    assert {"stem", "post", "pipe", "wall", "fruit", "person", "unseen", "trunk"} <= blocks
+    assert not blocks & {"leaf", "branch", "foliage", "grass", "path", "soil", "void", "sky", "roof_glass"}
+
+
+def test_holds_compare_the_maps_holds_with_the_frames_that_need_one():
+    s = mt.VoxelSamples.concatenate([
+        mt.VoxelSamples(np.zeros(0, bool), np.zeros(0, np.float32), np.zeros(0, np.uint8), 1,
+                        np.array([obstacles], np.int32), np.array([blocking], np.int32))
+        for obstacles, blocking in ((0, 0), (3, 0), (5, 4), (2, 4), (1, 2))])
+    h = mt.hold_summary(s, 3)
+    assert h["frames"] == 5 and h["held_frames"] == 2 and h["needed_frames"] == 2
+    assert h["false_hold"] == pytest.approx(1 / 3)  # (3, 0) of the three frames that need none
+    assert h["missed_hold"] == pytest.approx(1 / 2)  # (2, 4): 2 points do not stop the robot
+    assert mt.hold_summary(s, 1)["false_hold"] == pytest.approx(1 / 2)  # min_points 1: (3, 0) of (0, 0) and (3, 0)
+    empty = mt.hold_summary(mt.VoxelSamples.concatenate([]), 3)
+    assert empty["frames"] == 0 and empty["false_hold"] is None and empty["missed_hold"] is None
+
+
+def test_a_map_that_keeps_every_leaf_holds_the_robot_in_every_frame(ground_truth_curve):
+    class NothingTraversable(GroundTruthPerception):
+        name = "plant_is_an_obstacle"
+
+        def predict(self, rgb):
+            p = super().predict(rgb)
+            return GroundTruthPrediction(p.labels, np.zeros_like(p.traversability))
+
+    s, _ = ground_truth_curve  # ground truth, the paper's map: it frees the entrance's leaves
+    assert len(s.box_obstacles) == s.frames == 25
+    assert mt.hold_summary(s, 3)["false_hold"] == 0.0
+    kept = mt.collect_samples(mt.MapThresholdConfig(**NO_NET), NothingTraversable(), 0)
+    h = mt.hold_summary(kept, 3)
+    assert h["needed_frames"] == 0 and h["false_hold"] == 1.0  # nothing blocks the entrance; the leaves hold it

@@ -39,11 +39,11 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from trav_nav.base.classes import PLANT
+from trav_nav.base.classes import GROUND, PLANT
 from trav_nav.base.constants import PAPER_THRESHOLD
 from trav_nav.base.geometry import invert, transform_points
 from trav_nav.base.parts import NUM_PARTS, PART_TO_TRAVERSABLE, PARTS
-from trav_nav.control.safety import points_in_box
+from trav_nav.control.safety import SafetyConfig, points_in_box
 from trav_nav.experiments.closed_loop import GroundTruthPrediction, TrialConfig, TrialWorld
 from trav_nav.mapping.pipeline import PerceptionPipeline
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
@@ -82,10 +82,15 @@ class MapThresholdConfig:
     z_max: float = 1.0
     max_frames: int = 0  # per path, 0 = the whole path
     voxel_map: VoxelMapConfig = field(default_factory=VoxelMapConfig)
+    #: the safety controller's box and min_points, for the holds (:func:`hold_summary`)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     def __post_init__(self) -> None:
         if isinstance(self.voxel_map, dict):
             self.voxel_map = VoxelMapConfig(**self.voxel_map)
+        if isinstance(self.safety, dict):
+            self.safety = SafetyConfig(**self.safety)
+        self.safety.validate()
         if not (self.x_min < self.x_max and self.y_min < self.y_max and self.z_min < self.z_max):
             raise ValueError("region must have x_min < x_max, y_min < y_max, z_min < z_max")
         if self.speed <= 0 or self.perception_period <= 0:
@@ -114,21 +119,35 @@ def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
     return VoxelMap(cfg, likelihood, np.full((2, voxel_map.trav_bins), 1.0 / voxel_map.trav_bins))
 
 
+#: (NUM_PARTS,) bool: parts the robot must stop for, in the safety box: neither traversable nor ground,
+#: nor void, sky or roof glazing (which the box, 0.1-1 m high, does not hold).
+PART_BLOCKS = np.array([not p.traversable and p.cls != GROUND and p.name not in ("void", "sky", "roof_glass") for p in PARTS])
+
+
+def _no_frames() -> np.ndarray:
+    return np.zeros(0, np.int32)
+
+
 @dataclass
 class VoxelSamples:
-    """Scored voxel-frames: the deployed map's class and P(traversable), the ground-truth part."""
+    """Scored voxel-frames: the deployed map's class and P(traversable), the ground-truth part;
+    and per frame, in the safety controller's box: the deployed map's obstacle voxels and the
+    ground-truth map's voxels of parts that block (:data:`PART_BLOCKS`)."""
 
     freeable: np.ndarray  # (N,) bool fused class plant and, with the map's safety net on, not in a standing column
     p_traversable: np.ndarray  # (N,) float32
     part: np.ndarray  # (N,) uint8 dominant ground-truth part (0 = void: not matched)
     frames: int = 0
+    box_obstacles: np.ndarray = field(default_factory=_no_frames)  # (frames,) int32 obstacle-cloud voxels in the box
+    box_blocking: np.ndarray = field(default_factory=_no_frames)  # (frames,) int32 ground-truth blocking voxels in the box
 
     @staticmethod
     def concatenate(items: List["VoxelSamples"]) -> "VoxelSamples":
         if not items:
             return VoxelSamples(np.zeros(0, bool), np.zeros(0, np.float32), np.zeros(0, np.uint8))
         return VoxelSamples(np.concatenate([s.freeable for s in items]), np.concatenate([s.p_traversable for s in items]),
-                            np.concatenate([s.part for s in items]), sum(s.frames for s in items))
+                            np.concatenate([s.part for s in items]), sum(s.frames for s in items),
+                            np.concatenate([s.box_obstacles for s in items]), np.concatenate([s.box_blocking for s in items]))
 
 
 def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progress: bool = False) -> VoxelSamples:
@@ -175,7 +194,9 @@ def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progre
 
 
 def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> VoxelSamples:
-    inside = points_in_box(transform_points(invert(T_map_base), snap.centroids), cfg)
+    T_base_map = invert(T_map_base)
+    base = transform_points(T_base_map, snap.centroids)
+    inside = points_in_box(base, cfg)
     keys = snap.keys[inside]
     part = np.zeros(len(keys), np.uint8)  # void where the ground-truth map has no such voxel
     if len(truth.keys):
@@ -183,7 +204,28 @@ def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> Voxe
         matched = truth.keys[j] == keys
         part[matched] = truth.labels[j[matched]]
     freeable = (snap.labels[inside] == PLANT) & ~snap.standing[inside]
-    return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1)
+    obstacles = int((snap.obstacle & points_in_box(base, cfg.safety)).sum())
+    blocking = int((PART_BLOCKS[truth.labels] & points_in_box(transform_points(T_base_map, truth.centroids), cfg.safety)).sum())
+    return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1,
+                        box_obstacles=np.array([obstacles], np.int32), box_blocking=np.array([blocking], np.int32))
+
+
+def hold_summary(samples: VoxelSamples, min_points: int) -> Dict[str, Any]:
+    """How often the map would hold the robot, frame by frame, against the ground truth's need:
+    the safety controller holds for ``min_points`` obstacle points in its box (one per voxel of
+    the obstacle cloud), and the box needs a hold when it holds ``min_points`` voxels of blocking
+    parts. ``false_hold``: share of the frames that need none in which the map holds (the robot
+    stops for leaves); ``missed_hold``: share of the frames that need one in which it does not
+    (what the geometry-based stops of the controller's other checks must catch). None without
+    such frames. Open loop: the drive does not stop, so a closed-loop trial sees the first
+    false hold and then a map made standing still."""
+    held = samples.box_obstacles >= min_points
+    needed = samples.box_blocking >= min_points
+    free_frames, need_frames = int((~needed).sum()), int(needed.sum())
+    return {"frames": int(len(held)), "min_points": int(min_points), "held_frames": int(held.sum()),
+            "needed_frames": need_frames,
+            "false_hold": float((held & ~needed).sum() / free_frames) if free_frames else None,
+            "missed_hold": float((~held & needed).sum() / need_frames) if need_frames else None}
 
 
 def threshold_curve(samples: VoxelSamples, thresholds: Optional[np.ndarray] = None) -> Dict[str, Any]:
@@ -317,16 +359,29 @@ def evaluate(cfg: MapThresholdConfig, perception, out_dir, progress: bool = True
     look = "" if cfg.look_seed is None else f", look {cfg.look_seed}"
     title = (f"Voxel traversability vs threshold: greenhouse {cfg.variant}, house seed {cfg.house_seed}{look}, "
              f"paths {list(cfg.paths)}, {samples.frames} frames")
+    holds = hold_summary(samples, cfg.safety.min_points)
     report = {"title": title, "config": {**asdict(cfg), "paths": list(cfg.paths)}, "perception": getattr(perception, "name", "?"),
               "frames": samples.frames, "best_iou_threshold": best, "configured_threshold": cfg.voxel_map.threshold,
-              "curve": curve}
+              "curve": curve, "holds": holds}
     write_json_atomic(out / "map_threshold.json", report)
     write_text_atomic(out / "map_threshold.md", f"# {title}\n\n" + markdown(curve, marks) +
                       f"\nHighest IoU at {best:.2f}. Free = fused class plant, P(traversable) > threshold and, with the "
                       "safety net on, not in a standing column; rates over voxel-frames in the region ahead of the robot "
-                      "(see trav_nav.experiments.map_threshold).\n")
+                      "(see trav_nav.experiments.map_threshold).\n\n" + holds_markdown(holds, cfg.voxel_map.threshold))
     plot_curve(curve, marks, out / "map_threshold.png", title)
     return report
+
+
+def _share(value: Optional[float]) -> str:
+    return "-" if value is None else f"{100 * value:.1f}"
+
+
+def holds_markdown(holds: Dict[str, Any], threshold: float) -> str:
+    """The sentence of :func:`hold_summary` in ``map_threshold.md``."""
+    return (f"Holds at the configured threshold {threshold:.2f}, frame by frame in the safety box ({holds['min_points']} "
+            f"points hold the robot): {holds['needed_frames']} of {holds['frames']} frames need a hold (blocking parts); "
+            f"the map holds {_share(holds['false_hold'])} % of the others (false holds) and misses "
+            f"{_share(holds['missed_hold'])} % of those that need one.\n")
 
 
 #: The map's goal (issue 15), in percent of voxel-frames: at most this share of stems freed, at
@@ -363,13 +418,17 @@ def summary_markdown(rows: Sequence[Dict[str, Any]], threshold: float) -> str:
     """One line per house and date at the map's threshold, with the map's goal checked."""
     lines = [f"At the map's threshold {threshold:.2f}; percent of voxel-frames; goal: stems freed <= {GOAL_STEMS_MAX:g}, "
              f"leaves freed >= {GOAL_LEAVES_MIN:g}, artificial freed <= {GOAL_ARTIFICIAL_MAX:g}.", "",
-             "| house | date | look | frames | IoU | leaves freed | stalks freed | stems freed | fruit freed | artificial freed | goal |",
-             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| house | date | look | frames | IoU | leaves freed | stalks freed | stems freed | fruit freed | artificial freed | goal "
+             "| false holds % | missed holds % |",
+             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
     for r in rows:
+        holds = r.get("holds") or {}
         lines.append(f"| {r['house_seed']} | {r['variant']} | {look_name(r.get('look_seed'))} | {r['frames']} | {r['iou']:.1f} | "
                      f"{r['leaf']:.1f} | {r['stalk']:.1f} | {r['stem']:.1f} | {r['fruit']:.1f} | {r['artificial']:.1f} | "
-                     f"{'met' if r['goal_met'] else 'not met'} |")
-    return "\n".join(lines) + "\n"
+                     f"{'met' if r['goal_met'] else 'not met'} | {_share(holds.get('false_hold'))} | "
+                     f"{_share(holds.get('missed_hold'))} |")
+    return "\n".join(lines) + "\n\nHolds: per frame in the safety box, the map's obstacle voxels against the ground truth's " \
+        "blocking ones (trav_nav.experiments.map_threshold.hold_summary); false: the map holds where nothing blocks.\n"
 
 
 def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
@@ -418,7 +477,7 @@ def evaluate_houses(cfg: MapThresholdConfig, perception, houses: Sequence[Tuple]
         report = evaluate(replace(cfg, house_seed=house, variant=variant, look_seed=look), perception,
                           out / house_folder(house, variant, look), progress)
         rows.append({"house_seed": house, "variant": variant, "look_seed": look, "frames": report["frames"],
-                     **at_threshold(report["curve"], threshold)})
+                     **at_threshold(report["curve"], threshold), "holds": report["holds"]})
     name = label or getattr(perception, "name", "?")
     summary = {"perception": name, "threshold": threshold, "standing_net": cfg.voxel_map.standing_net,
                "paths": list(cfg.paths), "rows": rows}
