@@ -216,9 +216,9 @@ def hold_summary(samples: VoxelSamples, min_points: int) -> Dict[str, Any]:
     the obstacle cloud), and the box needs a hold when it holds ``min_points`` voxels of blocking
     parts. ``false_hold``: share of the frames that need none in which the map holds (the robot
     stops for leaves); ``missed_hold``: share of the frames that need one in which it does not
-    (what the geometry-based stops of the controller's other checks must catch). None without
-    such frames. Open loop: the drive does not stop, so a closed-loop trial sees the first
-    false hold and then a map made standing still."""
+    (the robot would drive on towards a blocking part). None without such frames. Open loop:
+    the drive does not stop, so a closed-loop trial sees the first false hold and then a map
+    made standing still."""
     held = samples.box_obstacles >= min_points
     needed = samples.box_blocking >= min_points
     free_frames, need_frames = int((~needed).sum()), int(needed.sum())
