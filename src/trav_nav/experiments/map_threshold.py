@@ -432,7 +432,7 @@ def summary_markdown(rows: Sequence[Dict[str, Any]], threshold: float) -> str:
 
 
 def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
-    """PNG: leaves, stems and artificial parts freed per house and date, with the goal's lines."""
+    """PNG: leaves, stems and artificial parts freed per house and date, with the goal's lines, and the false holds."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -448,9 +448,13 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
                                                    ("artificial", "0.3", GOAL_ARTIFICIAL_MAX, "artificial freed (goal <="))):
         ax.bar(x + (k - 1) * 0.27, [r[key] for r in rows], 0.25, color=colour, label=f"{name} {goal:g} %, dashed)")
         ax.hlines(goal, x.min() - 0.5, x.max() + 0.5, colors=colour, linestyles="--", lw=0.8)
+    false_holds = [((r.get("holds") or {}).get("false_hold"), k) for k, r in enumerate(rows)]
+    shown = [(100 * v, k) for v, k in false_holds if v is not None]
+    if shown:
+        ax.plot([k for _, k in shown], [v for v, _ in shown], "kD", ms=6, label="false holds (% of frames held, nothing blocking)")
     ax.set_xticks(x)
     ax.set_xticklabels(labels, fontsize=8)
-    ax.set_ylabel("% of voxel-frames freed")
+    ax.set_ylabel("% of voxel-frames freed / of frames held")
     ax.set_ylim(0, 105)
     finish_figure(fig, ax, path, title, "upper right")
 
