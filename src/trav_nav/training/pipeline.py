@@ -118,6 +118,18 @@ def mask_dirs(cfg: Config) -> List[Path]:
     return [work_dir(cfg) / ("masks" if k == 0 else f"masks_{k}") for k in range(len(traversal_dirs(cfg)))]
 
 
+def drive_masks(cfg: Config, hint: str = "run `trav_nav make-masks` first") -> List[Tuple[Path, Path, List[int]]]:
+    """(recording, masks folder, frames that have a mask) of every drive (:func:`traversal_dirs`,
+    :func:`mask_dirs`), in order; FileNotFoundError with ``hint`` for the first drive without masks."""
+    out = []
+    for recording, mask_dir in zip(traversal_dirs(cfg), mask_dirs(cfg)):
+        frames = list(mask_frames(mask_dir))
+        if not frames:
+            raise FileNotFoundError(f"no masks in {mask_dir}; {hint}")
+        out.append((recording, mask_dir, frames))
+    return out
+
+
 def source_root(cfg: Config, domain: str) -> Path:
     return Path(cfg.sources.roots.get(domain) or work_dir(cfg) / "data" / "sources" / domain)
 
@@ -366,32 +378,27 @@ def _tem_data(cfg: Config, net, ctx: DistContext,
     from .common import photometric_jitter
 
     w, h = input_size(cfg)
-    drives = list(zip(traversal_dirs(cfg), mask_dirs(cfg)))
-    frames = [mask_frames(mask_dir) for _, mask_dir in drives]
-    for (_, mask_dir), f in zip(drives, frames):
-        if not f:
-            raise FileNotFoundError(f"no masks in {mask_dir}; run `trav_nav make-masks` first")
+    drives = drive_masks(cfg)
     copies = cfg.tem.copies
-    masks = np.tile(np.concatenate([load_masks(d, f, w, h) for (_, d), f in zip(drives, frames)]), (copies + 1, 1, 1))
+    masks = np.tile(np.concatenate([load_masks(d, f, w, h) for _, d, f in drives]), (copies + 1, 1, 1))
     if negatives:
-        negatives = np.tile(np.concatenate([load_masks(d, f, w, h, negative=True) for (_, d), f in zip(drives, frames)]),
-                            (copies + 1, 1, 1))
+        negatives = np.tile(np.concatenate([load_masks(d, f, w, h, negative=True) for _, d, f in drives]), (copies + 1, 1, 1))
     else:
         negatives = None
-    n = sum(len(f) for f in frames)
+    n = sum(len(f) for _, _, f in drives)
     path = work_dir(cfg) / "tem" / "features.npy"
     meta_path = path.with_suffix(".json")
     ssm_path = work_dir(cfg) / "ssm" / MODEL_FILE
-    key = {"frames": list(frames[0]), "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h],
+    key = {"frames": drives[0][2], "ssm_mtime": ssm_path.stat().st_mtime, "size": [w, h],
            **({"photometric": cfg.tem.photometric, "copies": copies, "seed": cfg.seed} if copies else {}),
-           **({"drives": [[str(r), list(f)] for (r, _), f in zip(drives, frames)]} if len(drives) > 1 else {})}
+           **({"drives": [[str(r), f] for r, _, f in drives]} if len(drives) > 1 else {})}
     if path.is_file() and meta_path.is_file() and json.loads(meta_path.read_text()) == key:
         return np.load(str(path), mmap_mode="r"), masks, negatives, n
     if ctx.is_main:
         from ..data.recording import Recording
         from .images import resize_rgb
 
-        images = np.stack([resize_rgb(rec.rgb(i), w, h) for (r, _), f in zip(drives, frames) for rec in [Recording(r)] for i in f])
+        images = np.stack([resize_rgb(rec.rgb(i), w, h) for r, _, f in drives for rec in [Recording(r)] for i in f])
         if copies:  # the same frames through other cameras: one draw per copy and frame, seeded
             images = np.concatenate([images] + [photometric_jitter(images, np.random.default_rng([cfg.seed, 3000, k]),
                                                                    cfg.tem.photometric) for k in range(copies)])

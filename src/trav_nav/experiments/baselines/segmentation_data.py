@@ -51,8 +51,7 @@ def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
 
     from ...data.recording import Recording
     from ...training.images import resize_rgb
-    from ...training.masks import mask_frames
-    from ...training.pipeline import input_size, mask_dirs, traversal_dirs, work_dir
+    from ...training.pipeline import drive_masks, input_size, work_dir
     from ...training.pseudo_labels import generate_pseudo_labels, load_pseudo_labels
     from ...training.sources import MODEL_FILE, load_model_file
     from ...training.tem import load_masks
@@ -60,11 +59,9 @@ def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
     work = work_dir(cfg)
     w, h = input_size(cfg)
     frames, masks, images, names = [], [], [], []
-    for k, (recording, mask_dir) in enumerate(zip(traversal_dirs(cfg), mask_dirs(cfg))):
-        drive = list(mask_frames(mask_dir)) if mask_dir.is_dir() else []
-        if not drive:
-            raise FileNotFoundError(f"no traversability masks in {mask_dir}: run the training pipeline first (make model / "
-                                    "trav_nav build-model), or pass --segmentation with an existing baseline bundle")
+    drives = drive_masks(cfg, "run the training pipeline first (make model / trav_nav build-model), or pass --segmentation "
+                              "with an existing baseline bundle")
+    for k, (recording, mask_dir, drive) in enumerate(drives):
         rec = Recording(recording)
         frames += [(k, int(f)) for f in drive]
         masks.append(load_masks(mask_dir, drive, w, h))
