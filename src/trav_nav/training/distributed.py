@@ -83,15 +83,6 @@ def make_sampler(dataset, ctx: DistContext, shuffle: bool, seed: int) -> Optiona
     return torch.utils.data.distributed.DistributedSampler(dataset, ctx.world_size, ctx.rank, shuffle=shuffle, seed=seed)
 
 
-def reduce_mean(value: float, weight: float, ctx: DistContext) -> float:
-    """Weighted mean of ``value`` over all processes (weight = e.g. number of samples)."""
-    if not ctx.distributed:
-        return value
-    t = torch.tensor([value * weight, weight], dtype=torch.float64, device=ctx.device)
-    dist.all_reduce(t)
-    return float(t[0] / max(float(t[1]), 1e-12))
-
-
 def reduce_sum(values: torch.Tensor, ctx: DistContext) -> torch.Tensor:
     """``values`` (a tensor of sums) summed over all processes (a copy; the tensor itself without distribution)."""
     if not ctx.distributed:
@@ -99,6 +90,14 @@ def reduce_sum(values: torch.Tensor, ctx: DistContext) -> torch.Tensor:
     out = values.clone()
     dist.all_reduce(out)
     return out
+
+
+def reduce_mean(value: float, weight: float, ctx: DistContext) -> float:
+    """Weighted mean of ``value`` over all processes (weight = e.g. number of samples)."""
+    if not ctx.distributed:
+        return value
+    t = reduce_sum(torch.tensor([value * weight, weight], dtype=torch.float64, device=ctx.device), ctx)
+    return float(t[0] / max(float(t[1]), 1e-12))
 
 
 def broadcast_state(module: nn.Module, ctx: DistContext, buffers_only: bool = False) -> None:

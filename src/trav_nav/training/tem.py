@@ -332,21 +332,22 @@ def known_negatives_only(targets: np.ndarray) -> np.ndarray:
 @torch.no_grad()
 def heldout_loss(net: TravNet, features: np.ndarray, masks: np.ndarray, index: np.ndarray, cfg: TemConfig, ctx: DistContext) -> float:
     """The held-out loss of ``cfg.loss``: the BCE's weighted mean, or the non-negative PU risk over all held-out pixels."""
-    if cfg.loss == "nnpu":
-        sums = torch.zeros(5, dtype=torch.float64, device=ctx.device)
-        for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
-            logit = _tem_logits(net, features[np.sort(b)], ctx.device)
-            y = torch.from_numpy(masks[np.sort(b)].astype(np.float32)).to(ctx.device)[:, None]
-            sums += nnpu_sums(logit, y).to(torch.float64)
-        positive, negative = nnpu_parts(reduce_sum(sums, ctx), cfg.prior)
-        return float(positive + negative.clamp(min=0.0))
-    total, count = 0.0, 0
+    nnpu = cfg.loss == "nnpu"
+    # nnPU: the risk's five sums (nnpu_sums); BCE: the summed loss and its weight
+    sums = torch.zeros(5 if nnpu else 2, dtype=torch.float64, device=ctx.device)
     for b in _batches(index[ctx.rank::ctx.world_size], cfg.batch_size):
         logit = _tem_logits(net, features[np.sort(b)], ctx.device)
         y = torch.from_numpy(masks[np.sort(b)].astype(np.float32)).to(ctx.device)[:, None]
-        total += float(pu_bce(logit, y, reduction="sum", negative_weight=cfg.negative_weight))
-        count += counted_weight(y, cfg.negative_weight)
-    return reduce_mean(total / max(count, 1), count, ctx)
+        if nnpu:
+            sums += nnpu_sums(logit, y).to(torch.float64)
+        else:
+            sums[0] += float(pu_bce(logit, y, reduction="sum", negative_weight=cfg.negative_weight))
+            sums[1] += counted_weight(y, cfg.negative_weight)
+    sums = reduce_sum(sums, ctx)
+    if nnpu:
+        positive, negative = nnpu_parts(sums, cfg.prior)
+        return float(positive + negative.clamp(min=0.0))
+    return float(sums[0] / max(float(sums[1]), 1.0))
 
 
 @torch.no_grad()
