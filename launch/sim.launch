@@ -4,6 +4,7 @@
   <arg name="seed" default="0"/>
   <arg name="greenhouse" default="A"/>         <!-- A or B -->
   <arg name="num_paths" default="3"/>
+  <arg name="path_length" default="7.5"/>      <!-- [m] each path, 1-50 -->
   <arg name="width" default="320"/>            <!-- image size [px] -->
   <arg name="height" default="240"/>
   <arg name="camera_rate" default="5.0"/>      <!-- [Hz] -->
@@ -23,6 +24,7 @@
     <param name="seed" value="$(arg seed)"/>
     <param name="greenhouse" value="$(arg greenhouse)"/>
     <param name="num_paths" value="$(arg num_paths)"/>
+    <param name="path_length" value="$(arg path_length)"/>
     <param name="width" value="$(arg width)"/>
     <param name="height" value="$(arg height)"/>
     <param name="camera_rate" value="$(arg camera_rate)"/>

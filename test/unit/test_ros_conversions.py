@@ -527,3 +527,22 @@ def test_occupancy_grid_and_its_updates():
     msg.data = [0] * 5
     with pytest.raises(ConversionError, match="4x3"):
         occupancy_grid_to_array(msg)
+
+
+def test_planar_pose_in_world_from_world_or_odom():
+    from trav_nav.base.geometry import planar_transform
+    from trav_nav.ros.sim_msgs import FrameIds, planar_pose_in_world
+
+    frames = FrameIds()
+    T_world_odom = planar_transform(1.0, 2.0, math.pi / 2)
+    q = (0.0, 0.0, math.sin(0.25), math.cos(0.25))  # yaw 0.5
+    for frame in ("world", "/world", ""):
+        assert planar_pose_in_world(frame, (3.0, 4.0, 0.7), q, frames, T_world_odom) == pytest.approx((3.0, 4.0, 0.5))
+    # odom: rotated by 90 deg and shifted by (1, 2)
+    assert planar_pose_in_world("odom", (3.0, 4.0, 0.0), q, frames, T_world_odom) == pytest.approx((-3.0, 5.0, 0.5 + math.pi / 2))
+    with pytest.raises(ValueError, match="frame must be"):
+        planar_pose_in_world("map", (0, 0, 0), q, frames, T_world_odom)
+    with pytest.raises(ValueError, match="finite"):
+        planar_pose_in_world("world", (float("nan"), 0, 0), q, frames, T_world_odom)
+    with pytest.raises(ValueError, match="zero quaternion"):
+        planar_pose_in_world("world", (0, 0, 0), (0, 0, 0, 0), frames, T_world_odom)

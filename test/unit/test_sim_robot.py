@@ -106,3 +106,34 @@ def test_simulator_is_deterministic_for_a_seed():
     T_odom_camera = a.T_odom_base @ a.T_base_camera
     assert 0.6 < T_odom_camera[2, 3] < 0.8
     assert T_odom_camera[:3, 2] @ np.array([1.0, 0.0, 0.0]) > 0.9 and T_odom_camera[2, 2] < 0
+
+
+def test_teleport_keeps_odom_frame_and_refuses_a_pose_in_an_obstacle():
+    y1 = GreenhouseConfig(seed=4, num_paths=2).path_y(1)
+    cfg = SimulatorConfig(seed=4, num_paths=2, obstacles=[Obstacle("post", x=2.0, y=y1, size=0.05)], rig=SensorRig(width=32, height=24))
+    with Simulator(cfg) as sim:
+        T_world_odom = sim.T_world_odom.copy()
+        path1 = sim.scene.paths[1]
+        start = path1.point(-0.8)
+        sim.teleport(float(start[0]), float(start[1]), path1.heading)
+        # odom keeps its frame: odom pose = world pose in the unchanged odom frame
+        np.testing.assert_array_equal(sim.T_world_odom, T_world_odom)
+        np.testing.assert_allclose(sim.T_world_odom @ sim.T_odom_base, sim.T_world_base, atol=1e-12)
+        assert sim.T_world_base[:2, 3] == pytest.approx(start[:2])
+        assert sim.robot.v == 0.0 and sim.robot.w == 0.0
+        sim.step(0.3, 0.0, 0.5)  # it drives on from there
+        assert sim.robot.x > start[0] + 0.05
+        # a pose whose body overlaps the post in path 1 is refused; the robot stays put
+        before = sim.robot.pose
+        with pytest.raises(ValueError, match="would touch an obstacle"):
+            sim.teleport(2.1, y1, path1.heading)
+        assert sim.robot.pose == before
+        assert not sim.robot.contacts(*before)
+
+
+def test_path_length_reaches_the_house():
+    cfg = SimulatorConfig(seed=4, num_paths=1, path_length=12.0, rig=SensorRig(width=32, height=24))
+    with Simulator(cfg) as sim:
+        assert sim.scene.paths[0].length == pytest.approx(12.0)
+    with pytest.raises(ValueError, match="path_length"):
+        SimulatorConfig(path_length=60.0).greenhouse_config()

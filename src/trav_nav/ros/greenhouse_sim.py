@@ -16,6 +16,9 @@ Publishes (relative names, as an RGB-D driver and a laser driver would)
   ``collisions`` (std_msgs/String JSON ``{"stamp", "part", "position", "geom"}``) per event.
 Subscribes
   ``cmd_vel`` (geometry_msgs/Twist); older than ``~cmd_timeout`` (sim time) counts as zero.
+  ``~teleport`` (geometry_msgs/PoseStamped in ``world`` or ``odom``): carries the robot there at
+  the next control step, as a person lifting it would; odom keeps its frame (the next odom pose
+  jumps there), a pose where the body would touch an obstacle is refused with a warning.
 Parameters (``~``; defaults in :class:`GreenhouseSimParams`).
 """
 
@@ -26,7 +29,7 @@ from typing import List, Optional
 
 import rospy
 import tf2_ros
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
@@ -45,6 +48,7 @@ from .sim_msgs import (
     ground_truth_msg,
     image_msgs,
     odometry_msg,
+    planar_pose_in_world,
     ros_time,
     scan_msg,
     static_transforms,
@@ -60,6 +64,7 @@ class GreenhouseSimParams:
     seed: int = 0  # house layout and sensor-noise seed
     greenhouse: str = "A"  # "A" or "B" (two dates of the same house)
     num_paths: int = 3  # paths in the house
+    path_length: float = 7.5  # length of each path [m], 1-50 (the paper's house: 7.5)
     path_coverage: float = -1.0  # 0..1 leaves over the path; < 0: the variant's default
     obstacles: List[dict] = field(default_factory=list)  # e.g. [{kind: post, x: 3.0, y: 0.0, size: 0.05, height: 1.5}]
     unseen_objects: List[dict] = field(default_factory=list)  # objects no training saw (trav_nav.sim.unseen.UnseenObject fields),
@@ -106,6 +111,7 @@ class GreenhouseSimParams:
             seed=self.seed,
             greenhouse=self.greenhouse,
             num_paths=self.num_paths,
+            path_length=self.path_length,
             path_coverage=None if self.path_coverage < 0 else self.path_coverage,
             obstacles=obstacles,
             unseen_objects=unseen,
@@ -127,6 +133,7 @@ class GreenhouseSimNode:
         self._lock = threading.Lock()
         self._cmd = (0.0, 0.0)
         self._cmd_stamp = -1e9
+        self._teleport = None  # (x, y, yaw) world, applied by the sim loop
         self.pub_clock = rospy.Publisher("/clock", Clock, queue_size=10)
         self.pub_rgb = rospy.Publisher("camera/rgb/image_raw", Image, queue_size=2)
         self.pub_depth = rospy.Publisher("camera/depth_registered/image_raw", Image, queue_size=2)
@@ -139,11 +146,34 @@ class GreenhouseSimNode:
         self.tf_static = tf2_ros.StaticTransformBroadcaster()
         self.tf_static.sendTransform(static_transforms(self.sim.rig, self.frames, self.sim.time))
         rospy.Subscriber("cmd_vel", Twist, self._on_cmd, queue_size=1)
+        rospy.Subscriber("~teleport", PoseStamped, self._on_teleport, queue_size=1)
 
     def _on_cmd(self, msg: Twist) -> None:
         with self._lock:
             self._cmd = (float(msg.linear.x), float(msg.angular.z))
             self._cmd_stamp = self.sim.time
+
+    def _on_teleport(self, msg: PoseStamped) -> None:
+        p, q = msg.pose.position, msg.pose.orientation
+        try:
+            target = planar_pose_in_world(msg.header.frame_id, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w), self.frames, self.sim.T_world_odom)
+        except ValueError as exc:
+            rospy.logwarn("greenhouse_sim: teleport ignored: %s", exc)
+            return
+        with self._lock:
+            self._teleport = target
+
+    def _apply_teleport(self) -> None:
+        with self._lock:
+            target, self._teleport = self._teleport, None
+        if target is None:
+            return
+        try:
+            self.sim.teleport(*target)
+        except ValueError as exc:
+            rospy.logwarn("greenhouse_sim: teleport refused: %s", exc)
+            return
+        rospy.loginfo("greenhouse_sim: robot carried to (%.2f, %.2f), yaw %.2f (world)", *target)
 
     def _command(self):
         with self._lock:
@@ -175,6 +205,7 @@ class GreenhouseSimNode:
                 self.pub_rgb.publish(rgb)
                 self.pub_depth.publish(depth)
                 self.pub_info.publish(info)
+            self._apply_teleport()
             v, w = self._command()
             event = self.sim.step(v, w, dt)
             if event is not None:

@@ -5,8 +5,9 @@ camera_rgb_optical_frame; base_link -> laser.
 """
 
 import json
+import math
 from dataclasses import dataclass
-from typing import List
+from typing import List, Tuple
 
 import numpy as np
 import rospy
@@ -16,7 +17,7 @@ from sensor_msgs.msg import CameraInfo, LaserScan
 from std_msgs.msg import String
 
 from ..base.camera import PinholeCamera
-from ..base.geometry import matrix_to_quaternion
+from ..base.geometry import matrix_to_quaternion, quaternion_to_matrix
 from ..sim.render import LaserConfig, SensorRig
 from ..sim.robot import CollisionEvent
 from ..sim.simulator import Observation
@@ -132,6 +133,26 @@ def world_to_odom(obs: Observation, frames: FrameIds, stamp: float) -> Transform
     return transform_msg(obs.T_world_odom, frames.world, frames.odom, stamp)
 
 
+def planar_pose_in_world(frame_id: str, position, quaternion, frames: FrameIds, T_world_odom: np.ndarray) -> Tuple[float, float, float]:
+    """World (x, y, yaw) of a pose given in ``frames.world`` (or an empty frame id) or
+    ``frames.odom``: position (x, y, z), quaternion (x, y, z, w); z and roll/pitch are dropped.
+    Raises ValueError for another frame, a non-finite value or a zero quaternion."""
+    values = np.asarray(list(position) + list(quaternion), dtype=np.float64)
+    if values.shape != (7,) or not np.all(np.isfinite(values)):
+        raise ValueError(f"pose must be finite (x, y, z) + (qx, qy, qz, qw), got {values.tolist()}")
+    if np.linalg.norm(values[3:]) < 1e-9:
+        raise ValueError("pose orientation is a zero quaternion")
+    T = np.eye(4)
+    T[:3, :3] = quaternion_to_matrix(values[3:])
+    T[:3, 3] = values[:3]
+    frame = frame_id.lstrip("/")
+    if frame == frames.odom:
+        T = T_world_odom @ T
+    elif frame not in ("", frames.world):
+        raise ValueError(f"pose frame must be {frames.world!r} or {frames.odom!r}, got {frame_id!r}")
+    return float(T[0, 3]), float(T[1, 3]), float(math.atan2(T[1, 0], T[0, 0]))
+
+
 def collision_msg(event: CollisionEvent) -> String:
     """A collision event as std_msgs/String JSON: {"stamp", "part", "position" [x, y, z] world, "geom"}."""
     return String(data=json.dumps(event.as_dict(), sort_keys=True))
@@ -144,6 +165,7 @@ __all__ = [
     "ground_truth_msg",
     "image_msgs",
     "odometry_msg",
+    "planar_pose_in_world",
     "scan_msg",
     "static_transforms",
     "transform_msg",

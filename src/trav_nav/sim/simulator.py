@@ -27,7 +27,8 @@ class SimulatorConfig:
     Attributes:
         seed: scene and noise seed.
         greenhouse: "A" or "B".
-        num_paths, path_width, path_coverage: passed to :class:`GreenhouseConfig` (None = default).
+        num_paths, path_length, path_width, path_coverage: passed to :class:`GreenhouseConfig`
+            (None = default).
         obstacles: extra obstacles (e.g. a post in a path).
         unseen_objects: objects no training data shows (:mod:`trav_nav.sim.unseen`).
         look_seed: None: the default look of the house; an int: another look drawn from it
@@ -42,6 +43,7 @@ class SimulatorConfig:
     seed: int = 0
     greenhouse: str = "A"
     num_paths: int = 3
+    path_length: float = 7.5
     path_width: float = 1.0
     path_coverage: Optional[float] = None
     obstacles: List[Obstacle] = field(default_factory=list)
@@ -60,6 +62,7 @@ class SimulatorConfig:
             seed=self.seed,
             variant=self.greenhouse,
             num_paths=self.num_paths,
+            path_length=self.path_length,
             path_width=self.path_width,
             path_coverage=self.path_coverage,
             obstacles=list(self.obstacles),
@@ -137,6 +140,15 @@ class Simulator:
         """Place the robot (world frame); odom restarts at this pose."""
         self.robot.set_pose(x, y, yaw)
         self.T_world_odom = self.robot.T_world_base
+
+    def teleport(self, x: float, y: float, yaw: float) -> None:
+        """Carry the robot to a world pose, as a person lifting it would; odom keeps its frame, so
+        the next odom pose jumps there (a map built in odom stays true to the world). Raises
+        ValueError where the body would touch an obstacle at that pose."""
+        if self.robot.contacts(float(x), float(y), float(yaw)):
+            self.robot.contacts(self.robot.x, self.robot.y, self.robot.yaw)  # the body model back where the robot is
+            raise ValueError(f"cannot place the robot at ({x:.2f}, {y:.2f}, yaw {yaw:.2f}): its body would touch an obstacle")
+        self.robot.set_pose(x, y, yaw)
 
     def step(self, cmd_v: float, cmd_w: float, dt: float) -> Optional[CollisionEvent]:
         """Advance sim time by ``dt`` [s] under cmd_vel (v [m/s], omega [rad/s]); returns a collision event or None."""
