@@ -280,6 +280,29 @@ def test_loading_a_bundle_runs_numpy_blas_on_one_thread(saved):
     assert all(d["num_threads"] == 1 for d in blas)
 
 
+def test_a_tuned_heap_is_trimmed_every_heap_trim_every_forwards(saved, monkeypatch):
+    # with the heap tuned (mallopt) it never shrinks; the compiled runtime's allocations then grow
+    # it without end unless it is trimmed now and then
+    from trav_nav.model import bundle as bundle_mod
+    from trav_nav.model import runtime
+
+    assert runtime.trim_heap() is True  # glibc (the platform's libc)
+    calls = []
+    monkeypatch.setattr(bundle_mod, "trim_heap", lambda: calls.append(1) or True)
+    monkeypatch.setattr(bundle_mod, "HEAP_TRIM_EVERY", 3)
+    b = load_bundle(saved[0], warmup=1)
+    assert b.heap_trim_every == 3
+    image = np.zeros((40, 60, 3), np.uint8)
+    for _ in range(7):
+        b.predict(image)  # 8 forwards with the warm-up: trims after the 3rd and the 6th
+    assert len(calls) == 2
+    untuned = load_bundle(saved[0], warmup=1, tune_memory=False)
+    assert untuned.heap_trim_every == 0
+    for _ in range(4):
+        untuned.predict(image)
+    assert len(calls) == 2
+
+
 def test_writes_format_2_with_weights_and_no_torchscript(saved):
     with zipfile.ZipFile(saved[0]) as zf:
         assert sorted(zf.namelist()) == ["meta.json", "weights.pt"]

@@ -49,7 +49,7 @@ from trav_nav.base.classes import CLASS_COLOURS, SSM_CLASSES
 from trav_nav.base.constants import BUNDLE_RUNTIMES, PAPER_THRESHOLD, TRAV_BINS
 from trav_nav.base.io_utils import write_bytes_atomic
 from trav_nav.model.network import IMAGENET_MEAN, IMAGENET_STD, DeployModel, TravNet
-from trav_nav.model.runtime import fold_batch_norms, limit_blas_threads, route_grouped_pointwise_to_onednn, tune_malloc
+from trav_nav.model.runtime import fold_batch_norms, limit_blas_threads, route_grouped_pointwise_to_onednn, trim_heap, tune_malloc
 
 PathLike = Union[str, "os.PathLike[str]"]
 LOG = logging.getLogger(__name__)
@@ -64,6 +64,9 @@ LEGACY_MODEL_MEMBER = "model.pt"
 #: Per format version: the payload member and its checksum key in ``meta.json``.
 _PAYLOAD = {1: (LEGACY_MODEL_MEMBER, "model_sha256"), 2: (WEIGHTS_MEMBER, "weights_sha256")}
 RUNTIMES = BUNDLE_RUNTIMES
+#: Forwards between two heap trims where :func:`load_bundle` tunes the heap (200 s at 5 Hz;
+#: the compiled runtime grows the heap 2.4 MiB per 1000 frames otherwise: trav_nav.model.runtime).
+HEAP_TRIM_EVERY = 1000
 DEFAULT_INPUT_SIZE: Tuple[int, int] = (480, 256)
 #: :class:`BundleMeta` fields that ``meta.json`` may lack; they then take their defaults.
 OPTIONAL_FIELDS = ("training_warnings",)
@@ -242,13 +245,20 @@ class ModelBundle:
         path: the file it came from.
         runtime: "eager" or "aoti" (see :func:`load_bundle`).
         weights_sha256: the checksum of its weights as its ``meta.json`` records it (:func:`weights_sha256`).
+        heap_trim_every: hand the heap's free memory back to the kernel every this many forwards
+            (:func:`~trav_nav.model.runtime.trim_heap`; 0 = never). :func:`load_bundle` sets
+            :data:`HEAP_TRIM_EVERY` where it tunes the heap (``tune_memory``), which otherwise
+            never shrinks.
 
     ``predict`` reuses an internal buffer: call it from one thread at a time.
     """
 
     def __init__(self, module: Callable[[torch.Tensor], Tuple[torch.Tensor, torch.Tensor]], meta: BundleMeta,
-                 device: torch.device, path: Path, runtime: str = "eager", weights_sha256: str = "") -> None:
+                 device: torch.device, path: Path, runtime: str = "eager", weights_sha256: str = "",
+                 heap_trim_every: int = 0) -> None:
         self.module = module
+        self.heap_trim_every = int(heap_trim_every)
+        self._forwards = 0
         self.runtime = runtime
         self.weights_sha256 = weights_sha256
         self.meta = meta
@@ -289,6 +299,9 @@ class ModelBundle:
         x = torch.from_numpy(images_nhwc).permute(0, 3, 1, 2)  # NCHW view, channels-last memory
         with torch.inference_mode():
             probs, trav = self.module(x.to(self.device))
+        self._forwards += 1
+        if self.heap_trim_every > 0 and self._forwards % self.heap_trim_every == 0:
+            trim_heap()
         return probs.cpu(), trav.cpu()
 
     def predict(self, rgb: np.ndarray) -> Prediction:
@@ -514,7 +527,8 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
         optimize: fold batch norms and pick the faster 1x1 kernels (eager runtime); outputs
             equal the unoptimised network's within float tolerance.
         tune_memory: keep freed heap memory for reuse (glibc ``mallopt``; process-wide), which
-            avoids the first-touch page faults that dominate CPU inference (DESIGN.md).
+            avoids the first-touch page faults that dominate CPU inference (DESIGN.md), and hand
+            it back every :data:`HEAP_TRIM_EVERY` forwards, so that the memory stays flat.
         limit_blas: run numpy's BLAS on one thread (process-wide): its spinning workers otherwise
             take the cores from torch between two forwards and halve the network's speed
             (:func:`trav_nav.model.runtime.limit_blas_threads`).
@@ -558,7 +572,8 @@ def load_bundle(path: PathLike, device: Union[str, torch.device] = "cpu", thread
                 raise
             LOG.info("runtime auto: eager (%s)", e)
             runtime = "eager"
-    bundle = ModelBundle(module, meta, device, Path(path), runtime=runtime, weights_sha256=digest)
+    bundle = ModelBundle(module, meta, device, Path(path), runtime=runtime, weights_sha256=digest,
+                         heap_trim_every=HEAP_TRIM_EVERY if tune_memory else 0)
     w, h = meta.input_size
     blank = np.zeros((1, h, w, 3), dtype=np.uint8)
     for _ in range(max(1, warmup)):

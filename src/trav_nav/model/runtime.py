@@ -9,6 +9,13 @@ faults of newly mapped buffers (DESIGN.md). glibc returns large freed blocks to 
 frame. :func:`tune_malloc` does at run time what the environment variables
 ``MALLOC_MMAP_THRESHOLD_``/``MALLOC_TRIM_THRESHOLD_``/``MALLOC_TOP_PAD_`` do at start-up.
 
+With those thresholds the heap never shrinks, and the compiled runtime's allocations fragment
+it: its resident memory grew by 2.4 MiB per 1000 frames, linearly over 5000 frames (2026-12-24;
+with glibc's defaults it stays flat, 5-8 % slower). :func:`trim_heap` (glibc ``malloc_trim``)
+hands the free pages back; :class:`~trav_nav.model.bundle.ModelBundle` calls it every
+``heap_trim_every`` forwards (5.7 ms, and the next two frames 3 ms slower each: a few
+microseconds a frame at 1000), which keeps the memory flat.
+
 numpy's BLAS (OpenBLAS) keeps its worker threads spinning for a while after each call, and the
 perception pipeline makes many small BLAS calls (point transforms) between two forwards: the
 spinning threads then take the cores from torch's and slow the network down on a 2-core machine
@@ -40,6 +47,7 @@ TOP_PAD = 256 * 1024 * 1024  # bytes
 
 _tuned = False
 _blas_limited = False
+_malloc_trim = None  # glibc's malloc_trim, False where there is none
 
 
 def tune_malloc() -> bool:
@@ -63,6 +71,25 @@ def tune_malloc() -> bool:
         # glibc rejects an mmap threshold above HEAP_MAX/2 on some versions; retry with its maximum
         mallopt(_M_MMAP_THRESHOLD, 32 * 1024 * 1024)
     _tuned = True
+    return True
+
+
+def trim_heap() -> bool:
+    """Return the heap's free memory to the kernel (glibc ``malloc_trim(0)``, process-wide).
+    Returns False where it is unavailable (another libc)."""
+    global _malloc_trim
+    if _malloc_trim is None:
+        try:
+            fn = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            fn = False
+        else:
+            fn.argtypes = [ctypes.c_size_t]
+            fn.restype = ctypes.c_int
+        _malloc_trim = fn
+    if _malloc_trim is False:
+        return False
+    _malloc_trim(0)
     return True
 
 
