@@ -27,15 +27,25 @@ plain ``nice`` of the robot's other work, which weighs nothing against a node in
 autogroup: see trav_nav.base.priority); the perception node's resident memory is read at the start and the end of
 the measurement, and the runtime it runs from its start-up line.
 
+``--laps`` keeps the robot driving for the whole run (a path is 7.5 m, 75 s at the safety
+controller's 0.1 m/s): when it comes within 0.5 m of a path's end, or has been held for
+``--lap-hold`` wall seconds, the bench carries it to the start of the next path of the house
+(``/greenhouse_sim/teleport``, world frame; odom keeps its frame, so the map stays true) and counts
+a lap. The perception node's resident memory is sampled every ``--rss-every`` seconds; the JSON
+holds the series and its slope over the second half, and a PNG per run plots memory, processed
+rate and the safety controller's state over the run.
+
 The default run (``a`` for 20 s) keeps ``make bench`` short; without ``roslaunch`` or the package
 it prints why and exits 0. The README's runs:
 
     source scripts/env.bash; python bench/bench_node_load.py --configs c --duration 120 --runtime aoti --tag _c_aoti
     python bench/bench_node_load.py --configs b --duration 600 --runtime aoti --tag _b_aoti_600
+    python bench/bench_node_load.py --configs b --duration 900 --runtime aoti --laps --tag _b_laps
 """
 
 import argparse
 import json
+import math
 import os
 import re
 import shutil
@@ -58,6 +68,9 @@ CONFIGS = {
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 MAP_STAGES = ("projection", "binning", "bayes_update", "pruning", "clouds")  # after the network
 HELD = ("obstacle", "holdoff", "stale_cloud", "no_cloud", "no_tf")
+#: The house the launch files start (seed 0, 3 paths of 7.5 m; the robot 0.8 m before path 0).
+HOUSE_SEED, NUM_PATHS, PATH_LENGTH, START_OFFSET = 0, 3, 7.5, -0.8
+LAP_END_MARGIN = 0.5  # a lap ends this far before the path's end [m] (the end wall stops the robot there)
 
 LAUNCH = """<launch>
   <!-- written by bench/bench_node_load.py: {what} -->
@@ -224,6 +237,67 @@ def _effective_runtime(log_path):
     return m.group(1) if m else None
 
 
+class LapDriver:
+    """Keeps the robot driving: carries it to the start of the next path when it nears the end of
+    one or has been held for ``hold_s`` wall seconds (the callbacks feed it; :meth:`tick` acts)."""
+
+    def __init__(self, publish, hold_s, now):
+        from trav_nav.sim.world import GreenhouseConfig
+
+        house = GreenhouseConfig(seed=HOUSE_SEED, num_paths=NUM_PATHS, path_length=PATH_LENGTH)
+        self.starts = [(START_OFFSET, house.path_y(i)) for i in range(NUM_PATHS)]
+        self.publish, self.hold_s = publish, float(hold_s)
+        self.path, self.laps = 0, []
+        self.pose = None
+        self.driven_m = 0.0
+        self.held_since = None
+        self.settle_until = now + 2.0
+        self.lap_start = now
+
+    def on_pose(self, x, y):
+        if self.pose is not None:
+            step = math.hypot(x - self.pose[0], y - self.pose[1])
+            if step < 0.5:  # a teleport is no drive
+                self.driven_m += step
+        self.pose = (x, y)
+
+    def on_state(self, state, now):
+        if state == "driving":
+            self.held_since = None
+        elif self.held_since is None:
+            self.held_since = now
+
+    def tick(self, now, t0):
+        if self.pose is None or now < self.settle_until:
+            return
+        x, y = self.pose
+        reason = None
+        if x >= PATH_LENGTH - LAP_END_MARGIN:
+            reason = "end"
+        elif self.held_since is not None and now - self.held_since >= self.hold_s:
+            reason = "held"
+        if reason is None:
+            return
+        self.laps.append({"t_s": round(now - t0, 1), "path": self.path, "x_reached_m": round(x, 2), "reason": reason,
+                          "lap_s": round(now - self.lap_start, 1)})
+        self.path = (self.path + 1) % len(self.starts)
+        self.publish(*self.starts[self.path])
+        self.held_since = None
+        self.settle_until = now + 2.0
+        self.lap_start = now
+
+
+def _slope_per_min(series):
+    """Least-squares slope [MiB/min] of (t_s, MiB) samples (None with fewer than 3)."""
+    pts = [(t, v) for t, v in series if v is not None]
+    if len(pts) < 3:
+        return None
+    n = len(pts)
+    mt, mv = sum(t for t, _ in pts) / n, sum(v for _, v in pts) / n
+    den = sum((t - mt) ** 2 for t, _ in pts)
+    return round(60.0 * sum((t - mt) * (v - mv) for t, v in pts) / den, 3) if den > 0 else None
+
+
 def _measure(config, opts, launch_proc, busy, log_path):
     duration, warmup_timeout = opts.duration, opts.warmup_timeout
     import rospy
@@ -232,7 +306,8 @@ def _measure(config, opts, launch_proc, busy, log_path):
 
     rospy.init_node("bench_node_load", anonymous=True, disable_signals=True)
     lock = threading.Lock()
-    rec = {"on": False, "clouds": [], "diag": [], "states": [], "first_cloud": None}
+    rec = {"on": False, "clouds": [], "diag": [], "diag_wall": [], "states": [], "state_wall": [], "first_cloud": None}
+    laps = None
 
     def on_cloud(msg):
         now = rospy.get_rostime().to_sec()
@@ -250,15 +325,39 @@ def _measure(config, opts, launch_proc, busy, log_path):
                 with lock:
                     if rec["on"]:
                         rec["diag"].append({kv.key: kv.value for kv in st.values})
+                        rec["diag_wall"].append(time.monotonic())
 
     def on_state(msg):
+        state = json.loads(msg.data)["state"]
         with lock:
             if rec["on"]:
-                rec["states"].append(json.loads(msg.data)["state"])
+                rec["states"].append(state)
+                rec["state_wall"].append(time.monotonic())
+            if laps is not None:
+                laps.on_state(state, time.monotonic())
+
+    def on_truth(msg):
+        with lock:
+            if laps is not None:
+                laps.on_pose(msg.pose.pose.position.x, msg.pose.pose.position.y)
 
     rospy.Subscriber("/obstacle_cloud", rospy.AnyMsg, on_cloud, queue_size=20)
     rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=20)
     rospy.Subscriber("/safety_controller/state", String, on_state, queue_size=200)
+    if opts.laps:
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Odometry
+
+        teleport = rospy.Publisher("/greenhouse_sim/teleport", PoseStamped, queue_size=1)
+
+        def carry(x, y):
+            msg = PoseStamped()
+            msg.header.frame_id = "world"
+            msg.pose.position.x, msg.pose.position.y = x, y
+            msg.pose.orientation.w = 1.0  # paths run along +x
+            teleport.publish(msg)
+
+        rospy.Subscriber("/ground_truth/odom", Odometry, on_truth, queue_size=5)
     t0 = time.monotonic()
     while rec["first_cloud"] is None:
         if launch_proc.poll() is not None:
@@ -280,14 +379,31 @@ def _measure(config, opts, launch_proc, busy, log_path):
     rss0 = _rss_mib(launch_proc.pid, "perception_node")
     load0 = os.getloadavg()
     wall0, sim0 = time.monotonic(), rospy.get_rostime().to_sec()
+    rss_series = [(0.0, rss0)]
     with lock:
+        if opts.laps:
+            laps = LapDriver(carry, opts.lap_hold, wall0)
         rec["on"] = True
-    time.sleep(duration)
+    next_rss = wall0 + opts.rss_every
+    while True:
+        now = time.monotonic()
+        if now - wall0 >= duration:
+            break
+        if now >= next_rss:
+            rss_series.append((round(now - wall0, 1), _rss_mib(launch_proc.pid, "perception_node")))
+            next_rss += opts.rss_every
+        if laps is not None:
+            with lock:
+                laps.tick(now, wall0)
+        if launch_proc.poll() is not None:
+            break
+        time.sleep(min(0.25, max(0.0, wall0 + duration - now)))
     with lock:
         rec["on"] = False
     wall1, sim1 = time.monotonic(), rospy.get_rostime().to_sec()
     ticks1 = node_cpu_ticks(launch_proc.pid, extra)
     rss1 = _rss_mib(launch_proc.pid, "perception_node")
+    rss_series.append((round(wall1 - wall0, 1), rss1))
     load1 = os.getloadavg()
     if launch_proc.poll() is not None:
         raise RuntimeError(f"roslaunch exited with {launch_proc.returncode} during the measurement")
@@ -353,6 +469,9 @@ def _measure(config, opts, launch_proc, busy, log_path):
             "latency_max_ms": round(max(diag_values("latency_max_ms")), 1) if diag_values("latency_max_ms") else None,
             "times_ms_mean": times,
             "rss_mib_start_end": [rss0, rss1],
+            "rss_mib_max": max((v for _, v in rss_series if v is not None), default=None),
+            "rss_series_s_mib": rss_series,
+            "rss_slope_mib_per_min_second_half": _slope_per_min([(t, v) for t, v in rss_series if t >= wall / 2]),
         },
         "obstacle_cloud": {
             "count": len(rec["clouds"]),
@@ -373,6 +492,12 @@ def _measure(config, opts, launch_proc, busy, log_path):
             "state_share_pct": share,
         },
         "cpu_pct_of_one_core": cpu,
+        "laps": None if laps is None else {
+            "count": len(laps.laps), "ended_at_path_end": sum(1 for lap in laps.laps if lap["reason"] == "end"),
+            "held_for_lap_hold": sum(1 for lap in laps.laps if lap["reason"] == "held"), "lap_hold_s": opts.lap_hold,
+            "driven_m": round(laps.driven_m, 1), "list": laps.laps},
+        "timeline": {"diag_t_s": [round(t - wall0, 2) for t in rec["diag_wall"]], "rate_hz": [d.get("rate_hz") for d in rec["diag"]],
+                     "state_t_s": [round(t - wall0, 2) for t in rec["state_wall"]], "state": states},
     }
     rospy.signal_shutdown("done")
     return result
@@ -401,10 +526,55 @@ def format_table(r):
         f"  safety       stops {s['stops'] or 0}; stale_cloud {s['stale_cloud_stops_per_wall_min']:.2f}/wall min, "
         f"{s['stale_cloud_stops_per_sim_min']:.2f}/sim min; entries into stale_cloud from any state {s.get('stale_cloud_events')}; "
         f"cycles {s['cycles']}, state share % {s['state_share_pct']}",
+        f"  memory       perception RSS max {p.get('rss_mib_max')} MiB, slope over the second half "
+        f"{p.get('rss_slope_mib_per_min_second_half')} MiB/min ({len(p.get('rss_series_s_mib') or [])} samples)",
         "  CPU % of one core: " + ", ".join(f"{n} {v:.1f}" for n, v in r["cpu_pct_of_one_core"].items()),
         f"  stage times ms: {t}",
     ]
+    laps = r.get("laps")
+    if laps:
+        lines.insert(-2, f"  laps         {laps['count']} ({laps['ended_at_path_end']} to a path's end, {laps['held_for_lap_hold']} "
+                         f"carried on after {laps['lap_hold_s']:g} s held), {laps['driven_m']} m driven")
     return "\n".join(lines)
+
+
+def plot_run(r, path):
+    """Memory, processed rate and the safety controller's state over one run (PNG); False without matplotlib."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True, gridspec_kw={"height_ratios": [2, 2, 1]})
+    rss = [(t / 60, v) for t, v in r["perception"]["rss_series_s_mib"] if v is not None]
+    axes[0].plot([t for t, _ in rss], [v for _, v in rss], "-o", ms=2)
+    axes[0].set_ylabel("perception RSS [MiB]")
+    tl = r["timeline"]
+    rate = [(t / 60, float(v)) for t, v in zip(tl["diag_t_s"], tl["rate_hz"]) if v not in (None, "nan")]
+    axes[1].plot([t for t, _ in rate], [v for _, v in rate], lw=0.8)
+    axes[1].axhline(5.0, color="grey", ls="--", lw=0.8)
+    axes[1].set_ylabel("processed [Hz]")
+    axes[1].set_ylim(0, 6)
+    names = ["driving"] + list(HELD)
+    level = {n: i for i, n in enumerate(names)}
+    axes[2].plot([t / 60 for t in tl["state_t_s"]], [level.get(st, len(names)) for st in tl["state"]], drawstyle="steps-post", lw=0.8)
+    axes[2].set_yticks(range(len(names)))
+    axes[2].set_yticklabels(names, fontsize=7)
+    axes[2].set_ylabel("safety state")
+    for lap in (r.get("laps") or {}).get("list", []):
+        for ax in axes:
+            ax.axvline(lap["t_s"] / 60, color="green" if lap["reason"] == "end" else "orange", lw=0.6, alpha=0.6)
+    axes[2].set_xlabel("wall minutes (vertical lines: laps, green to a path's end, orange carried on after a hold)")
+    p = r["perception"]
+    fig.suptitle(f"config {r['config']}, {r.get('runtime_effective')}, {r['date']}: "
+                 f"{p['rate_hz_mean']} Hz, {r['safety_controller']['stops'].get('stale_cloud', 0)} stale-cloud stops, "
+                 f"RSS {p['rss_mib_start_end'][0]} -> {p['rss_mib_start_end'][1]} MiB", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
 
 
 def main(argv=None):
@@ -416,6 +586,10 @@ def main(argv=None):
     ap.add_argument("--threads", default="", help="the perception node's ~threads (default: the config's)")
     ap.add_argument("--busy-nice", type=int, default=0, help="nice value of config c's busy loops (default 0, as the nodes)")
     ap.add_argument("--perception-nice", type=int, default=0, help="the perception node's ~nice (default 0: as started)")
+    ap.add_argument("--laps", action="store_true", help="keep the robot driving: carry it to the next path's start at a path's end "
+                    "or after --lap-hold s held")
+    ap.add_argument("--lap-hold", type=float, default=20.0, help="--laps: wall seconds held before the robot is carried on (default 20)")
+    ap.add_argument("--rss-every", type=float, default=10.0, help="sample the perception node's memory every this many s (default 10)")
     ap.add_argument("--tag", default="", help="suffix of the output files, to keep several runs apart")
     ap.add_argument("--port", type=int, default=11511, help="private ROS master port")
     ap.add_argument("--out", default="out/bench_node_load", help="folder for the JSON and the roslaunch logs")
@@ -442,8 +616,8 @@ def main(argv=None):
         cmd = [sys.executable, __file__, "--run-one", config, "--duration", str(args.duration),
                "--warmup-timeout", str(args.warmup_timeout), "--port", str(args.port), "--out", str(out_dir),
                "--runtime", args.runtime, "--threads", str(args.threads), "--busy-nice", str(args.busy_nice),
-               "--perception-nice", str(args.perception_nice),
-               "--tag", args.tag]
+               "--perception-nice", str(args.perception_nice), "--lap-hold", str(args.lap_hold), "--rss-every", str(args.rss_every),
+               "--tag", args.tag] + (["--laps"] if args.laps else [])
         rc = subprocess.run(cmd).returncode
         path = out_dir / f"config_{config}{args.tag}.json"
         if rc != 0 or not path.exists():
@@ -452,6 +626,9 @@ def main(argv=None):
         result = json.loads(path.read_text())
         results.append(result)
         print(format_table(result), flush=True)
+        png = out_dir / f"config_{config}{args.tag}.png"
+        if plot_run(result, png):
+            print(f"  plot: {png}", flush=True)
     (out_dir / f"results{args.tag}.json").write_text(json.dumps(results, indent=2))
     return 0
 
