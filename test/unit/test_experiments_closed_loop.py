@@ -12,6 +12,7 @@ from trav_nav.experiments.closed_loop import (
     SceneOutline,
     TrialConfig,
     TrialResult,
+    full_plan,
     markdown_table,
     plot_report,
     run_experiments,
@@ -206,6 +207,19 @@ def test_bad_trial_configs_raise():
         run_trial(TrialConfig(path_index=3), GroundTruthPerception())
     with pytest.raises(ValueError, match="mode"):
         TrialConfig(mode="magic")
+
+
+def test_full_plan_runs_the_scenarios_asked_for():
+    plan = full_plan(2, seed=5, variant="B", house_seed=2)
+    assert [(c.scenario, c.mode, c.seed) for c in plan] == (
+        [("leaves", "traversability", 5), ("leaves", "traversability", 6), ("leaves", "geometry", 5), ("leaves", "geometry", 6)]
+        + [("post", "traversability", 5), ("post", "traversability", 6), ("kill", "traversability", 5), ("kill", "traversability", 6)])
+    assert all(c.variant == "B" and c.house_seed == 2 for c in plan)
+    posts = full_plan(3, scenarios=["post"])
+    assert [(c.scenario, c.seed) for c in posts] == [("post", 0), ("post", 1), ("post", 2)]
+    for bad in (["post", "jump"], []):
+        with pytest.raises(ValueError, match="scenarios must be some of leaves, post, kill"):
+            full_plan(1, scenarios=bad)
 
 
 def test_demo_command_line(tmp_path, capsys):

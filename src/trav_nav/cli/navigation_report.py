@@ -8,11 +8,13 @@ the watchdog timeout). Writes ``report.md``, ``report.json`` and ``topdown.png``
 import argparse
 import logging
 
-from .common import add_common_arguments, run_closed_loop
+from .common import add_common_arguments, comma_words, run_closed_loop
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, trials=5, out="out/navigation")
+    parser.add_argument("--scenarios", type=comma_words, default=["leaves", "post", "kill"],
+                        help="comma-separated subset of leaves (forward motion, both methods), post, kill (default: all)")
 
 
 def run(args) -> int:
@@ -21,5 +23,5 @@ def run(args) -> int:
 
     return run_closed_loop(
         args, "navigation-report",
-        lambda **overrides: full_plan(args.trials, args.seed, args.variant, args.path_length, **overrides),
+        lambda **overrides: full_plan(args.trials, args.seed, args.variant, args.path_length, scenarios=args.scenarios, **overrides),
         f"Closed-loop navigation experiments (greenhouse {args.variant})")

@@ -30,7 +30,7 @@ import math
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, NamedTuple, Optional
+from typing import Any, Dict, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -846,12 +846,21 @@ def forward_motion_plan(trials: int, seed: int = 0, variant: str = "A", path_len
     return plan
 
 
-def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, **overrides) -> List[TrialConfig]:
-    """Forward motion (both modes) + a post in the path + perception killed mid-run."""
-    plan = forward_motion_plan(trials, seed, variant, path_length, **overrides)
-    plan += [TrialConfig(scenario="post", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
-             for i in range(trials)]
-    plan += [TrialConfig(scenario="kill", mode="traversability", seed=seed + i, variant=variant, path_length=path_length, **overrides)
-             for i in range(trials)]
+#: The experiments of :func:`full_plan`, in its order.
+SCENARIOS = ("leaves", "post", "kill")
+
+
+def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, scenarios: Sequence[str] = SCENARIOS,
+              **overrides) -> List[TrialConfig]:
+    """Of ``scenarios``: forward motion (both modes: "leaves"), a post in the path ("post"),
+    perception killed mid-run ("kill"). ValueError on an unknown or empty choice."""
+    unknown = [s for s in scenarios if s not in SCENARIOS]
+    if unknown or not scenarios:
+        raise ValueError(f"scenarios must be some of {', '.join(SCENARIOS)}, got {', '.join(scenarios) or 'none'}")
+    plan = forward_motion_plan(trials, seed, variant, path_length, **overrides) if "leaves" in scenarios else []
+    for scenario in ("post", "kill"):
+        if scenario in scenarios:
+            plan += [TrialConfig(scenario=scenario, mode="traversability", seed=seed + i, variant=variant, path_length=path_length,
+                                 **overrides) for i in range(trials)]
     return plan
 
