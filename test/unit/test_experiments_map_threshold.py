@@ -216,6 +216,50 @@ def test_score_counts_the_safety_box_obstacles_and_the_truths_blocking_voxels():
     assert s.frames == 1 and len(s.part) == 4  # the curve's region still holds the voxel ahead
 
 
+def test_score_says_why_the_box_obstacles_are_not_free_and_what_they_are():
+    from trav_nav.base.classes import ARTIFICIAL, PLANT
+    from trav_nav.mapping.voxel_map import VoxelSnapshot
+
+    cfg = mt.MapThresholdConfig()  # threshold 0.5
+    inside = [0.5, 0.0, 0.5]
+    # obstacles in the box: artificial-labelled (class), plant at 0.2 (traversability), plant at
+    # 0.9 in a standing column (net), plant at 0.5 = the threshold (traversability); one free voxel
+    labels = np.array([ARTIFICIAL, PLANT, PLANT, PLANT, PLANT], np.uint8)
+    p = np.array([0.9, 0.2, 0.9, 0.5, 0.9], np.float32)
+    standing = np.array([False, False, True, False, False])
+    free = (labels == PLANT) & (p > 0.5) & ~standing
+    n = len(labels)
+    deployed = VoxelSnapshot(np.arange(n, dtype=np.int64), np.array([inside] * n, np.float32), np.zeros((n, NUM_SSM_CLASSES), np.float32),
+                             labels, p, free, standing, ~free, free.copy(), np.ones(n, np.int64))
+    truth = _snapshot([inside] * 3, [LEAF, STEM, PART_IDS["path"]])  # keys 0-2; keys 3 and 4 have no truth
+    s = mt._score(cfg, deployed, truth, np.eye(4))
+    assert s.box_obstacles.tolist() == [4]
+    assert s.box_causes.tolist() == [[1, 2, 1]]  # HOLD_CAUSES: class, traversability, net
+    truth_counts = dict(zip(mt.HOLD_TRUTH, s.box_truth[0].tolist()))
+    assert truth_counts == {"leaf": 1, "stalk": 0, "stem": 1, "fruit": 0, "artificial": 0, "floor": 1, "other": 1}
+
+
+def test_false_holds_are_split_by_cause_and_truth():
+    def frame(causes, blocking=0, leaves=0):
+        truth = np.zeros((1, len(mt.HOLD_TRUTH)), np.int32)
+        truth[0, mt.HOLD_TRUTH.index("leaf")] = leaves
+        return mt.VoxelSamples(np.zeros(0, bool), np.zeros(0, np.float32), np.zeros(0, np.uint8), 1,
+                               np.array([sum(causes)], np.int32), np.array([blocking], np.int32), np.array([causes], np.int32), truth)
+
+    # false holds (3+ obstacles, nothing blocking): the net's voxels make it; the TEM's; either's
+    s = mt.VoxelSamples.concatenate([frame([0, 0, 4], leaves=4), frame([0, 5, 1], leaves=6), frame([0, 2, 2], leaves=2),
+                                     frame([0, 1, 0]), frame([3, 0, 0], blocking=3)])
+    h = mt.hold_summary(s, 3)
+    assert h["false_hold"] == pytest.approx(3 / 4)
+    c = h["false_hold_causes"]
+    assert c["net"]["frames_held_by_it"] == pytest.approx(2 / 3)  # without its voxels: 4 -> 0, 6 -> 5, 4 -> 2
+    assert c["traversability"]["frames_held_by_it"] == pytest.approx(2 / 3)  # 4 -> 4, 6 -> 1, 4 -> 2
+    assert c["class"]["frames_held_by_it"] == 0.0
+    assert c["traversability"]["mean_voxels"] == pytest.approx(7 / 3)
+    assert h["false_hold_truth_mean_voxels"]["leaf"] == pytest.approx(4.0)
+    assert "traversability" in mt.holds_markdown(h, 0.5) and "leaf 4.0" in mt.holds_markdown(h, 0.5)
+
+
 def test_blocking_parts_are_what_the_robot_must_stop_for():
     blocks = {name for name, i in PART_IDS.items() if mt.PART_BLOCKS[i]}
     assert {"stem", "post", "pipe", "wall", "fruit", "person", "unseen", "trunk"} <= blocks

@@ -124,8 +124,23 @@ def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
 PART_BLOCKS = np.array([not p.traversable and p.cls != GROUND and p.name not in ("void", "sky", "roof_glass") for p in PARTS])
 
 
+#: Why an obstacle voxel in the safety box is not free, one reason each (:func:`hold_summary`):
+#: its class is not plant; plant with P(traversable) at or below the threshold; plant above the
+#: threshold in a standing column (the safety net alone holds it).
+HOLD_CAUSES = ("class", "traversability", "net")
+#: What the ground truth says those voxels are: the part groups of :data:`PART_GROUPS`, "floor"
+#: (ground parts) and "other" (any other part, or no ground-truth voxel at that key).
+HOLD_TRUTH = tuple(PART_GROUPS) + ("floor", "other")
+_TRUTH_INDEX = np.array([next((i for i, members in enumerate(PART_GROUPS.values()) if p.name in members),
+                              len(PART_GROUPS) if p.cls == GROUND else len(PART_GROUPS) + 1) for p in PARTS], np.int64)
+
+
 def _no_frames() -> np.ndarray:
     return np.zeros(0, np.int32)
+
+
+def _no_frames_by(columns: int):
+    return lambda: np.zeros((0, columns), np.int32)
 
 
 @dataclass
@@ -140,6 +155,8 @@ class VoxelSamples:
     frames: int = 0
     box_obstacles: np.ndarray = field(default_factory=_no_frames)  # (frames,) int32 obstacle-cloud voxels in the box
     box_blocking: np.ndarray = field(default_factory=_no_frames)  # (frames,) int32 ground-truth blocking voxels in the box
+    box_causes: np.ndarray = field(default_factory=_no_frames_by(len(HOLD_CAUSES)))  # (frames, 3) obstacle voxels in the box by HOLD_CAUSES
+    box_truth: np.ndarray = field(default_factory=_no_frames_by(len(HOLD_TRUTH)))  # (frames, G) the same voxels by HOLD_TRUTH
 
     @staticmethod
     def concatenate(items: List["VoxelSamples"]) -> "VoxelSamples":
@@ -147,7 +164,8 @@ class VoxelSamples:
             return VoxelSamples(np.zeros(0, bool), np.zeros(0, np.float32), np.zeros(0, np.uint8))
         return VoxelSamples(np.concatenate([s.freeable for s in items]), np.concatenate([s.p_traversable for s in items]),
                             np.concatenate([s.part for s in items]), sum(s.frames for s in items),
-                            np.concatenate([s.box_obstacles for s in items]), np.concatenate([s.box_blocking for s in items]))
+                            np.concatenate([s.box_obstacles for s in items]), np.concatenate([s.box_blocking for s in items]),
+                            np.concatenate([s.box_causes for s in items]), np.concatenate([s.box_truth for s in items]))
 
 
 def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progress: bool = False) -> VoxelSamples:
@@ -204,10 +222,21 @@ def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> Voxe
         matched = truth.keys[j] == keys
         part[matched] = truth.labels[j[matched]]
     freeable = (snap.labels[inside] == PLANT) & ~snap.standing[inside]
-    obstacles = int((snap.obstacle & points_in_box(base, cfg.safety)).sum())
+    in_box = snap.obstacle & points_in_box(base, cfg.safety)
     blocking = int((PART_BLOCKS[truth.labels] & points_in_box(transform_points(T_base_map, truth.centroids), cfg.safety)).sum())
+    plant = snap.labels[in_box] == PLANT
+    low = snap.p_traversable[in_box] <= cfg.voxel_map.threshold
+    causes = [int((~plant).sum()), int((plant & low).sum()), int((plant & ~low).sum())]  # HOLD_CAUSES; the last: standing
+    truth_part = np.zeros(int(in_box.sum()), np.int64)  # void
+    if len(truth.keys) and len(truth_part):
+        keys = snap.keys[in_box]
+        j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
+        matched = truth.keys[j] == keys
+        truth_part[matched] = truth.labels[j[matched]]
+    by_truth = np.bincount(_TRUTH_INDEX[truth_part], minlength=len(HOLD_TRUTH))
     return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1,
-                        box_obstacles=np.array([obstacles], np.int32), box_blocking=np.array([blocking], np.int32))
+                        box_obstacles=np.array([int(in_box.sum())], np.int32), box_blocking=np.array([blocking], np.int32),
+                        box_causes=np.array([causes], np.int32), box_truth=by_truth[None].astype(np.int32))
 
 
 def hold_summary(samples: VoxelSamples, min_points: int) -> Dict[str, Any]:
@@ -222,10 +251,22 @@ def hold_summary(samples: VoxelSamples, min_points: int) -> Dict[str, Any]:
     held = samples.box_obstacles >= min_points
     needed = samples.box_blocking >= min_points
     free_frames, need_frames = int((~needed).sum()), int(needed.sum())
-    return {"frames": int(len(held)), "min_points": int(min_points), "held_frames": int(held.sum()),
-            "needed_frames": need_frames,
-            "false_hold": float((held & ~needed).sum() / free_frames) if free_frames else None,
-            "missed_hold": float((~held & needed).sum() / need_frames) if need_frames else None}
+    false = held & ~needed
+    n_false = int(false.sum())
+    out = {"frames": int(len(held)), "min_points": int(min_points), "held_frames": int(held.sum()),
+           "needed_frames": need_frames,
+           "false_hold": float(n_false / free_frames) if free_frames else None,
+           "missed_hold": float((~held & needed).sum() / need_frames) if need_frames else None}
+    # What the false holds are made of: per cause, the frames that its voxels alone hold (the rest
+    # falls below min_points without them), and the mean voxels per frame by cause and by truth
+    if n_false and len(samples.box_causes) == len(held):
+        causes, truth = samples.box_causes[false], samples.box_truth[false]
+        total = samples.box_obstacles[false][:, None]
+        out["false_hold_causes"] = {
+            name: {"frames_held_by_it": float(((total[:, 0] - causes[:, i]) < min_points).mean()),
+                   "mean_voxels": float(causes[:, i].mean())} for i, name in enumerate(HOLD_CAUSES)}
+        out["false_hold_truth_mean_voxels"] = {name: float(truth[:, i].mean()) for i, name in enumerate(HOLD_TRUTH)}
+    return out
 
 
 def threshold_curve(samples: VoxelSamples, thresholds: Optional[np.ndarray] = None) -> Dict[str, Any]:
@@ -378,10 +419,21 @@ def _share(value: Optional[float]) -> str:
 
 def holds_markdown(holds: Dict[str, Any], threshold: float) -> str:
     """The sentence of :func:`hold_summary` in ``map_threshold.md``."""
-    return (f"Holds at the configured threshold {threshold:.2f}, frame by frame in the safety box ({holds['min_points']} "
+    text = (f"Holds at the configured threshold {threshold:.2f}, frame by frame in the safety box ({holds['min_points']} "
             f"points hold the robot): {holds['needed_frames']} of {holds['frames']} frames need a hold (blocking parts); "
             f"the map holds {_share(holds['false_hold'])} % of the others (false holds) and misses "
             f"{_share(holds['missed_hold'])} % of those that need one.\n")
+    causes = holds.get("false_hold_causes")
+    if causes:
+        text += ("\nIn the false holds, the obstacle voxels in the box by why they are not free (class: not plant; "
+                 "traversability: plant at or below the threshold; net: plant above it in a standing column), the share of "
+                 "those frames that its voxels alone hold, and the mean voxels per frame:\n\n"
+                 "| cause | frames held by it alone % | voxels per frame |\n|---|---:|---:|\n")
+        text += "".join(f"| {name} | {_share(c['frames_held_by_it'])} | {c['mean_voxels']:.1f} |\n" for name, c in causes.items())
+        truth = holds.get("false_hold_truth_mean_voxels") or {}
+        text += ("\nThe same voxels by what the ground truth says they are (voxels per frame): "
+                 + ", ".join(f"{name} {v:.1f}" for name, v in truth.items()) + ".\n")
+    return text
 
 
 #: The map's goal (issue 15), in percent of voxel-frames: at most this share of stems freed, at
