@@ -13,8 +13,8 @@ With those thresholds the heap never shrinks, and the compiled runtime's allocat
 it: its resident memory grew by 2.4 MiB per 1000 frames, linearly over 5000 frames (2026-12-24;
 with glibc's defaults it stays flat, 5-8 % slower). :func:`trim_heap` (glibc ``malloc_trim``)
 hands the free pages back; :class:`~trav_nav.model.bundle.ModelBundle` calls it every
-``heap_trim_every`` forwards (5.7 ms, and the next two frames 3 ms slower each: a few
-microseconds a frame at 1000), which keeps the memory flat.
+``heap_trim_every`` forwards (5.7 ms, and the next two frames 3 ms slower each: about
+12 microseconds a frame at 1000), which keeps the memory flat.
 
 numpy's BLAS (OpenBLAS) keeps its worker threads spinning for a while after each call, and the
 perception pipeline makes many small BLAS calls (point transforms) between two forwards: the
