@@ -252,9 +252,9 @@ def test_false_holds_are_split_by_cause_and_truth():
     h = mt.hold_summary(s, 3)
     assert h["false_hold"] == pytest.approx(3 / 4)
     c = h["false_hold_causes"]
-    assert c["net"]["frames_held_by_it"] == pytest.approx(2 / 3)  # without its voxels: 4 -> 0, 6 -> 5, 4 -> 2
-    assert c["traversability"]["frames_held_by_it"] == pytest.approx(2 / 3)  # 4 -> 4, 6 -> 1, 4 -> 2
-    assert c["class"]["frames_held_by_it"] == 0.0
+    assert c["net"]["share_needing_it"] == pytest.approx(2 / 3)  # without its voxels: 4 -> 0, 6 -> 5, 4 -> 2
+    assert c["traversability"]["share_needing_it"] == pytest.approx(2 / 3)  # 4 -> 4, 6 -> 1, 4 -> 2
+    assert c["class"]["share_needing_it"] == 0.0
     assert c["traversability"]["mean_voxels"] == pytest.approx(7 / 3)
     assert h["false_hold_truth_mean_voxels"]["leaf"] == pytest.approx(4.0)
     assert "traversability" in mt.holds_markdown(h, 0.5) and "leaf 4.0" in mt.holds_markdown(h, 0.5)

@@ -257,13 +257,13 @@ def hold_summary(samples: VoxelSamples, min_points: int) -> Dict[str, Any]:
            "needed_frames": need_frames,
            "false_hold": float(n_false / free_frames) if free_frames else None,
            "missed_hold": float((~held & needed).sum() / need_frames) if need_frames else None}
-    # What the false holds are made of: per cause, the frames that its voxels alone hold (the rest
-    # falls below min_points without them), and the mean voxels per frame by cause and by truth
+    # What the false holds are made of: per cause, the share of them that need its voxels (without
+    # them fewer than min_points are left), and the mean voxels per frame by cause and by truth
     if n_false and len(samples.box_causes) == len(held):
         causes, truth = samples.box_causes[false], samples.box_truth[false]
-        total = samples.box_obstacles[false][:, None]
+        total = samples.box_obstacles[false]
         out["false_hold_causes"] = {
-            name: {"frames_held_by_it": float(((total[:, 0] - causes[:, i]) < min_points).mean()),
+            name: {"share_needing_it": float(((total - causes[:, i]) < min_points).mean()),
                    "mean_voxels": float(causes[:, i].mean())} for i, name in enumerate(HOLD_CAUSES)}
         out["false_hold_truth_mean_voxels"] = {name: float(truth[:, i].mean()) for i, name in enumerate(HOLD_TRUTH)}
     return out
@@ -427,9 +427,10 @@ def holds_markdown(holds: Dict[str, Any], threshold: float) -> str:
     if causes:
         text += ("\nIn the false holds, the obstacle voxels in the box by why they are not free (class: not plant; "
                  "traversability: plant at or below the threshold; net: plant above it in a standing column), the share of "
-                 "those frames that its voxels alone hold, and the mean voxels per frame:\n\n"
-                 "| cause | frames held by it alone % | voxels per frame |\n|---|---:|---:|\n")
-        text += "".join(f"| {name} | {_share(c['frames_held_by_it'])} | {c['mean_voxels']:.1f} |\n" for name, c in causes.items())
+                 "those frames that need its voxels (without them fewer points than hold the robot are left), and the mean "
+                 "voxels per frame:\n\n"
+                 "| cause | false holds that need it % | voxels per frame |\n|---|---:|---:|\n")
+        text += "".join(f"| {name} | {_share(c['share_needing_it'])} | {c['mean_voxels']:.1f} |\n" for name, c in causes.items())
         truth = holds.get("false_hold_truth_mean_voxels") or {}
         text += ("\nThe same voxels by what the ground truth says they are (voxels per frame): "
                  + ", ".join(f"{name} {v:.1f}" for name, v in truth.items()) + ".\n")
