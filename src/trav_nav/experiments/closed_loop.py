@@ -846,17 +846,17 @@ def forward_motion_plan(trials: int, seed: int = 0, variant: str = "A", path_len
     return plan
 
 
-#: The experiments of :func:`full_plan`, in its order.
-SCENARIOS = ("leaves", "post", "kill")
+#: The experiments of :func:`full_plan`, in its order (the unseen objects have a plan of their own).
+PLAN_SCENARIOS = ("leaves", "post", "kill")
 
 
-def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, scenarios: Sequence[str] = SCENARIOS,
+def full_plan(trials: int, seed: int = 0, variant: str = "A", path_length: float = 7.5, scenarios: Sequence[str] = PLAN_SCENARIOS,
               **overrides) -> List[TrialConfig]:
     """Of ``scenarios``: forward motion (both modes: "leaves"), a post in the path ("post"),
     perception killed mid-run ("kill"). ValueError on an unknown or empty choice."""
-    unknown = [s for s in scenarios if s not in SCENARIOS]
+    unknown = [s for s in scenarios if s not in PLAN_SCENARIOS]
     if unknown or not scenarios:
-        raise ValueError(f"scenarios must be some of {', '.join(SCENARIOS)}, got {', '.join(scenarios) or 'none'}")
+        raise ValueError(f"scenarios must be some of {', '.join(PLAN_SCENARIOS)}, got {', '.join(scenarios) or 'none'}")
     plan = forward_motion_plan(trials, seed, variant, path_length, **overrides) if "leaves" in scenarios else []
     for scenario in ("post", "kill"):
         if scenario in scenarios:
