@@ -211,29 +211,28 @@ def collect_samples(cfg: MapThresholdConfig, perception, path_index: int, progre
         world.close()
 
 
+def _truth_parts(truth, keys: np.ndarray) -> np.ndarray:
+    """(K,) uint8 ground-truth part of each voxel key (0 = void where the ground-truth map has none)."""
+    part = np.zeros(len(keys), np.uint8)
+    if len(truth.keys) and len(keys):
+        j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
+        matched = truth.keys[j] == keys
+        part[matched] = truth.labels[j[matched]]
+    return part
+
+
 def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> VoxelSamples:
     T_base_map = invert(T_map_base)
     base = transform_points(T_base_map, snap.centroids)
     inside = points_in_box(base, cfg)
-    keys = snap.keys[inside]
-    part = np.zeros(len(keys), np.uint8)  # void where the ground-truth map has no such voxel
-    if len(truth.keys):
-        j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
-        matched = truth.keys[j] == keys
-        part[matched] = truth.labels[j[matched]]
+    part = _truth_parts(truth, snap.keys[inside])
     freeable = (snap.labels[inside] == PLANT) & ~snap.standing[inside]
     in_box = snap.obstacle & points_in_box(base, cfg.safety)
     blocking = int((PART_BLOCKS[truth.labels] & points_in_box(transform_points(T_base_map, truth.centroids), cfg.safety)).sum())
     plant = snap.labels[in_box] == PLANT
     low = snap.p_traversable[in_box] <= cfg.voxel_map.threshold
     causes = [int((~plant).sum()), int((plant & low).sum()), int((plant & ~low).sum())]  # HOLD_CAUSES; the last: standing
-    truth_part = np.zeros(int(in_box.sum()), np.int64)  # void
-    if len(truth.keys) and len(truth_part):
-        keys = snap.keys[in_box]
-        j = np.minimum(np.searchsorted(truth.keys, keys), len(truth.keys) - 1)
-        matched = truth.keys[j] == keys
-        truth_part[matched] = truth.labels[j[matched]]
-    by_truth = np.bincount(_TRUTH_INDEX[truth_part], minlength=len(HOLD_TRUTH))
+    by_truth = np.bincount(_TRUTH_INDEX[_truth_parts(truth, snap.keys[in_box])], minlength=len(HOLD_TRUTH))
     return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1,
                         box_obstacles=np.array([int(in_box.sum())], np.int32), box_blocking=np.array([blocking], np.int32),
                         box_causes=np.array([causes], np.int32), box_truth=by_truth[None].astype(np.int32))
