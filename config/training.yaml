@@ -114,7 +114,9 @@ tem:                             # the TEM on frozen SSM features and the masks 
                                  # the floor that the body never swept, mostly stems; target 0 on the counted pixels)
   negative_weight: 20.0          # BCE weight of a known negative pixel (an unlabelled pixel weighs 1; 1 = the loss of none)
   loss: bce                      # bce (paper: unlabelled pixels as s = 0, output / c) | nnpu (non-negative PU risk, Kiryo et al.
-                                 # 2017, with tem.prior; the output is p(traversable) itself, c = 1; no known negatives)
+                                 # 2017, with tem.prior; the output is p(traversable) itself, c = 1; no known negatives) | pn
+                                 # (mask pixels against the known negatives, unlabelled pixels left out; needs negatives:
+                                 # standing; both classes weigh the same in total, negative_weight unused; c = 1)
   prior: 0.0                     # nnpu: share of traversable pixels among the counted ones (mask + unlabelled), in (0, 1); a bce
                                  # run's report gives the prior its c implies (train_tem.implied_prior)
   nnpu_beta: 0.0                 # nnpu: how far below 0 the negative risk may go before the correction step (paper: 0)

@@ -140,6 +140,26 @@ def test_the_nnpu_risk_runs_through_training_calibration_and_the_bundle(run, tmp
     assert "TEM (nnPU, prior 0.300): best held-out risk" in (tmp_path / "nnpu.report.md").read_text()
 
 
+def test_the_pn_loss_runs_through_training_calibration_and_the_bundle(run, tmp_path):
+    # tem.loss pn: the mask pixels against the drive's known negatives; c is 1 from the TEM to the
+    # bundle, the report names the loss and the weight that balances the two classes.
+    cfg, _ = run
+    cfg = apply_overrides(cfg, ["tem.loss=pn", "tem.epochs=2", "tem.negatives=none", "calibration.negative_share=0.5",
+                                f"bundle.path={tmp_path / 'pn.bundle'}", f"bundle.report={tmp_path / 'pn.report.json'}"])
+    with pytest.raises(ValueError, match="set tem.negatives: standing"):
+        pipeline.step_train_tem(cfg)
+    cfg = apply_overrides(cfg, ["tem.negatives=standing"])
+    summary = pipeline.step_train_tem(cfg)
+    assert summary["loss"] == "pn" and summary["c"] == 1.0 and 0.0 < summary["c_estimate"] < 1.0
+    assert summary["negative_weight"] > 0.0 and summary["negative_pixel_fraction"] > 0.0
+    assert pipeline.step_calibrate(cfg)["c"] == 1.0
+    pipeline.step_bundle(cfg)
+    assert load_bundle(tmp_path / "pn.bundle").meta.c == 1.0
+    text = (tmp_path / "pn.report.md").read_text()
+    assert "TEM (pn: mask pixels against the known negatives" in text
+    assert f"weight {summary['negative_weight']:g}" in text
+
+
 def test_a_second_drive_joins_the_masks_the_tem_and_the_tables(run, tmp_path):
     # masks.more_recordings: the other date of the house, driven the same way; its masks go to
     # masks_1/, the TEM's cache and loss hold both drives' frames in order, the tables count both.

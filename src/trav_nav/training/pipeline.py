@@ -646,6 +646,11 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
             lines.append(f"- TEM (nnPU, prior {t.get('prior'):.3f}): best held-out risk {_loss(t.get('best_loss'))} at epoch "
                          f"{t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; c = 1 (the output is p(traversable)); mean output "
                          f"over held-out mask pixels {t.get('c_estimate', float('nan')):.4f}.")
+        elif t.get("loss") == "pn":
+            lines.append(f"- TEM (pn: mask pixels against the known negatives, the unlabelled pixels left out): best held-out "
+                         f"loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; a known "
+                         f"negative weighs {t.get('negative_weight', float('nan')):.4f} (both classes the same in total); c = 1; "
+                         f"mean output over held-out mask pixels {t.get('c_estimate', float('nan')):.4f}.")
         else:
             lines.append(f"- TEM: best held-out loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, "
                          f"{t.get('seconds', 0):.0f} s; c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels)"
@@ -655,12 +660,13 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
             lines.append(f"- Mask pixels that the SSM calls plant: {_pct(t['mask_plant_share'])}.")
         if "unlabeled" in t:
             lines.append(f"- TEM unlabelled set: {t['unlabeled']} ({_pct(t.get('ignored_pixel_fraction', 0.0))} of the pixels "
-                         "left out of the loss, c and P(z_tau | tau)).")
+                         + ("left out of the loss: with pn the unlabelled ones as well as those outside the set)."
+                            if t.get("loss") == "pn" else "left out of the loss, c and P(z_tau | tau))."))
         if t.get("negatives") == "none":
             lines.append("- TEM known negatives: none (the paper's PU loss).")
         elif "negatives" in t:
             lines.append(f"- TEM known negatives: {t['negatives']} ({_pct(t.get('negative_pixel_fraction', 0.0), 2)} of the "
-                         f"pixels, weight {negative_weight:g}).")
+                         f"pixels, weight {t.get('negative_weight', negative_weight):g}).")
     cal = report.get("calibration", {})
     if cal:
         line = f"- Calibration: the SSM agrees with the pseudo-labels of {cal.get('heldout_images')} held-out images on " \

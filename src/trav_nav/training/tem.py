@@ -31,6 +31,13 @@ then trains on those features only:
   distribution, and the classifier models p(y = 1 | x) itself, so c is 1 (``c_estimate`` keeps
   the held-out mean for the report). No known negatives with it. A ``bce`` run reports the prior
   its c implies under SCAR (``implied_prior`` = share of mask pixels among the counted ones / c);
+  or ``pn``: the mask pixels against the known negatives alone (``negatives: standing``), every
+  unlabelled pixel left out (:func:`known_negatives_only`). The PU losses learn "in the path" against
+  "anywhere else", so the rows' leaves, which are traversable, train as negatives; here the
+  negatives are what the drive saw standing on the floor (mostly stems), and the leaves beside the
+  path are not in the loss at all. The two classes weigh the same in total (a known negative
+  weighs positives / negatives of the training frames, :func:`pn_negative_weight`;
+  ``negative_weight`` is not used); the output is p(path leaf | leaf or standing part), so c is 1;
 * learning rate: the paper's cyclical schedule (Smith 2017, triangular): from ``lr`` up by
   ``lr_factor`` (x10) over ``lr_up_epochs`` and back over ``lr_down_epochs``, repeated. The
   paper used 10 and 20 epochs of a 200-epoch run; shorter runs scale both by epochs / 200;
@@ -41,7 +48,7 @@ then trains on those features only:
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple
 
@@ -68,7 +75,7 @@ IGNORE = 2
 NEGATIVE = 3
 UNLABELED_CHOICES = ("all", "plant")
 NEGATIVES_CHOICES = ("none", "standing")
-LOSS_CHOICES = ("bce", "nnpu")
+LOSS_CHOICES = ("bce", "nnpu", "pn")
 
 
 @dataclass(frozen=True)
@@ -89,7 +96,9 @@ class TemConfig:
     unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
     negatives: str = "none"  #: known negatives: none (paper) | standing (the masks step's standing columns)
     negative_weight: float = 20.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1; 1 = the loss of none)
-    loss: str = "bce"  #: bce (paper: unlabelled = 0, then c) | nnpu (non-negative PU risk with ``prior``; c = 1)
+    #: bce (paper: unlabelled = 0, then c) | nnpu (non-negative PU risk with ``prior``; c = 1) | pn (mask pixels against
+    #: the known negatives, unlabelled pixels left out; needs ``negatives: standing``; c = 1)
+    loss: str = "bce"
     prior: float = 0.0  #: nnpu: share of traversable pixels among the counted ones, in (0, 1)
     nnpu_beta: float = 0.0  #: nnpu: the negative risk may go down to -beta before the correction step
     nnpu_gamma: float = 1.0  #: nnpu: step size factor of the correction step (gradient of -gamma * negative risk)
@@ -123,6 +132,11 @@ def loss_problem(loss: str, prior: float, negatives: str, beta: float, gamma: fl
     """What is wrong with the TEM loss settings (``tem.loss``, ``tem.prior``, ...), or None."""
     if loss not in LOSS_CHOICES:
         return f"tem.loss must be one of {', '.join(LOSS_CHOICES)}, got {loss!r}"
+    if loss == "pn":
+        if negatives != "standing":
+            return (f"tem.loss pn learns the mask pixels against the known negatives: set tem.negatives: standing "
+                    f"(got {negatives!r})")
+        return None
     if loss != "nnpu":
         return None
     if not 0.0 < prior < 1.0:
@@ -319,14 +333,25 @@ def tem_targets(net: TravNet, features: np.ndarray, masks: np.ndarray, unlabeled
     return targets
 
 
-def known_negatives_only(targets: np.ndarray) -> np.ndarray:
+def known_negatives_only(targets: np.ndarray, needed_by: str = "calibration.negative_share > 0",
+                         fix: str = "set calibration.negative_share: 0") -> np.ndarray:
     """``targets`` with the unlabelled pixels (0) set to :data:`IGNORE`: mask pixels and known
     negatives remain, for the known negatives' histogram of P(z_tau | tau = 0)
-    (``calibration.negative_share``)."""
+    (``calibration.negative_share``) and for the loss of ``tem.loss: pn``. ``needed_by`` and
+    ``fix`` name the setting in the error when no known negative is left."""
     if not (targets == NEGATIVE).any():
-        raise ValueError("calibration.negative_share > 0 needs known negatives, and the negative masks mark none of the "
-                         "counted pixels; set calibration.negative_share: 0")
+        raise ValueError(f"{needed_by} needs known negatives, and the negative masks mark none of the counted pixels; {fix}")
     return np.where(targets == 0, IGNORE, targets).astype(np.uint8)
+
+
+def pn_negative_weight(targets: np.ndarray) -> float:
+    """The weight of a known negative with which both classes of ``targets`` weigh the same in
+    total (``tem.loss: pn``): mask pixels / known negatives (:data:`NEGATIVE`)."""
+    positives, negatives = int((targets == 1).sum()), int((targets == NEGATIVE).sum())
+    if positives == 0 or negatives == 0:
+        raise ValueError(f"tem.loss pn needs mask pixels and known negatives in the training frames, got {positives} and "
+                         f"{negatives}")
+    return positives / negatives
 
 
 @torch.no_grad()
@@ -405,6 +430,10 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
         held_idx = train_idx
     copies = len(features) // n - 1
     train_idx, held_idx = copy_split(train_idx, held_idx, n, copies)
+    if cfg.loss == "pn":  # the mask pixels against the known negatives; the unlabelled pixels are left out
+        masks = known_negatives_only(masks, "tem.loss pn", "check the masks step's standing columns, or use tem.loss: bce")
+        cfg = replace(cfg, negative_weight=pn_negative_weight(masks[np.sort(train_idx)]))
+        log.info("TEM (pn): a known negative weighs %.4f", cfg.negative_weight)
     history: Dict[str, list] = {"train_loss": [], "val_loss": [], "lr": []}
     start, best_loss, best_epoch = 0, math.inf, -1
     if resume and latest_checkpoint(ckpt_dir) is not None:
@@ -483,6 +512,8 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     labelled = float((masks[:n] == 1).sum() / counted) if counted else 0.0
     if cfg.loss == "nnpu":  # the TEM models p(y = 1 | x) itself
         c, prior = 1.0, {"prior": cfg.prior}
+    elif cfg.loss == "pn":  # p(path leaf | leaf or standing part): no labelling frequency to divide by
+        c, prior = 1.0, {"negative_weight": cfg.negative_weight}
     else:
         c = float(min(max(c_estimate, 1e-3), 1.0))
         prior = {"implied_prior": min(labelled / c, 1.0)}
