@@ -648,9 +648,9 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
                          f"over held-out mask pixels {t.get('c_estimate', float('nan')):.4f}.")
         elif t.get("loss") == "pn":
             lines.append(f"- TEM (pn: mask pixels against the known negatives, the unlabelled pixels left out): best held-out "
-                         f"loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; a known "
-                         f"negative weighs {t.get('negative_weight', float('nan')):.4f} (both classes the same in total); c = 1; "
-                         f"mean output over held-out mask pixels {t.get('c_estimate', float('nan')):.4f}.")
+                         f"loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, {t.get('seconds', 0):.0f} s; both "
+                         f"classes weigh the same in total; c = 1; mean output over held-out mask pixels "
+                         f"{t.get('c_estimate', float('nan')):.4f}.")
         else:
             lines.append(f"- TEM: best held-out loss {_loss(t.get('best_loss'))} at epoch {t.get('best_epoch')}, "
                          f"{t.get('seconds', 0):.0f} s; c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels)"

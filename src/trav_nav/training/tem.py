@@ -432,7 +432,7 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     train_idx, held_idx = copy_split(train_idx, held_idx, n, copies)
     if cfg.loss == "pn":  # the mask pixels against the known negatives; the unlabelled pixels are left out
         masks = known_negatives_only(masks, "tem.loss pn", "check the masks step's standing columns, or use tem.loss: bce")
-        cfg = replace(cfg, negative_weight=pn_negative_weight(masks[np.sort(train_idx)]))
+        cfg = replace(cfg, negative_weight=pn_negative_weight(masks[train_idx]))
         log.info("TEM (pn): a known negative weighs %.4f", cfg.negative_weight)
     history: Dict[str, list] = {"train_loss": [], "val_loss": [], "lr": []}
     start, best_loss, best_epoch = 0, math.inf, -1
@@ -510,13 +510,13 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     c_estimate = estimate_c(net, features, masks, held_idx, ctx.device, cfg.batch_size)
     counted = int((masks[:n] != IGNORE).sum())
     labelled = float((masks[:n] == 1).sum() / counted) if counted else 0.0
-    if cfg.loss == "nnpu":  # the TEM models p(y = 1 | x) itself
-        c, prior = 1.0, {"prior": cfg.prior}
-    elif cfg.loss == "pn":  # p(path leaf | leaf or standing part): no labelling frequency to divide by
-        c, prior = 1.0, {"negative_weight": cfg.negative_weight}
-    else:
+    if cfg.loss == "bce":
         c = float(min(max(c_estimate, 1e-3), 1.0))
         prior = {"implied_prior": min(labelled / c, 1.0)}
+    else:  # nnpu: p(y = 1 | x) itself; pn: p(path leaf | leaf or standing part); no labelling frequency to divide by
+        c, prior = 1.0, ({"prior": cfg.prior} if cfg.loss == "nnpu" else {})
+    if cfg.negatives == "standing":
+        prior["negative_weight"] = cfg.negative_weight  # the weight used (pn: the one that balances the classes)
     return {"history": history, "best_epoch": best_epoch, "best_loss": best_loss, "epochs_run": epochs_run,
             "last_epoch": start + epochs_run, "loss": cfg.loss, "c": c, "c_estimate": c_estimate,
             "labelled_share": labelled, **prior, "seconds": time.time() - t0,
