@@ -51,7 +51,10 @@ def test_pipeline_writes_a_loadable_bundle(run):
     assert 0.0 <= report["masks"]["eval_coverage"] <= 1.0
     assert report["masks"]["eval_corridor_traversable_pixels"] >= 0  # measured: make-masks wrote masks.json
     assert (work / "config.train-tem.yaml").is_file()
-    assert (work / "test.report.md").is_file()
+    # the report is titled with its bundle; only the package's default bundle is "the default model"
+    assert (work / "test.report.md").read_text().startswith("# trav_nav model test.bundle: training report")
+    default = pipeline.training_report_markdown({"bundle": {"path": "models/trav_nav_default.bundle", "bytes": 1}}, "c", 20.0)
+    assert default.startswith("# trav_nav default model: training report")
 
 
 def test_resume_continues_from_the_last_checkpoint(run):

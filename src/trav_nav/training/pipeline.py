@@ -599,7 +599,9 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
 
     warnings = check_report(report)
     drive = report.get("drive") or {}
-    title = f"trav_nav model from the drive {Path(drive['bag']).name}" if drive.get("bag") else "trav_nav default model"
+    bundle_name = Path((report.get("bundle") or {}).get("path") or DEFAULT_BUNDLE_NAME).name
+    title = (f"trav_nav model from the drive {Path(drive['bag']).name}" if drive.get("bag")
+             else "trav_nav default model" if bundle_name == Path(DEFAULT_BUNDLE_NAME).name else f"trav_nav model {bundle_name}")
     lines = [f"# {title}: training report", "", f"Config: `{config}`.", "", "## Warnings", ""]
     lines += [f"- **{w.step}** ({w.code}): {w.message}" for w in warnings] or ["No warnings."]
     lines += ["", "## Measured without ground truth", ""]
