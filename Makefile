@@ -140,47 +140,54 @@ rostest: setup
 
 test: lint unit rostest
 
-demo: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli demo
+# The bundle that demo, reproduce, map-threshold and navigation-report run, and the folder their
+# results go to: e.g. `make map-threshold BUNDLE=models/trav_nav_pn.bundle RESULTS=out/pn`.
+BUNDLE ?= models/trav_nav_default.bundle
+RESULTS ?= out
 
-# The whole manual-annotation-free training on the simulator -> models/trav_nav_default.bundle.
+demo: setup
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli demo --model $(BUNDLE) --out $(RESULTS)/demo
+
+# The whole manual-annotation-free training on the simulator -> models/trav_nav_default.bundle
+# (MODEL_ARGS="--config config/training_pn.yaml": -> models/trav_nav_pn.bundle).
 model: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli build-model $(MODEL_ARGS)
 
 # The paper's "Performance of TEM" table and curves from the committed bundles (RETRAIN=1: run the
-# whole training first, then retrain the segmentation baseline from its work folder); then the
-# same table (without Kim et al.) on the training house's later date, on a held-out house, both
-# dates, and on three held-out looks of it (REPRODUCE_MORE: house:date or house:date:look)
-# -> out/eval_<house><date>[_look<look>]/.
+# default bundle's whole training first, then retrain the segmentation baseline from its work
+# folder); then the same table (without Kim et al.) on the training house's later date, on a
+# held-out house, both dates, and on three held-out looks of it (REPRODUCE_MORE: house:date or
+# house:date:look) -> $(RESULTS)/eval_<house><date>[_look<look>]/. The test sets stay in out/.
 REPRODUCE_MORE ?= 0:B 2:A 2:B 2:A:1002 2:A:1003 2:A:1004
 reproduce: setup
 	@$(RUN_ENV) cd $(ROOT) && $(if $(RETRAIN),python -m trav_nav.cli build-model &&) \
-	  python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --test-set out/test_A --out out/eval $(if $(RETRAIN),--retrain) && \
+	  python -m trav_nav.cli evaluate --bundle $(BUNDLE) --test-set out/test_A --out $(RESULTS)/eval $(if $(RETRAIN),--retrain) && \
 	  for hvl in $(REPRODUCE_MORE); do IFS=: read -r h v l <<< "$$hvl"; name=$$h$$v$${l:+_look$$l}; \
-	    python -m trav_nav.cli evaluate --bundle models/trav_nav_default.bundle --no-kim --test-house $$h --test-variant $$v \
-	      $${l:+--test-look $$l} --test-set out/test_$$name --out out/eval_$$name || exit 1; done
+	    python -m trav_nav.cli evaluate --bundle $(BUNDLE) --no-kim --test-house $$h --test-variant $$v \
+	      $${l:+--test-look $$l} --test-set out/test_$$name --out $(RESULTS)/eval_$$name || exit 1; done
 
 # Voxel-level traversability of the map vs its threshold, per part (stems, fruit, artificial), on
 # house 1 (where the map's threshold was chosen) and house 2 (held out), both dates (~8 min), then
-# on held-out looks of house 2, date A (MAP_LOOKS, ~6 min; empty: none) -> out/map_threshold_looks/.
+# on held-out looks of house 2, date A (MAP_LOOKS, ~6 min; empty: none) -> $(RESULTS)/map_threshold_looks/.
 MAP_HOUSES ?= 1,2
 MAP_VARIANTS ?= A,B
 MAP_LOOKS ?= 1002,1003,1004
 map-threshold: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --houses $(MAP_HOUSES) --variants $(MAP_VARIANTS) \
-	  --out out/map_threshold $(if $(MAP_LOOKS),&& python -m trav_nav.cli map-threshold --houses 2 --variants A \
-	  --looks $(MAP_LOOKS) --out out/map_threshold_looks)
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli map-threshold --model $(BUNDLE) --houses $(MAP_HOUSES) \
+	  --variants $(MAP_VARIANTS) --out $(RESULTS)/map_threshold $(if $(MAP_LOOKS),&& python -m trav_nav.cli map-threshold \
+	  --model $(BUNDLE) --houses 2 --variants A --looks $(MAP_LOOKS) --out $(RESULTS)/map_threshold_looks)
 
 # In-process forward-motion experiments (~5 min), forward motion on every path of houses
 # FORWARD_HOUSES, both dates (FORWARD_TRIALS per path, about 35 s a trial: 10 -> about 1 h 45 min;
-# an interrupted run continues) -> out/forward_grid/, then subgoal navigation with the real
-# move_base through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> out/navigation/.
+# an interrupted run continues) -> $(RESULTS)/forward_grid/, then subgoal navigation with the real
+# move_base through the ROS nodes (~50 trials, about 1 h 15 min on 2 cores) -> $(RESULTS)/navigation/.
 FORWARD_HOUSES ?= 0,1,2
 FORWARD_TRIALS ?= 10
 navigation-report: setup
-	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report && \
-	  python -m trav_nav.cli forward-grid --houses $(FORWARD_HOUSES) --variants A,B --trials $(FORWARD_TRIALS) --out out/forward_grid && \
-	  python -m trav_nav.cli subgoal-report
+	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli navigation-report --model $(BUNDLE) --out $(RESULTS)/navigation && \
+	  python -m trav_nav.cli forward-grid --model $(BUNDLE) --houses $(FORWARD_HOUSES) --variants A,B \
+	    --trials $(FORWARD_TRIALS) --out $(RESULTS)/forward_grid && \
+	  python -m trav_nav.cli subgoal-report --bundle $(BUNDLE) --out $(RESULTS)/navigation
 
 sim-sheet: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli sim-sheet --out out/sim_contact_sheet.png
