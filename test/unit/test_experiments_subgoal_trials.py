@@ -2,6 +2,7 @@
 
 import argparse
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,6 +103,9 @@ def test_launch_args_carry_the_trial():
     assert args["start_path"] == "1" and float(args["kill_time"]) == cfg.kill_time and args["result"] == "/tmp/r.json"
     assert "bundle" not in args
     assert float(dict(a.split(":=", 1) for a in SubgoalTrialConfig().launch_args("r"))["kill_time"]) < 0
+    # a bundle named relative to where the report runs reaches the nodes (which run in ROS_HOME) absolute
+    relative = dict(a.split(":=", 1) for a in SubgoalTrialConfig(bundle="models/x.bundle").launch_args("r"))["bundle"]
+    assert relative == str(Path("models/x.bundle").resolve()) and Path(relative).is_absolute()
 
 
 def test_contact_episodes_merge_events_close_in_time():

@@ -209,7 +209,7 @@ class SubgoalTrialConfig:
             "result": str(result),
         }
         if self.bundle:
-            args["bundle"] = self.bundle
+            args["bundle"] = str(Path(self.bundle).resolve())  # the nodes run in ROS_HOME: an absolute path
         return [f"{k}:={v}" for k, v in args.items()]
 
 
