@@ -245,9 +245,25 @@ def test_bundle_without_training_warnings_still_loads(saved, tmp_path):
     assert BundleMeta.from_json_dict(d).training_warnings == []
 
 
-def test_committed_default_bundle_reads_with_no_training_warnings():
-    path = Path(__file__).resolve().parents[2] / "models" / "trav_nav_default.bundle"
+COMMITTED_BUNDLES = ("trav_nav_default.bundle", "trav_nav_pn.bundle")
+
+
+@pytest.mark.parametrize("name", COMMITTED_BUNDLES)
+def test_committed_bundles_read_with_no_training_warnings(name):
+    path = Path(__file__).resolve().parents[2] / "models" / name
     assert read_meta(path).training_warnings == []
+
+
+def test_committed_pn_bundle_was_trained_with_its_config_from_a_clean_tree():
+    # models/trav_nav_pn.bundle is what `make model MODEL_ARGS="--config config/training_pn.yaml"` wrote
+    from trav_nav.training.config import DEFAULT_CONFIG_PATH, load_config
+
+    meta = read_meta(Path(__file__).resolve().parents[2] / "models" / "trav_nav_pn.bundle")
+    cfg = load_config(DEFAULT_CONFIG_PATH.parent / "training_pn.yaml")
+    trained = meta.provenance["training"]
+    assert (trained["tem"]["loss"], trained["tem"]["negatives"]) == (cfg.tem.loss, cfg.tem.negatives) == ("pn", "standing")
+    assert trained["calibration"]["negative_share"] == cfg.calibration.negative_share
+    assert meta.c == 1.0 and "dirty" not in meta.provenance["code_version"]
 
 
 @pytest.mark.parametrize("value", ["a warning", [1, 2], None, {"masks": "x"}])
@@ -360,8 +376,9 @@ def test_upgrade_rewrites_format_1_with_the_same_weights_and_metadata(tmp_path):
     assert again.provenance["upgraded_from_format"] == 1
 
 
-def test_committed_default_bundle_is_format_2():
-    path = Path(__file__).resolve().parents[2] / "models" / "trav_nav_default.bundle"
+@pytest.mark.parametrize("name", COMMITTED_BUNDLES)
+def test_committed_bundles_are_format_2(name):
+    path = Path(__file__).resolve().parents[2] / "models" / name
     assert read_meta(path).format_version == FORMAT_VERSION
 
 

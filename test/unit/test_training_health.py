@@ -55,6 +55,11 @@ def test_committed_default_report_has_no_warning():
     assert check_report(r) == []
 
 
+def test_committed_pn_report_has_no_warning():
+    report = json.loads((DEFAULT_REPORT.parent / "trav_nav_pn.report.json").read_text())
+    assert report["warnings"] == [] and check_report(report) == []
+
+
 def test_default_values_keep_a_margin_to_every_threshold():
     r = _default_with_vote_statistics()
     p = r["pseudo_labels"]
