@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from trav_nav.base.constants import traversability_bins
+from trav_nav.base.constants import DEFAULT_BUNDLE, traversability_bins
 from trav_nav.model.bundle import (
     FORMAT_VERSION,
     READABLE_VERSIONS,
@@ -250,7 +250,7 @@ COMMITTED_BUNDLES = ("trav_nav_default.bundle", "trav_nav_pn.bundle")
 
 @pytest.mark.parametrize("name", COMMITTED_BUNDLES)
 def test_committed_bundles_read_with_no_training_warnings(name):
-    path = Path(__file__).resolve().parents[2] / "models" / name
+    path = DEFAULT_BUNDLE.parent / name
     assert read_meta(path).training_warnings == []
 
 
@@ -258,7 +258,7 @@ def test_committed_pn_bundle_was_trained_with_its_config_from_a_clean_tree():
     # models/trav_nav_pn.bundle is what `make model MODEL_ARGS="--config config/training_pn.yaml"` wrote
     from trav_nav.training.config import DEFAULT_CONFIG_PATH, load_config
 
-    meta = read_meta(Path(__file__).resolve().parents[2] / "models" / "trav_nav_pn.bundle")
+    meta = read_meta(DEFAULT_BUNDLE.parent / "trav_nav_pn.bundle")
     cfg = load_config(DEFAULT_CONFIG_PATH.parent / "training_pn.yaml")
     trained = meta.provenance["training"]
     assert (trained["tem"]["loss"], trained["tem"]["negatives"]) == (cfg.tem.loss, cfg.tem.negatives) == ("pn", "standing")
@@ -378,7 +378,7 @@ def test_upgrade_rewrites_format_1_with_the_same_weights_and_metadata(tmp_path):
 
 @pytest.mark.parametrize("name", COMMITTED_BUNDLES)
 def test_committed_bundles_are_format_2(name):
-    path = Path(__file__).resolve().parents[2] / "models" / name
+    path = DEFAULT_BUNDLE.parent / name
     assert read_meta(path).format_version == FORMAT_VERSION
 
 

@@ -39,20 +39,11 @@ def test_training_yaml_holds_exactly_the_dataclass_defaults():
 def test_the_pn_bundles_config_holds_its_settings_and_nothing_else():
     # config/training_pn.yaml (models/trav_nav_pn.bundle): the pn loss, its negatives and table
     # share, its own work folder and bundle; every other setting is training.yaml's
-    path = DEFAULT_CONFIG_PATH.parent / "training_pn.yaml"
-    cfg, base = load_config(path), load_config()
+    cfg = load_config(DEFAULT_CONFIG_PATH.parent / "training_pn.yaml")
     assert config_problems(cfg) == []
-
-    def flat(d, prefix=""):
-        out = {}
-        for k, v in d.items():
-            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
-        return out
-
-    mine, default = flat(config_dict(cfg)), flat(config_dict(base))
-    assert {k: v for k, v in mine.items() if v != default[k]} == {
-        "work_dir": "build/model_run_pn", "tem.negatives": "standing", "tem.loss": "pn",
-        "calibration.negative_share": 0.5, "bundle.path": "models/trav_nav_pn.bundle"}
+    assert cfg == apply_overrides(load_config(), [
+        "work_dir=build/model_run_pn", "tem.negatives=standing", "tem.loss=pn", "calibration.negative_share=0.5",
+        "bundle.path=models/trav_nav_pn.bundle"])
 
 
 def test_no_contradicting_defaults():
