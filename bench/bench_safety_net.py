@@ -50,6 +50,10 @@ SETTINGS = {
     "foot_top05": dict(standing_foot_top=0.05),
     "foot_top06_foot7": dict(standing_foot_top=0.06, standing_foot_points=7),
     "foot02_top06_foot7": dict(standing_foot_height=0.02, standing_foot_top=0.06, standing_foot_points=7),
+    # Lids on the boundary between two voxel layers: two voxels whose centroids lie this close
+    # (0.03 m is the default; 0: one-voxel lids only, the rule before 2026-12-24).
+    "lid0": dict(standing_lid_thickness=0.0),
+    "lid005": dict(standing_lid_thickness=0.05),
 }
 
 

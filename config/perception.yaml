@@ -39,3 +39,4 @@ voxel_map:                    # the semantic voxel map and the back-projection t
   standing_foot_points: 20    # ... at least this many, over all frames [-]; a leaf tip touching the floor gives fewer
   standing_roof_height: 0.6   # roofs of standing objects (a crate's lid over cells the camera cannot see) lower than this [m]
   standing_roof_rings: 4      # ... stand too, up to this many voxels from a standing column [-]; 0: off
+  standing_lid_thickness: 0.03  # a lid on a voxel layer boundary: two voxels whose centroids lie this close [m]; 0: one-voxel lids only

@@ -445,6 +445,43 @@ def test_the_roof_of_a_standing_crate_stands_but_a_leaf_over_the_seen_floor_does
     assert not s.standing[[voxel_of(s, p) for p in lid]].any()
 
 
+def test_a_lid_on_a_layer_boundary_stands_with_its_crate_but_a_leaf_across_the_boundary_does_not():
+    # The crate of issue 15's A5 run: 0.4 m tall, its lid's points straddle the boundary between
+    # voxel layers 3 and 4 (0.38-0.42 m), so each lid column holds two voxels. Beside the front
+    # face, a leaf crosses the same boundary (0.32-0.48 m), its column two voxels too, the floor
+    # under it unseen.
+    face = _column(1.05, 0.05, 0.15, 0.35) + [[1.05, 0.05, 0.41]] + _foot(1.05, 0.05)
+    lid = [[x, 0.05, z] for x in (1.15, 1.25) for z in (0.38, 0.42)]
+    leaf = [[1.05, 0.15, 0.32], [1.05, 0.15, 0.48]]
+    points = face + lid + leaf
+
+    def standing(**kwargs):
+        m = VoxelMap(exact_config(**kwargs), CLASS_LIK, TRAV_LIK)
+        m.integrate(_traversable_plant_everywhere(points))
+        s = m.snapshot()
+        return [bool(s.standing[voxel_of(s, p)]) for p in lid], [bool(s.standing[voxel_of(s, p)]) for p in leaf]
+
+    assert standing(standing_lid_thickness=0.05) == ([True] * 4, [False, False])
+    # One-voxel lids only, or lids thinner than this one's 0.04 m (the default, 0.03): the lid is freed.
+    assert standing(standing_lid_thickness=0.0) == ([False] * 4, [False, False])
+    assert standing() == ([False] * 4, [False, False])
+    # The leaf's centroids lie 0.16 m apart: thicker than any lid.
+    assert standing(standing_lid_thickness=0.09) == ([True] * 4, [False, False])
+
+
+def test_lid_thickness_is_checked():
+    from trav_nav.base.geometry import pack_voxel_keys
+    from trav_nav.mapping.voxel_map import spread_to_roofs
+
+    with pytest.raises(ValueError, match="standing_lid_thickness"):
+        VoxelMapConfig(standing_lid_thickness=0.1)
+    with pytest.raises(ValueError, match="standing_lid_thickness"):
+        VoxelMapConfig(standing_lid_thickness=-0.01)
+    keys = pack_voxel_keys(np.array([[0, 0, 1], [0, 0, 2], [1, 0, 2]]))
+    with pytest.raises(ValueError, match="centroid_z"):
+        spread_to_roofs(keys, np.array([True, True, False]), 0, 6, 1, lid_thickness=0.05)
+
+
 def test_roofs_spread_one_voxel_per_ring_and_only_below_the_roof_height():
     from trav_nav.base.geometry import pack_voxel_keys
     from trav_nav.mapping.voxel_map import spread_to_roofs
@@ -464,3 +501,29 @@ def test_roofs_spread_one_voxel_per_ring_and_only_below_the_roof_height():
     assert spread(5, top=8)[-1] is False  # beside the column's side, not its top
     assert spread(0) == standing.tolist()
     assert spread_to_roofs(np.zeros(0, np.int64), np.zeros(0, bool), 0, 6, 3).shape == (0,)
+
+
+def test_two_voxel_lids_stand_when_thin_and_level_with_a_standing_top():
+    from trav_nav.base.geometry import pack_voxel_keys
+    from trav_nav.mapping.voxel_map import spread_to_roofs
+
+    # A standing column (0, 0), z 1-3; beside it three two-voxel columns: (1, 0) z 2-3, a lid on
+    # the layer boundary (centroids 0.29 / 0.31 m), and (2, 0) behind it; (0, 1) z 2-3, a leaf
+    # (0.25 / 0.35 m); (-1, 0) z 3-4, thin but its top above the column's (a leaf sloping up).
+    idx = np.array([[0, 0, 1], [0, 0, 2], [0, 0, 3], [1, 0, 2], [1, 0, 3], [2, 0, 2], [2, 0, 3],
+                    [0, 1, 2], [0, 1, 3], [-1, 0, 3], [-1, 0, 4]])
+    z = np.array([0.15, 0.25, 0.35, 0.29, 0.31, 0.29, 0.31, 0.25, 0.35, 0.39, 0.41])
+    keys = pack_voxel_keys(idx)
+    order = np.argsort(keys)
+    standing = np.arange(len(idx)) < 3
+
+    def spread(thickness, rings=2):
+        out = np.empty(len(idx), bool)
+        out[order] = spread_to_roofs(keys[order], standing[order], 0, 6, rings, z[order], thickness)
+        return out[3:].tolist()
+
+    assert spread(0.05) == [True, True, True, True, False, False, False, False]
+    assert spread(0.05, rings=1) == [True, True, False, False, False, False, False, False]
+    assert spread(0.01) == [False] * 8
+    assert spread(0.0) == [False] * 8
+

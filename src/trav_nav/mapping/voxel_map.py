@@ -126,6 +126,9 @@ class VoxelMapConfig:
         standing_roof_height, standing_roof_rings: lids of standing objects (a crate's, over
             cells the camera cannot see) lower than this [m] stand too, up to this many voxels
             from a standing column's top (:func:`spread_to_roofs`); 0 rings: off.
+        standing_lid_thickness: a lid on the boundary between two voxel layers fills two voxels
+            of its column, whose centroids lie at most this far apart [m] (less than
+            ``voxel_size``); 0: one-voxel lids only.
     """
 
     voxel_size: float = 0.1
@@ -148,6 +151,7 @@ class VoxelMapConfig:
     standing_foot_points: int = STANDING_FOOT_POINTS
     standing_roof_height: float = 0.6
     standing_roof_rings: int = 4
+    standing_lid_thickness: float = 0.03
 
     def __post_init__(self) -> None:
         if not self.voxel_size > 0:
@@ -179,6 +183,8 @@ class VoxelMapConfig:
         if self.standing_roof_rings < 0 or not self.standing_roof_height >= 0:
             raise ValueError(f"need standing_roof_rings >= 0 and standing_roof_height >= 0, got {self.standing_roof_rings}, "
                              f"{self.standing_roof_height}")
+        if not 0.0 <= self.standing_lid_thickness < self.voxel_size:
+            raise ValueError(f"need 0 <= standing_lid_thickness < voxel_size, got {self.standing_lid_thickness}")
 
     def standing_cells(self) -> Tuple[int, int]:
         """The voxel z indices ``[lo, hi)`` of the standing band (at least one cell)."""
@@ -281,21 +287,28 @@ def _log_normalise(log_p: np.ndarray) -> np.ndarray:
 _RING = np.array([[dx, dy, 0] for dx in (-1, 0, 1) for dy in (-1, 0, 1) if dx or dy], dtype=np.int64)
 
 
-def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top: int, rings: int) -> np.ndarray:
+def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top: int, rings: int,
+                    centroid_z: Optional[np.ndarray] = None, lid_thickness: float = 0.0) -> np.ndarray:
     """Extend ``standing`` over the lids of standing objects.
 
     The camera sees the lid of a crate or a bucket, but not the cells below it: those columns
-    hold one voxel (the lid, lower than ``z_top``, above ``z_floor``) and nothing else. Such a
-    voxel next to the top voxel of a standing column, at the same height, stands too; repeated
-    ``rings`` times across the lid. A column with more than one voxel (a leaf over the floor it
-    was seen against, a canopy) never takes part, nor does a voxel beside a standing column's
-    side rather than its top.
+    hold the lid (lower than ``z_top``, above ``z_floor``) and nothing else. The lid is one voxel,
+    or two when it lies on the boundary between two voxel layers: then the points of both voxels
+    lie within ``lid_thickness`` of each other (their centroids, ``centroid_z``). A lid whose top
+    voxel lies next to the top voxel of a standing column, at the same height, stands too (the
+    whole lid column); repeated ``rings`` times across the lid. A column that holds anything else
+    (a leaf over the floor it was seen against, a canopy over a leaf, a leaf across a layer
+    boundary whose points lie farther apart) never takes part, nor does a lid beside a standing
+    column's side rather than its top (a thin leaf sloping up from a standing one).
 
     Args:
         keys: (M,) int64 sorted unique voxel keys.
         standing: (M,) bool.
         z_floor: voxel z index of the floor's top cell; z_top: lids lower than this z index.
         rings: number of one-voxel steps.
+        centroid_z: (M,) height of each voxel's centroid [m]; needed when ``lid_thickness > 0``.
+        lid_thickness: a two-voxel column is a lid when its centroids lie at most this far apart
+            [m]; 0: one-voxel lids only.
     Returns:
         (M,) bool, a superset of ``standing``.
     """
@@ -303,13 +316,23 @@ def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top:
     out = np.asarray(standing, dtype=bool).copy()
     if keys.size == 0 or rings < 1 or not out.any():
         return out
-    first, _ = column_index(keys)
+    first, column = column_index(keys)
     top = np.empty(keys.shape[0], dtype=bool)  # keys sorted: a column's last voxel is its highest
     top[-1] = True
     top[:-1] = first[1:]
     idx = unpack_voxel_keys(keys)
-    alone = first & top
-    candidate = np.flatnonzero(alone & (idx[:, 2] > z_floor) & (idx[:, 2] < z_top))
+    size = np.bincount(column)
+    inside = np.bincount(column, weights=(idx[:, 2] > z_floor) & (idx[:, 2] < z_top)) == size
+    lid_column = (size == 1) & inside
+    if lid_thickness > 0:
+        if centroid_z is None or np.shape(centroid_z) != keys.shape:
+            raise ValueError("lid_thickness > 0 needs centroid_z of the keys' shape")
+        two = np.flatnonzero(first & ~top)  # the lower voxel of a column with at least two
+        pair = two[(size[column[two]] == 2) & (idx[two + 1, 2] == idx[two, 2] + 1)
+                   & (np.abs(np.asarray(centroid_z)[two + 1] - np.asarray(centroid_z)[two]) <= lid_thickness)]
+        lid_column[column[pair]] = inside[column[pair]]
+    lid = lid_column[column]
+    candidate = np.flatnonzero(lid & top)  # a lid's top voxel meets its neighbours' tops
     for _ in range(int(rings)):
         todo = candidate[~out[candidate]]
         if todo.size == 0:
@@ -321,7 +344,7 @@ def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top:
         if grown.size == 0:
             break
         out[grown] = True
-    return out
+    return out | (lid & out[np.flatnonzero(top)][column])  # a lid stands as a whole
 
 
 class VoxelMap:
@@ -540,7 +563,9 @@ class VoxelMap:
             self._standing = standing_columns(self._keys, z_lo, z_hi, foot=self._foot, min_foot=cfg.standing_foot_points,
                                               sticky=self._standing)
             z_roof = int(math.ceil(cfg.standing_roof_height / cfg.voxel_size - 1e-9))
-            self._standing = spread_to_roofs(self._keys, self._standing, z_lo - 1, z_roof, cfg.standing_roof_rings)
+            centroid_z = self._sum_xyz[:, 2] / np.maximum(self._count, 1) if cfg.standing_lid_thickness > 0 else None
+            self._standing = spread_to_roofs(self._keys, self._standing, z_lo - 1, z_roof, cfg.standing_roof_rings,
+                                             centroid_z, cfg.standing_lid_thickness)
         t3 = time.perf_counter()
         frame = self._frame
         self._frame += 1
