@@ -110,13 +110,14 @@ tem:                             # the TEM on frozen SSM features and the masks 
   crop_height: 128
   unlabeled: plant               # unlabeled pixels of the PU loss, c and P(z_tau|tau): all (paper, every unmasked pixel) |
                                  # plant (only the unmasked pixels the SSM calls plant; the others are ignored)
-  negatives: none                # known negatives in the loss: none (paper) | standing (masks step: columns standing on
+  negatives: standing            # known negatives in the loss: none (paper) | standing (masks step: columns standing on
                                  # the floor that the body never swept, mostly stems; target 0 on the counted pixels)
   negative_weight: 20.0          # BCE weight of a known negative pixel (an unlabelled pixel weighs 1; 1 = the loss of none)
-  loss: bce                      # bce (paper: unlabelled pixels as s = 0, output / c) | nnpu (non-negative PU risk, Kiryo et al.
-                                 # 2017, with tem.prior; the output is p(traversable) itself, c = 1; no known negatives) | pn
-                                 # (mask pixels against the known negatives, unlabelled pixels left out; needs negatives:
-                                 # standing; both classes weigh the same in total, negative_weight unused; c = 1)
+  loss: pn                       # pn (mask pixels against the known negatives, unlabelled pixels left out; needs negatives:
+                                 # standing; both classes weigh the same in total, negative_weight unused; c = 1) | bce
+                                 # (paper: unlabelled pixels as s = 0, output / c; config/training_bce.yaml) | nnpu
+                                 # (non-negative PU risk, Kiryo et al. 2017, with tem.prior; the output is p(traversable)
+                                 # itself, c = 1; no known negatives)
   prior: 0.0                     # nnpu: share of traversable pixels among the counted ones (mask + unlabelled), in (0, 1); a bce
                                  # run's report gives the prior its c implies (train_tem.implied_prior)
   nnpu_beta: 0.0                 # nnpu: how far below 0 the negative risk may go before the correction step (paper: 0)
@@ -127,8 +128,8 @@ tem:                             # the TEM on frozen SSM features and the masks 
 
 calibration:                     # likelihood tables of the voxel map (`trav_nav calibrate`)
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
-  negative_share: 0.0            # share of the known negatives' histogram (masks step) in P(z_tau | tau=0); the rest is
-                                 # that of every counted unmasked pixel (0 = the paper's; see the README)
+  negative_share: 0.5            # share of the known negatives' histogram (masks step) in P(z_tau | tau=0); the rest is
+                                 # that of every counted unmasked pixel (0 = the paper's; 0.5 chosen on house 1, README)
 
 bundle:                          # the model bundle (`trav_nav bundle`)
   path: ""                       # "" = the package's default bundle (trav_nav.base.constants.DEFAULT_BUNDLE_NAME)

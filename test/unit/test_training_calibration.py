@@ -83,7 +83,8 @@ def test_copies_train_with_their_frames_and_held_out_frames_have_none(tmp_path):
     # train_tem on a cache of 4 frames and one copy each: 8 rows, the split is of the 4 frames
     feats = np.random.default_rng(0).normal(size=(8, 32, 4, 4)).astype(np.float16)
     masks = np.tile((np.arange(16).reshape(1, 4, 4) % 3 == 0).astype(np.uint8), (8, 1, 1))
-    cfg = TemConfig(epochs=1, batch_size=2, heldout_fraction=0.25, heldout_block=1, crop_width=0, patience=0)
+    cfg = TemConfig(epochs=1, batch_size=2, heldout_fraction=0.25, heldout_block=1, crop_width=0, patience=0,
+                    loss="bce", negatives="none")
     net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
     summary = train_tem(net, feats, masks, cfg, tmp_path / "a", DistContext(0, 1, torch.device("cpu")), frames=4)
     assert (summary["train_frames"], summary["heldout_frames"], summary["copies_per_frame"]) == (3, 1, 1)
@@ -185,7 +186,7 @@ def test_known_negatives_move_the_tem_to_the_weighted_optimum(tmp_path):
     masks = (((kind == 1) | (kind == 2)) & (rng.random((n, h, w)) < 0.6)).astype(np.uint8)
     weight = 3.0
     cfg = TemConfig(epochs=300, batch_size=4, lr=0.05, lr_factor=1.0, patience=0, heldout_fraction=0.34, heldout_block=1,
-                    negative_weight=weight)
+                    negative_weight=weight, loss="bce", negatives="none")
     train, _ = split_blocks(n, cfg.heldout_fraction, cfg.heldout_block)
     k, m = kind[train], masks[train]
     pos, stalks, stems = int((m[k == 2] == 1).sum()), int((k == 2).sum()), int((k == 3).sum())
@@ -268,7 +269,8 @@ def test_train_tem_on_plant_targets_learns_from_the_counted_pixels_only(tmp_path
     outside = np.zeros((n, h, w), bool)
     outside[:, :, :3] = True
     masks[outside] = IGNORE
-    cfg = TemConfig(epochs=40, batch_size=2, lr=0.05, lr_factor=1.0, patience=0, heldout_fraction=0.34, heldout_block=1)
+    cfg = TemConfig(epochs=40, batch_size=2, lr=0.05, lr_factor=1.0, patience=0, heldout_fraction=0.34, heldout_block=1,
+                    loss="bce", negatives="none")
     results = []
     for k, outside_value in enumerate((1.0, -1.0)):
         feats = np.zeros((n, 32, h, w), dtype=np.float16)

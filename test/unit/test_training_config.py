@@ -36,14 +36,14 @@ def test_training_yaml_holds_exactly_the_dataclass_defaults():
     assert TrainingConfig().tem == TemConfig() and TrainingConfig().masks.mask_config() == MaskConfig()
 
 
-def test_the_pn_bundles_config_holds_its_settings_and_nothing_else():
-    # config/training_pn.yaml (models/trav_nav_pn.bundle): the pn loss, its negatives and table
-    # share, its own work folder and bundle; every other setting is training.yaml's
-    cfg = load_config(DEFAULT_CONFIG_PATH.parent / "training_pn.yaml")
+def test_the_bce_config_holds_the_papers_tem_and_nothing_else():
+    # config/training_bce.yaml: the paper's TEM loss (SCAR's c), no known negatives, the paper's
+    # table, its own work folder and bundle; every other setting is training.yaml's
+    cfg = load_config(DEFAULT_CONFIG_PATH.parent / "training_bce.yaml")
     assert config_problems(cfg) == []
     assert cfg == apply_overrides(load_config(), [
-        "work_dir=build/model_run_pn", "tem.negatives=standing", "tem.loss=pn", "calibration.negative_share=0.5",
-        "bundle.path=models/trav_nav_pn.bundle"])
+        "work_dir=build/model_run_bce", "tem.negatives=none", "tem.loss=bce", "calibration.negative_share=0",
+        "bundle.path=build/model_run_bce/trav_nav_bce.bundle"])
 
 
 def test_no_contradicting_defaults():
@@ -51,6 +51,9 @@ def test_no_contradicting_defaults():
         FitConfig()  # sources.fit and ssm.fit have their own values; FitConfig has none
     cfg = TrainingConfig()
     assert (cfg.sources.fit.epochs, cfg.ssm.fit.epochs, cfg.tem.epochs, cfg.tem.unlabeled) == (15, 16, 120, "plant")
+    # the default TEM since 2026-12-24: the mask pixels against the drive's known negatives
+    assert (cfg.tem.loss, cfg.tem.negatives, cfg.calibration.negative_share) == ("pn", "standing", 0.5)
+    assert config_problems(cfg) == []
     assert pipeline.bundle_path(cfg).as_posix() == DEFAULT_BUNDLE_NAME
     assert pipeline.report_path(cfg).as_posix() == DEFAULT_BUNDLE_NAME.replace(".bundle", ".report.json")
     assert pipeline.report_path(update_config(cfg, {"bundle": {"path": "/x/a.bundle"}})).as_posix() == "/x/a.report.json"

@@ -24,7 +24,10 @@ def run(tmp_path_factory):
     record_random_views("A", data / "greenhouse_A", 8, 0, 128, 96)
     record_straight_drive("B", data / "greenhouse_B", 0, 128, 96, step=0.6, paths=1)
     fit = "{epochs: 1, batch_size: 4, crop_width: 64, crop_height: 48}"
+    # The paper's TEM (tem.loss bce, no known negatives): the tests below switch one setting at a
+    # time from it; test_the_pn_loss_... runs the default, tem.loss pn.
     cfg = load_config(overrides=[
+        "tem.loss=bce", "tem.negatives=none", "calibration.negative_share=0",
         f"work_dir={work}", "threads=2", f"input_width={w}", f"input_height={h}", "scale=0.5",
         f"sources.fit={fit}", "sources.fit.epochs=3", f"ssm.fit={fit}", "ssm.fit.patience=0", "sources.val_fraction=0",
         "pseudo_labels.heldout_fraction=0.25", "tem.epochs=3", "tem.crop_width=0", "tem.heldout_fraction=0.3",

@@ -78,7 +78,7 @@ def test_nnpu_recovers_the_traversable_share_that_bce_scales_by_c(tmp_path):
     outputs, summaries = {}, {}
     for loss in ("bce", "nnpu"):
         cfg = TemConfig(epochs=400, batch_size=4, lr=0.05, lr_factor=1.0, patience=0, heldout_fraction=0.0,
-                        loss=loss, prior=prior if loss == "nnpu" else 0.0)
+                        loss=loss, negatives="none", prior=prior if loss == "nnpu" else 0.0)
         torch.manual_seed(0)
         net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
         summaries[loss] = train_tem(net, feats, masks, cfg, tmp_path / loss, ctx)
@@ -98,11 +98,11 @@ def test_nnpu_recovers_the_traversable_share_that_bce_scales_by_c(tmp_path):
 
 
 @pytest.mark.parametrize("overrides, message", [
-    (["tem.loss=nnpu"], "tem.loss nnpu needs tem.prior"),
-    (["tem.loss=nnpu", "tem.prior=1.0"], "tem.loss nnpu needs tem.prior"),
-    (["tem.loss=nnpu", "tem.prior=0.4", "tem.negatives=standing"], "takes no known negatives"),
-    (["tem.loss=nnpu", "tem.prior=0.4", "tem.nnpu_beta=-0.1"], "tem.nnpu_beta"),
-    (["tem.loss=nnpu", "tem.prior=0.4", "tem.nnpu_gamma=0"], "tem.nnpu_gamma"),
+    (["tem.loss=nnpu", "tem.negatives=none"], "tem.loss nnpu needs tem.prior"),
+    (["tem.loss=nnpu", "tem.negatives=none", "tem.prior=1.0"], "tem.loss nnpu needs tem.prior"),
+    (["tem.loss=nnpu", "tem.prior=0.4"], "takes no known negatives"),  # the default negatives: standing
+    (["tem.loss=nnpu", "tem.negatives=none", "tem.prior=0.4", "tem.nnpu_beta=-0.1"], "tem.nnpu_beta"),
+    (["tem.loss=nnpu", "tem.negatives=none", "tem.prior=0.4", "tem.nnpu_gamma=0"], "tem.nnpu_gamma"),
 ])
 def test_nnpu_settings_are_checked(overrides, message, tmp_path):
     cfg = load_config(overrides=overrides)  # set one by one, in any order; checked together
@@ -113,8 +113,8 @@ def test_nnpu_settings_are_checked(overrides, message, tmp_path):
 
 
 def test_nnpu_settings_that_fit_pass_and_an_unknown_loss_fails_at_once():
-    assert config_problems(load_config(overrides=["tem.loss=nnpu", "tem.prior=0.45"])) == []
-    assert config_problems(load_config(overrides=["tem.prior=0.45", "tem.loss=nnpu"])) == []
+    assert config_problems(load_config(overrides=["tem.loss=nnpu", "tem.prior=0.45", "tem.negatives=none"])) == []
+    assert config_problems(load_config(overrides=["tem.negatives=none", "tem.prior=0.45", "tem.loss=nnpu"])) == []
     assert TemConfig(loss="bce", prior=0.0).prior == 0.0  # the prior is only read with nnpu
     with pytest.raises(ConfigError, match="tem.loss must be one of bce, nnpu"):
         load_config(overrides=["tem.loss=upu"])

@@ -75,10 +75,10 @@ def test_pn_fits_the_weighted_share_of_masks_among_masks_and_negatives_whatever_
 
 
 def test_pn_needs_known_negatives_and_mask_pixels(tmp_path):
-    cfg = load_config(overrides=["tem.loss=pn"])
+    cfg = load_config(overrides=["tem.negatives=none"])  # the default loss is pn
     assert any("tem.loss pn learns the mask pixels against the known negatives: set tem.negatives: standing" in p
                for p in config_problems(cfg))
-    assert config_problems(load_config(overrides=["tem.loss=pn", "tem.negatives=standing"])) == []
+    assert config_problems(load_config()) == []
     feats = np.zeros((2, 32, 4, 4), np.float16)
     ctx = DistContext(0, 1, torch.device("cpu"))
     net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)

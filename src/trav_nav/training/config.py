@@ -150,7 +150,7 @@ class CalibrationConfig:
     prior: float = 1.0  #: Laplace prior (counts per cell) of both likelihood tables
     #: share of the known negatives' histogram in P(z_tau | tau = 0); the rest is the histogram of
     #: every counted unmasked pixel (0: that alone, as the paper)
-    negative_share: float = 0.0
+    negative_share: float = 0.5
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ then trains on those features only:
   distribution, and the classifier models p(y = 1 | x) itself, so c is 1 (``c_estimate`` keeps
   the held-out mean for the report). No known negatives with it. A ``bce`` run reports the prior
   its c implies under SCAR (``implied_prior`` = share of mask pixels among the counted ones / c);
-  or ``pn``: the mask pixels against the known negatives alone (``negatives: standing``), every
+  or ``pn``, the default: the mask pixels against the known negatives alone (``negatives: standing``), every
   unlabelled pixel left out (:func:`known_negatives_only`). The PU losses learn "in the path" against
   "anywhere else", so the rows' leaves, which are traversable, train as negatives; here the
   negatives are what the drive saw standing on the floor (mostly stems), and the leaves beside the
@@ -94,11 +94,11 @@ class TemConfig:
     crop_width: int = 240  #: random crops of the cached features [px]; 0 = whole frames
     crop_height: int = 128  #: [px]
     unlabeled: str = "plant"  #: unmasked pixels that are unlabeled: all (paper) | plant (SSM plant pixels; the rest ignored)
-    negatives: str = "none"  #: known negatives: none (paper) | standing (the masks step's standing columns)
+    negatives: str = "standing"  #: known negatives: none (paper) | standing (the masks step's standing columns)
     negative_weight: float = 20.0  #: BCE weight of a known negative pixel (an unlabelled one weighs 1; 1 = the loss of none)
     #: bce (paper: unlabelled = 0, then c) | nnpu (non-negative PU risk with ``prior``; c = 1) | pn (mask pixels against
     #: the known negatives, unlabelled pixels left out; needs ``negatives: standing``; c = 1)
-    loss: str = "bce"
+    loss: str = "pn"
     prior: float = 0.0  #: nnpu: share of traversable pixels among the counted ones, in (0, 1)
     nnpu_beta: float = 0.0  #: nnpu: the negative risk may go down to -beta before the correction step
     nnpu_gamma: float = 1.0  #: nnpu: step size factor of the correction step (gradient of -gamma * negative risk)
