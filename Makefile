@@ -141,7 +141,7 @@ rostest: setup
 test: lint unit rostest
 
 # The bundle that demo, reproduce, map-threshold and navigation-report run, and the folder their
-# results go to: e.g. `make map-threshold BUNDLE=models/trav_nav_pn.bundle RESULTS=out/pn`.
+# results go to: e.g. `make map-threshold BUNDLE=models/trav_nav_bce.bundle RESULTS=out/bce`.
 BUNDLE ?= models/trav_nav_default.bundle
 RESULTS ?= out
 
@@ -149,7 +149,7 @@ demo: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli demo --model $(BUNDLE) --out $(RESULTS)/demo
 
 # The whole manual-annotation-free training on the simulator -> models/trav_nav_default.bundle
-# (MODEL_ARGS="--config config/training_pn.yaml": -> models/trav_nav_pn.bundle).
+# (MODEL_ARGS="--config config/training_bce.yaml": the paper's TEM -> build/model_run_bce/).
 model: setup
 	@$(RUN_ENV) cd $(ROOT) && python -m trav_nav.cli build-model $(MODEL_ARGS)
 

@@ -245,7 +245,7 @@ def test_bundle_without_training_warnings_still_loads(saved, tmp_path):
     assert BundleMeta.from_json_dict(d).training_warnings == []
 
 
-COMMITTED_BUNDLES = ("trav_nav_default.bundle", "trav_nav_pn.bundle")
+COMMITTED_BUNDLES = ("trav_nav_default.bundle", "trav_nav_bce.bundle")
 
 
 @pytest.mark.parametrize("name", COMMITTED_BUNDLES)
@@ -254,16 +254,24 @@ def test_committed_bundles_read_with_no_training_warnings(name):
     assert read_meta(path).training_warnings == []
 
 
-def test_committed_pn_bundle_was_trained_with_its_config_from_a_clean_tree():
-    # models/trav_nav_pn.bundle is what `make model MODEL_ARGS="--config config/training_pn.yaml"` wrote
-    from trav_nav.training.config import DEFAULT_CONFIG_PATH, load_config
+def test_committed_default_bundle_was_trained_with_the_default_config_from_a_clean_tree():
+    # models/trav_nav_default.bundle is what `make model` (config/training.yaml) wrote: the pn TEM
+    from trav_nav.training.config import load_config
 
-    meta = read_meta(DEFAULT_BUNDLE.parent / "trav_nav_pn.bundle")
-    cfg = load_config(DEFAULT_CONFIG_PATH.parent / "training_pn.yaml")
+    meta = read_meta(DEFAULT_BUNDLE)
+    cfg = load_config()
     trained = meta.provenance["training"]
     assert (trained["tem"]["loss"], trained["tem"]["negatives"]) == (cfg.tem.loss, cfg.tem.negatives) == ("pn", "standing")
-    assert trained["calibration"]["negative_share"] == cfg.calibration.negative_share
+    assert trained["calibration"]["negative_share"] == cfg.calibration.negative_share == 0.5
     assert meta.c == 1.0 and "dirty" not in meta.provenance["code_version"]
+
+
+def test_committed_bce_bundle_is_the_papers_tem():
+    # models/trav_nav_bce.bundle, the default until 2026-12-24: PU learning with SCAR's c
+    meta = read_meta(DEFAULT_BUNDLE.parent / "trav_nav_bce.bundle")
+    trained = meta.provenance["training"]["tem"]
+    assert trained.get("loss", "bce") == "bce" and trained.get("negatives", "none") == "none"
+    assert 0.0 < meta.c < 1.0
 
 
 @pytest.mark.parametrize("value", ["a warning", [1, 2], None, {"masks": "x"}])

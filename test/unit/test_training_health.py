@@ -13,10 +13,13 @@ from trav_nav.training.health import TrainingWarning, check_report, trav_separat
 from trav_nav.training.pseudo_labels import VoteStatistics, vote
 
 DEFAULT_REPORT = Path(__file__).resolve().parents[2] / "models" / "trav_nav_default.report.json"
+#: The bce bundle's report (the default until 2026-12-24): the real report that the weak-report
+#: tests edit, their messages naming its epochs (TEM 103, SSM 14).
+BCE_REPORT = DEFAULT_REPORT.parent / "trav_nav_bce.report.json"
 
 
-def _default():
-    return json.loads(DEFAULT_REPORT.read_text())
+def _bce():
+    return json.loads(BCE_REPORT.read_text())
 
 
 def _derived_vote_statistics(labelled, agreement):
@@ -32,9 +35,9 @@ def _derived_vote_statistics(labelled, agreement):
     return labelled * unanimous, pairwise
 
 
-def _default_with_vote_statistics():
-    """The default report plus the statistics it predates, derived from what it has."""
-    r = _default()
+def _bce_with_vote_statistics():
+    """The bce report plus the statistics it predates, derived from what it has."""
+    r = _bce()
     p = r["pseudo_labels"]
     all_agree, pairwise = _derived_vote_statistics(p["labelled_fraction"], p["model_agreement_with_labels"])
     p.update(source_agreement_all=all_agree, source_agreement_pairwise=pairwise.tolist(),
@@ -48,20 +51,22 @@ def _codes(report):
     return sorted((w.step, w.code) for w in check_report(report))
 
 
-def test_committed_default_report_has_no_warning():
-    assert check_report(_default()) == []
-    r = _default_with_vote_statistics()
+def test_committed_bce_report_has_no_warning():
+    assert check_report(_bce()) == []
+    r = _bce_with_vote_statistics()
     assert 0.1 < r["pseudo_labels"]["source_agreement_all"] < 0.15  # 0.131
     assert check_report(r) == []
 
 
-def test_committed_pn_report_has_no_warning():
-    report = json.loads((DEFAULT_REPORT.parent / "trav_nav_pn.report.json").read_text())
+def test_committed_default_report_has_no_warning():
+    report = json.loads(DEFAULT_REPORT.read_text())
     assert report["warnings"] == [] and check_report(report) == []
+    assert report["train_tem"]["loss"] == "pn"
 
 
-def test_default_values_keep_a_margin_to_every_threshold():
-    r = _default_with_vote_statistics()
+@pytest.mark.parametrize("report", ["bce", "default"])
+def test_committed_values_keep_a_margin_to_every_threshold(report):
+    r = _bce_with_vote_statistics() if report == "bce" else json.loads(DEFAULT_REPORT.read_text())
     p = r["pseudo_labels"]
     ssm = p["class_fractions_of_labelled"][:3]
     assert p["labelled_fraction"] > 1.5 * health.MIN_LABELLED_FRACTION
@@ -120,7 +125,7 @@ WEAK = {
 @pytest.mark.parametrize("name", sorted(WEAK))
 def test_each_check_fires_on_its_weak_report_only(name):
     edit, expected = WEAK[name]
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     edit(r)
     assert _codes(r) == sorted(expected)
 
@@ -141,7 +146,7 @@ def test_each_check_fires_on_its_weak_report_only(name):
 ])
 def test_messages_name_the_value_and_the_threshold(name, measured, threshold):
     edit, _ = WEAK[name]
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     edit(r)
     (w,) = check_report(r)
     assert measured in w.message and threshold in w.message, w.message
@@ -150,14 +155,14 @@ def test_messages_name_the_value_and_the_threshold(name, measured, threshold):
 
 
 def test_a_disagreeing_model_is_named_by_its_domain():
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     r["pseudo_labels"]["model_agreement_with_labels"] = [0.9, 0.1, 0.95]
     (w,) = check_report(r)
     assert "source model cityscapes" in w.message
 
 
 def test_the_greenhouse_of_unusual_colours():
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     r["pseudo_labels"].update(labelled_fraction=0.901, class_fractions_of_labelled=[0.88, 0.03, 0.006, 0.084])
     r["masks"]["positive_pixel_fraction"] = 0.008
     r["train_tem"].update(c=0.0187, best_epoch=120, last_epoch=120)
@@ -182,7 +187,7 @@ def test_missing_and_malformed_entries_skip_their_checks():
 
 
 def test_ssm_without_a_held_out_split_is_not_judged():
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     r["train_ssm"].update(best_epoch=14, val_images=0)
     assert check_report(r) == []
 
@@ -234,7 +239,7 @@ def test_the_default_reports_derivation_matches_vote_statistics():
 
 
 def _weak_report():
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     r["masks"]["positive_pixel_fraction"] = 0.008
     r["train_tem"]["c"] = 0.0187
     return r
@@ -245,7 +250,7 @@ def test_update_report_refreshes_the_warnings(tmp_path):
     from trav_nav.training.pipeline import update_report
 
     cfg = TrainingConfig(work_dir=str(tmp_path))
-    r = _default()
+    r = _bce()
     for step in ("pseudo_labels", "train_ssm", "train_tem", "calibration"):
         assert update_report(cfg, step, r[step]) == []
     masks = dict(r["masks"], positive_pixel_fraction=np.float64(0.008))
@@ -262,7 +267,7 @@ def test_training_report_lists_the_warnings(tmp_path, weak):
     from trav_nav.training.config import TrainingConfig
     from trav_nav.training.pipeline import write_training_report
 
-    report = _weak_report() if weak else _default()
+    report = _weak_report() if weak else _bce()
     (tmp_path / "report.json").write_text(json.dumps(report))
     out = tmp_path / "bundle.report.json"
     write_training_report(TrainingConfig(work_dir=str(tmp_path)), out)
@@ -282,7 +287,7 @@ def test_training_report_lists_the_warnings(tmp_path, weak):
 
 
 def test_few_labelled_suggests_majority_only_under_a_unanimous_vote():
-    r = _default_with_vote_statistics()
+    r = _bce_with_vote_statistics()
     r["pseudo_labels"]["labelled_fraction"] = 0.2
     assert "mode=majority" not in check_report(r)[0].message
     r["pseudo_labels"]["mode"] = "unanimous"
@@ -302,7 +307,7 @@ def test_tem_summary_counts_the_epochs_across_a_resume(tmp_path):
     ctx = DistContext(0, 1, torch.device("cpu"))
     torch.manual_seed(0)
     net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
-    cfg = dict(batch_size=2, patience=0, heldout_fraction=0.5, heldout_block=1)
+    cfg = dict(batch_size=2, patience=0, heldout_fraction=0.5, heldout_block=1, loss="bce", negatives="none")
     first = train_tem(net, feats, masks, TemConfig(epochs=2, **cfg), tmp_path, ctx)
     assert (first["epochs_run"], first["last_epoch"]) == (2, 2)
     second = train_tem(net, feats, masks, TemConfig(epochs=3, **cfg), tmp_path, ctx, resume=True)

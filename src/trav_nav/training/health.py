@@ -5,12 +5,13 @@ key): for a drive's bag its frames, path length and dropped frames, and whether 
 learnt from the simulator's stand-ins; the source models' votes, the class shares of the
 pseudo-labels, the share of mask pixels and how much of it the SSM calls plant, c, whether the
 SSM and the TEM stopped improving, and how well the likelihood tables separate.
-Each threshold is a constant below, set with a margin around the committed default bundle's own
-report (``models/trav_nav_default.report.json``, its value beside each constant), which passes
-every check. The SSM or the TEM counts as not converged when its best held-out epoch is its last
-one. The source models are not judged on that: two of the default's three have their best at
-their last epoch (15 of 15). A step or key that a report lacks (older reports, steps not run
-yet) skips the checks that need it.
+Each threshold is a constant below, set with a margin around the report of the bce bundle, the
+default until 2026-12-24 (``models/trav_nav_bce.report.json``, its value beside each constant as
+"default"), which passes every check, as does today's default bundle's
+(``models/trav_nav_default.report.json``: the pn TEM, c = 1). The SSM or the TEM counts as not
+converged when its best held-out epoch is its last one. The source models are not judged on
+that: two of the bce bundle's three have their best at their last epoch (15 of 15). A step or
+key that a report lacks (older reports, steps not run yet) skips the checks that need it.
 """
 
 import math
