@@ -58,7 +58,8 @@ def _tem_config(batch_size: int):
     from trav_nav.training.tem import TemConfig
 
     return TemConfig(epochs=3, batch_size=batch_size, lr=5e-3, lr_factor=4.0, lr_up_epochs=1.0, lr_down_epochs=2.0, patience=0,
-                     heldout_fraction=0.3, heldout_block=2, crop_width=16, crop_height=12, unlabeled="all", seed=5)
+                     heldout_fraction=0.3, heldout_block=2, crop_width=16, crop_height=12, unlabeled="all", seed=5,
+                     loss="bce", negatives="none")  # the paper's TEM: the masks here carry no known negatives
 
 
 def _fit_config():
