@@ -22,6 +22,10 @@ def _bce():
     return json.loads(BCE_REPORT.read_text())
 
 
+def _default():
+    return json.loads(DEFAULT_REPORT.read_text())
+
+
 def _derived_vote_statistics(labelled, agreement):
     """(source_agreement_all, source_agreement_pairwise) of three models under a majority vote from
     labelled_fraction and model_agreement_with_labels: every labelled pixel has 2 or 3 votes for
@@ -59,14 +63,14 @@ def test_committed_bce_report_has_no_warning():
 
 
 def test_committed_default_report_has_no_warning():
-    report = json.loads(DEFAULT_REPORT.read_text())
+    report = _default()
     assert report["warnings"] == [] and check_report(report) == []
     assert report["train_tem"]["loss"] == "pn"
 
 
 @pytest.mark.parametrize("report", ["bce", "default"])
 def test_committed_values_keep_a_margin_to_every_threshold(report):
-    r = _bce_with_vote_statistics() if report == "bce" else json.loads(DEFAULT_REPORT.read_text())
+    r = _bce_with_vote_statistics() if report == "bce" else _default()
     p = r["pseudo_labels"]
     ssm = p["class_fractions_of_labelled"][:3]
     assert p["labelled_fraction"] > 1.5 * health.MIN_LABELLED_FRACTION

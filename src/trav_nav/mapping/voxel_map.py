@@ -325,11 +325,12 @@ def spread_to_roofs(keys: np.ndarray, standing: np.ndarray, z_floor: int, z_top:
     inside = np.bincount(column, weights=(idx[:, 2] > z_floor) & (idx[:, 2] < z_top)) == size
     lid_column = (size == 1) & inside
     if lid_thickness > 0:
-        if centroid_z is None or np.shape(centroid_z) != keys.shape:
+        cz = None if centroid_z is None else np.asarray(centroid_z)
+        if cz is None or cz.shape != keys.shape:
             raise ValueError("lid_thickness > 0 needs centroid_z of the keys' shape")
         two = np.flatnonzero(first & ~top)  # the lower voxel of a column with at least two
         pair = two[(size[column[two]] == 2) & (idx[two + 1, 2] == idx[two, 2] + 1)
-                   & (np.abs(np.asarray(centroid_z)[two + 1] - np.asarray(centroid_z)[two]) <= lid_thickness)]
+                   & (np.abs(cz[two + 1] - cz[two]) <= lid_thickness)]
         lid_column[column[pair]] = inside[column[pair]]
     lid = lid_column[column]
     candidate = np.flatnonzero(lid & top)  # a lid's top voxel meets its neighbours' tops
