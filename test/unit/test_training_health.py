@@ -1,4 +1,4 @@
-"""Training health checks: each fires on a crafted weak report, none on the committed default's."""
+"""Training health checks: each fires on a crafted weak report, none on a committed bundle's."""
 
 import dataclasses
 import json
@@ -68,9 +68,9 @@ def test_committed_default_report_has_no_warning():
     assert report["train_tem"]["loss"] == "pn"
 
 
-@pytest.mark.parametrize("report", ["bce", "default"])
-def test_committed_values_keep_a_margin_to_every_threshold(report):
-    r = _bce_with_vote_statistics() if report == "bce" else _default()
+@pytest.mark.parametrize("load", [_bce_with_vote_statistics, _default], ids=["bce", "default"])
+def test_committed_values_keep_a_margin_to_every_threshold(load):
+    r = load()
     p = r["pseudo_labels"]
     ssm = p["class_fractions_of_labelled"][:3]
     assert p["labelled_fraction"] > 1.5 * health.MIN_LABELLED_FRACTION
@@ -231,7 +231,7 @@ def test_vote_statistics():
         acc.add(preds, labels[:, :2])
 
 
-def test_the_default_reports_derivation_matches_vote_statistics():
+def test_the_bce_reports_derivation_matches_vote_statistics():
     rng = np.random.default_rng(0)
     preds = rng.choice(4, size=(3, 40, 50), p=[0.5, 0.1, 0.25, 0.15]).astype(np.uint8)
     acc = VoteStatistics(3)
