@@ -288,3 +288,40 @@ def test_train_tem_on_plant_targets_learns_from_the_counted_pixels_only(tmp_path
         assert summary["ignored_pixel_fraction"] == pytest.approx(3 / 8)
     torch.testing.assert_close(results[0][0], results[1][0])
     assert results[0][1]["c"] == pytest.approx(results[1][1]["c"])
+
+
+def _calibration_config(frames):
+    from trav_nav.training.config import apply_overrides, load_config
+
+    return apply_overrides(load_config(), [f"calibration.frames={frames}", "tem.heldout_fraction=0.2", "tem.heldout_block=2"])
+
+
+def test_calibration_frames_are_the_tems_held_out_blocks():
+    # 20 frames in blocks of 2, every 5th block held out: frames 8, 9, 18, 19, the TEM's split
+    from trav_nav.training.pipeline import calibration_frames
+
+    targets = np.zeros((20, 2, 2), np.uint8)
+    targets[:, 0, 0] = 1
+    frames, used = calibration_frames(_calibration_config("heldout"), targets)
+    assert frames.tolist() == [8, 9, 18, 19] and used == "heldout"
+    assert frames.tolist() == split_blocks(20, 0.2, 2)[1].tolist()
+    frames, used = calibration_frames(_calibration_config("all"), targets)
+    assert frames.tolist() == list(range(20)) and used == "all"
+
+
+def test_calibration_frames_fall_back_on_every_frame_without_a_held_out_mask_pixel(caplog):
+    from trav_nav.training.pipeline import calibration_frames
+
+    targets = np.zeros((20, 2, 2), np.uint8)
+    targets[:8, 0, 0] = 1  # no mask pixel in frames 8, 9, 18, 19
+    with caplog.at_level("WARNING"):
+        frames, used = calibration_frames(_calibration_config("heldout"), targets)
+    assert frames.tolist() == list(range(20)) and used.startswith("all (") and "held-out" in caplog.text
+
+
+def test_calibration_frames_setting_is_checked():
+    from trav_nav.training.config import ConfigError, apply_overrides, load_config, validate_config
+
+    validate_config(_calibration_config("heldout"))
+    with pytest.raises(ConfigError, match="calibration.frames must be one of all, heldout"):
+        validate_config(apply_overrides(load_config(), ["calibration.frames=train"]))

@@ -12,6 +12,7 @@ from trav_nav.datagen.simdata import export_source_domain, record_random_views, 
 from trav_nav.model.bundle import load_bundle
 from trav_nav.training import pipeline
 from trav_nav.training.config import apply_overrides, load_config
+from trav_nav.training.tem import split_blocks
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +106,20 @@ def test_known_negatives_run_through_training_and_calibration(run):
     prior = cfg.calibration.prior
     row0 = (negative_counts[0] + prior) / (negative_counts[0] + prior).sum()
     np.testing.assert_allclose(cal["trav_likelihood"][0], row0)
+
+
+def test_calibration_on_the_tems_held_out_frames_counts_their_pixels_alone(run):
+    # calibration.frames heldout: P(z_tau | tau) of the frames the TEM did not train on, the
+    # blocks of its split (tem.heldout_fraction 0.3, blocks of 2); tem.unlabeled all counts every pixel
+    cfg, _ = run
+    work = pipeline.work_dir(cfg)
+    frames = len(pipeline.mask_frames(work / "masks"))
+    _, held = split_blocks(frames, cfg.tem.heldout_fraction, cfg.tem.heldout_block)
+    cal = pipeline.step_calibrate(apply_overrides(cfg, ["tem.unlabeled=all", "calibration.frames=heldout"]))
+    assert cal["calibration_frames"] == "heldout" and cal["trav_table_frames"] == len(held) < frames == cal["mask_frames"]
+    assert cal["trav_counts"].sum() == len(held) * 64 * 96
+    everything = pipeline.step_calibrate(apply_overrides(cfg, ["tem.unlabeled=all", "calibration.frames=all"]))
+    assert everything["trav_table_frames"] == frames and everything["trav_counts"].sum() == frames * 64 * 96
 
 
 def test_camera_effect_copies_train_the_tem_and_stay_out_of_calibration(run):

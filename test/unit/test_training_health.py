@@ -123,6 +123,8 @@ WEAK = {
     "ssm_not_converged": (_set("train_ssm", best_epoch=14), [("train_ssm", "not_converged")]),
     "trav_not_separated": (_near_uniform_trav, [("calibration", "trav_not_separated")]),
     "class_near_chance": (_near_chance_ground, [("calibration", "class_near_chance")]),
+    "trav_table_in_sample": (_set("calibration", calibration_frames="all (the held-out frames hold no mask pixel)"),
+                             [("calibration", "trav_table_in_sample")]),
 }
 
 
@@ -147,6 +149,7 @@ def test_each_check_fires_on_its_weak_report_only(name):
     ("ssm_not_converged", "epoch 14 of 14", "--set ssm.fit.epochs="),
     ("trav_not_separated", "0.050", "0.15"),
     ("class_near_chance", "0.400", "0.533"),
+    ("trav_table_in_sample", "the held-out frames hold no mask pixel", "tem.heldout_fraction"),
 ])
 def test_messages_name_the_value_and_the_threshold(name, measured, threshold):
     edit, _ = WEAK[name]

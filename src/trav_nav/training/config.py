@@ -143,6 +143,10 @@ class MasksConfig(MaskConfig):
         return MaskConfig(**{f.name: getattr(self, f.name) for f in fields(MaskConfig)})
 
 
+#: ``calibration.frames``: the frames whose pixels make P(z_tau | tau)
+CALIBRATION_FRAMES = ("all", "heldout")
+
+
 @dataclass(frozen=True)
 class CalibrationConfig:
     """The likelihood tables of the voxel map (``trav_nav calibrate``)."""
@@ -151,6 +155,9 @@ class CalibrationConfig:
     #: share of the known negatives' histogram in P(z_tau | tau = 0); the rest is the histogram of
     #: every counted unmasked pixel (0: that alone, as the paper)
     negative_share: float = 0.5
+    #: frames whose pixels make P(z_tau | tau): ``all`` the traversal's frames (the TEM trained on
+    #: 80 % of them) or ``heldout`` the TEM's held-out blocks only (tem.heldout_fraction, heldout_block)
+    frames: str = "all"
 
 
 @dataclass(frozen=True)
@@ -524,6 +531,8 @@ def config_problems(cfg: TrainingConfig, require_data: bool = False) -> List[str
     positive("calibration.prior", cfg.calibration.prior)
     if not 0.0 <= cfg.calibration.negative_share <= 1.0:
         p.append(f"calibration.negative_share must be in [0, 1], got {cfg.calibration.negative_share}")
+    if cfg.calibration.frames not in CALIBRATION_FRAMES:
+        p.append(f"calibration.frames must be one of {', '.join(CALIBRATION_FRAMES)}, got {cfg.calibration.frames!r}")
     if not 0 <= cfg.bundle.threshold <= 1:
         p.append(f"bundle.threshold must be in [0, 1], got {cfg.bundle.threshold}")
 
