@@ -55,6 +55,8 @@ def test_pipeline_writes_a_loadable_bundle(run):
     assert 0.0 <= report["masks"]["eval_coverage"] <= 1.0
     assert report["masks"]["eval_corridor_traversable_pixels"] >= 0  # measured: make-masks wrote masks.json
     assert (work / "config.train-tem.yaml").is_file()
+    machine = bundle.meta.provenance["machine"]  # what bit-identical weights need besides code, data and seeds
+    assert machine["threads"] == 2 and machine["device"] == "cpu" and machine["cpu"] and machine["cpu_capability"]
     # the report is titled with its bundle; only the package's default bundle is "the default model"
     assert (work / "test.report.md").read_text().startswith("# trav_nav model test.bundle: training report")
     default = pipeline.training_report_markdown({"bundle": {"path": "models/trav_nav_default.bundle", "bytes": 1}}, "c", 20.0)

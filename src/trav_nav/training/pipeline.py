@@ -512,6 +512,22 @@ def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
     return {"eval_ssm_accuracy_vs_gt_heldout": correct / max(total, 1)}
 
 
+def training_machine(cfg: Config) -> Dict[str, Any]:
+    """What the weights' floating-point results depend on beyond the code, data and seeds: the same
+    run gives bit-identical weights on one kind of CPU, other weights on another (vector kernels
+    sum in another order: the first source model already differs, README: Training)."""
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, "cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
+            "threads": cfg.threads, "device": cfg.device}
+
+
 def step_bundle(cfg: Config) -> Dict:
     """Write the model bundle (weights + c + likelihood tables + provenance + the training
     warnings of ``report.json``) and the training report. Distributed: rank 0 writes, the others wait."""
@@ -545,6 +561,7 @@ def _bundle(cfg: Config) -> Dict:
         "training": {k: config_dict(getattr(cfg, k)) for k in (("drive",) if cfg.drive.bag else ())
                      + ("sources", "pseudo_labels", "ssm", "masks", "tem", "calibration")},
         "report": {k: report.get(k) for k in ("drive", "masks", "pseudo_labels") if k in report},
+        "machine": training_machine(cfg),
     }
     meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=cfg.bundle.threshold,
                       class_likelihood=np.asarray(cal["class_likelihood"]), trav_likelihood=np.asarray(cal["trav_likelihood"]),
