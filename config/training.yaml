@@ -130,7 +130,7 @@ calibration:                     # likelihood tables of the voxel map (`trav_nav
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables
   negative_share: 0.5            # share of the known negatives' histogram (masks step) in P(z_tau | tau=0); the rest is
                                  # that of every counted unmasked pixel (0 = the paper's; 0.5 chosen on house 1, README)
-  frames: all                    # frames of P(z_tau | tau): all (the traversal's, paper) | heldout (only the TEM's held-out
+  frames: all                    # frames of P(z_tau | tau): all (every traversal frame, as before) | heldout (only the TEM's held-out
                                  # blocks, tem.heldout_fraction: frames whose pixels its weights never fitted)
 
 bundle:                          # the model bundle (`trav_nav bundle`)

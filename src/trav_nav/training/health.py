@@ -270,8 +270,8 @@ def _check_calibration(report: Mapping[str, Any]) -> List[TrainingWarning]:
     frames = str(cal.get("calibration_frames", "all"))
     if frames.startswith("all ("):
         out.append(TrainingWarning("calibration", "trav_table_in_sample", f"calibration.frames is heldout, but P(z_tau | tau) "
-                                   f"was made from every frame: {frames[5:-1]}; the TEM fitted most of them, so its "
-                                   "table is overconfident; record a longer drive or raise tem.heldout_fraction."))
+                                   f"was made from every frame ({frames[5:-1]}), most of which the TEM trained on; "
+                                   "record a longer drive or raise tem.heldout_fraction."))
     table = _array(cal, "class_likelihood", 2)
     if table is not None and table.shape[0] == table.shape[1]:
         n = table.shape[0]
