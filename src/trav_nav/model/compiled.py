@@ -80,15 +80,26 @@ def unsupported_reason() -> Optional[str]:
     return None
 
 
-def _cpu_flags() -> str:
+def _cpuinfo(keys: Tuple[str, ...]) -> Optional[str]:
+    """The value of the first line of /proc/cpuinfo that starts with one of ``keys``, or None."""
     try:
         with open("/proc/cpuinfo") as f:
             for line in f:
-                if line.startswith(("flags", "Features")):
-                    return " ".join(sorted(line.split(":", 1)[1].split()))
+                if line.startswith(keys):
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return platform.processor()
+    return None
+
+
+def _cpu_flags() -> str:
+    flags = _cpuinfo(("flags", "Features"))
+    return " ".join(sorted(flags.split())) if flags is not None else platform.processor()
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), else what :mod:`platform` says."""
+    return _cpuinfo(("model name",)) or platform.processor() or platform.machine()
 
 
 def machine_key() -> str:

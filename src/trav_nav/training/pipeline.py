@@ -515,16 +515,11 @@ def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
 def training_machine(cfg: Config) -> Dict[str, Any]:
     """What the weights' floating-point results depend on beyond the code, data and seeds: the same
     run gives bit-identical weights on one kind of CPU, other weights on another (vector kernels
-    sum in another order: the first source model already differs, README: Training)."""
-    import platform
+    sum in another order: the first source model already differs, README: Training). ``key`` is the
+    compiled runtime's machine key (torch version, architecture, CPU flags)."""
+    from ..model.compiled import cpu_model, machine_key
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return {"cpu": cpu, "cpu_capability": torch.backends.cpu.get_cpu_capability(), "torch": torch.__version__,
+    return {"cpu": cpu_model(), "cpu_capability": torch.backends.cpu.get_cpu_capability(), "key": machine_key(),
             "threads": cfg.threads, "device": cfg.device}
 
 
