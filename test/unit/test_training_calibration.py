@@ -302,11 +302,10 @@ def test_calibration_frames_are_the_tems_held_out_blocks():
 
     targets = np.zeros((20, 2, 2), np.uint8)
     targets[:, 0, 0] = 1
-    frames, used = calibration_frames(_calibration_config("heldout"), targets)
-    assert frames.tolist() == [8, 9, 18, 19] and used == "heldout"
+    frames = calibration_frames(_calibration_config("heldout"), targets)
+    assert frames.tolist() == [8, 9, 18, 19]
     assert frames.tolist() == split_blocks(20, 0.2, 2)[1].tolist()
-    frames, used = calibration_frames(_calibration_config("all"), targets)
-    assert frames.tolist() == list(range(20)) and used == "all"
+    assert calibration_frames(_calibration_config("all"), targets).tolist() == list(range(20))
 
 
 def test_calibration_frames_fall_back_on_every_frame_without_a_held_out_mask_pixel(caplog):
@@ -315,8 +314,8 @@ def test_calibration_frames_fall_back_on_every_frame_without_a_held_out_mask_pix
     targets = np.zeros((20, 2, 2), np.uint8)
     targets[:8, 0, 0] = 1  # no mask pixel in frames 8, 9, 18, 19
     with caplog.at_level("WARNING"):
-        frames, used = calibration_frames(_calibration_config("heldout"), targets)
-    assert frames.tolist() == list(range(20)) and used.startswith("all (") and "held-out" in caplog.text
+        frames = calibration_frames(_calibration_config("heldout"), targets)
+    assert frames.tolist() == list(range(20)) and "held-out" in caplog.text
 
 
 def test_calibration_frames_setting_is_checked():

@@ -123,7 +123,7 @@ WEAK = {
     "ssm_not_converged": (_set("train_ssm", best_epoch=14), [("train_ssm", "not_converged")]),
     "trav_not_separated": (_near_uniform_trav, [("calibration", "trav_not_separated")]),
     "class_near_chance": (_near_chance_ground, [("calibration", "class_near_chance")]),
-    "trav_table_in_sample": (_set("calibration", calibration_frames="all (the held-out frames hold no mask pixel)"),
+    "trav_table_in_sample": (_set("calibration", calibration_frames="heldout", trav_table_frames=295, mask_frames=295),
                              [("calibration", "trav_table_in_sample")]),
 }
 

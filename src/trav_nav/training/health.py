@@ -267,11 +267,11 @@ def _check_calibration(report: Mapping[str, Any]) -> List[TrainingWarning]:
                                        f"non-traversable pixels: total-variation distance {tv:.3f} between its rows "
                                        f"(threshold {MIN_TRAV_SEPARATION}); the map will learn little from the TEM; fix the "
                                        "masks and the TEM (see their warnings) before deploying."))
-    frames = str(cal.get("calibration_frames", "all"))
-    if frames.startswith("all ("):
+    used, frames = cal.get("trav_table_frames"), cal.get("mask_frames")
+    if cal.get("calibration_frames") == "heldout" and used is not None and used == frames:  # the fallback: held-out frames can't be all
         out.append(TrainingWarning("calibration", "trav_table_in_sample", f"calibration.frames is heldout, but P(z_tau | tau) "
-                                   f"was made from every frame ({frames[5:-1]}), most of which the TEM trained on; "
-                                   "record a longer drive or raise tem.heldout_fraction."))
+                                   f"was made from every frame ({used} of {frames}: the held-out frames hold no mask pixel), "
+                                   "most of which the TEM trained on; record a longer drive or raise tem.heldout_fraction."))
     table = _array(cal, "class_likelihood", 2)
     if table is not None and table.shape[0] == table.shape[1]:
         n = table.shape[0]

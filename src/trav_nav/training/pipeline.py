@@ -455,7 +455,7 @@ def step_calibrate(cfg: Config) -> Dict:
     negatives = None if negatives is None else negatives[:n]
     unlabeled = cfg.tem.unlabeled
     targets = tem_targets(net, features, masks, unlabeled, ctx.device, negatives)
-    frames, frames_used = calibration_frames(cfg, targets)
+    frames = calibration_frames(cfg, targets)
     trav_acc = traversability_counts(net, features, targets, c, frames, ctx.device)
     trav_likelihood = trav_acc.likelihood(prior)
     extra: Dict[str, Any] = {}
@@ -466,7 +466,7 @@ def step_calibrate(cfg: Config) -> Dict:
     ev = _ssm_accuracy(cfg, names, pred)
     summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
                "trav_likelihood": trav_likelihood, "trav_counts": trav_acc.counts, **extra, "prior": prior, "tem_unlabeled": unlabeled,
-               "tem_negatives": cfg.tem.negatives, "negative_share": share, "calibration_frames": frames_used,
+               "tem_negatives": cfg.tem.negatives, "negative_share": share, "calibration_frames": cfg.calibration.frames,
                "heldout_images": len(names), "mask_frames": int(len(features)), "trav_table_frames": int(len(frames)),
                "pseudo_label_agreement_heldout": float(np.trace(cls_acc.counts) / max(cls_acc.counts.sum(), 1))}
     if ctx.is_main:
@@ -477,20 +477,21 @@ def step_calibrate(cfg: Config) -> Dict:
     return summary
 
 
-def calibration_frames(cfg: Config, targets: np.ndarray) -> Tuple[np.ndarray, str]:
-    """The traversal frames whose pixels make P(z_tau | tau) (``calibration.frames``) and which
-    they were: ``"all"``, or ``"heldout"``, the TEM's held-out blocks (the split of ``train_tem``),
-    which its weights never fitted: their outputs are those of frames it never saw, as in
-    deployment. Without a mask pixel in those blocks (a very short drive) the tables fall back on
-    every frame, with a warning, as the TEM's early stopping does."""
+def calibration_frames(cfg: Config, targets: np.ndarray) -> np.ndarray:
+    """The traversal frames whose pixels make P(z_tau | tau) (``calibration.frames``): every one
+    (``all``), or the TEM's held-out blocks (``heldout``, the split of ``train_tem``), which its
+    weights never fitted: their outputs are those of frames it never saw, as in deployment.
+    Without a mask pixel in those blocks (a very short drive) the tables fall back on every frame,
+    with a warning, as the TEM's early stopping does (the health check sees it: a heldout table of
+    every frame)."""
     n = len(targets)
     if cfg.calibration.frames == "all":
-        return np.arange(n), "all"
+        return np.arange(n)
     _, held = split_blocks(n, cfg.tem.heldout_fraction, cfg.tem.heldout_block)
     if held.size and (targets[held] == 1).any():
-        return held, "heldout"
+        return held
     log.warning("calibration: the TEM's held-out frames hold no mask pixel; P(z_tau | tau) is made from every frame")
-    return np.arange(n), "all (the held-out frames hold no mask pixel)"
+    return np.arange(n)
 
 
 def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
@@ -706,7 +707,7 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
             line += f"; P(z_tau | tau) rows {trav_separation(np.asarray(trav)):.3f} apart (total variation)"
             if "calibration_frames" in cal:
                 line += (f", made from {cal.get('trav_table_frames')} of the {cal.get('mask_frames')} traversal frames "
-                         f"({cal['calibration_frames']})")
+                         f"(calibration.frames: {cal['calibration_frames']})")
         table = cal.get("class_likelihood")
         if table is not None:
             t_ = np.asarray(table, dtype=np.float64)
