@@ -125,6 +125,8 @@ tem:                             # the TEM on frozen SSM features and the masks 
   photometric: 0.0               # camera effects (as ssm.fit.photometric) on copies of the traversal frames, whose features
                                  # train with the frames' masks (0 = no copies; held-out frames and calibration: no copies)
   photometric_copies: 2          # copies per frame (with photometric > 0; each is a cached feature frame, 7.9 MB)
+  hidden: 0                      # 0 = the paper's TEM, one conv on the frozen SSM features; N > 0: a 1x1 conv to N channels
+                                 # and a ReLU before that conv (a pixel-wise MLP: README, "The TEM's hidden layer")
 
 calibration:                     # likelihood tables of the voxel map (`trav_nav calibrate`)
   prior: 1.0                     # Laplace prior (counts per cell) of both likelihood tables

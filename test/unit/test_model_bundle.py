@@ -91,7 +91,7 @@ def test_round_trip_metadata_and_network(saved, tmp_path):
     assert m.c == pytest.approx(0.6) and m.threshold == pytest.approx(0.7) and m.format_version == FORMAT_VERSION
     np.testing.assert_allclose(m.class_likelihood, meta.class_likelihood)
     np.testing.assert_allclose(m.trav_likelihood, meta.trav_likelihood)
-    assert m.architecture == {"num_classes": 3, "scale": 0.5, "tem_kernel": 3}
+    assert m.architecture == {"num_classes": 3, "scale": 0.5, "tem_kernel": 3, "tem_hidden": 0}
     assert m.provenance["data"] == "test" and m.provenance["code_version"].startswith("0.")
     assert m.colours[0] == [0, 0, 255]
     assert read_meta(path).to_json_dict() == m.to_json_dict()

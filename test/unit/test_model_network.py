@@ -42,6 +42,35 @@ def test_tem_kernel(k):
         TravNet(scale=0.5, tem_kernel=5)
 
 
+def test_tem_hidden_layer_is_a_pixelwise_mlp_before_the_conv():
+    torch.manual_seed(0)
+    net = TravNet(scale=0.5, tem_kernel=1, tem_hidden=4).eval()
+    first, out_conv = net.tem[0], net.tem[2]
+    assert (first.in_channels, first.out_channels, first.kernel_size) == (32, 4, (1, 1))
+    assert (out_conv.in_channels, out_conv.out_channels) == (4, 1)
+    f = torch.randn(2, 32, 5, 7)
+    with torch.no_grad():
+        hidden = torch.relu(torch.einsum("hc,bcyx->bhyx", first.weight[:, :, 0, 0], f) + first.bias[:, None, None])
+        expected = torch.einsum("h,bhyx->byx", out_conv.weight[0, :, 0, 0], hidden)[:, None] + out_conv.bias
+        torch.testing.assert_close(net.forward_tem(f), expected, rtol=0, atol=1e-5)
+    assert net.config()["tem_hidden"] == 4 and TravNet(**net.config()).config() == net.config()
+    assert TravNet(scale=0.5).config()["tem_hidden"] == 0  # the paper's TEM
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="tem_hidden"):
+            TravNet(scale=0.5, tem_hidden=bad)
+
+
+def test_set_tem_keeps_the_ssm_and_replaces_only_the_head():
+    torch.manual_seed(0)
+    net = TravNet(scale=0.5)
+    ssm = {k: v.clone() for k, v in net.state_dict().items() if not k.startswith("tem.")}
+    net.set_tem(3, 8)
+    assert net.config()["tem_hidden"] == 8 and len(list(net.tem_parameters())) == 4
+    after = net.state_dict()
+    assert all(torch.equal(after[k], v) for k, v in ssm.items())
+    assert sorted(k for k in after if k.startswith("tem.")) == ["tem.0.bias", "tem.0.weight", "tem.2.bias", "tem.2.weight"]
+
+
 def test_backward_reaches_ssm_from_segmentation_but_not_from_tem():
     torch.manual_seed(0)
     net = TravNet(scale=0.5).train()
@@ -98,17 +127,18 @@ def test_deploy_model_normalises_and_calibrates(net):
         DeployModel(net, c=0.0)
 
 
-@pytest.mark.parametrize("k", [1, 3])
-def test_deploy_fast_path_equals_reference_forward(k):
+@pytest.mark.parametrize("k, hidden", [(1, 0), (3, 0), (1, 6), (3, 6)])
+def test_deploy_fast_path_equals_reference_forward(k, hidden):
     torch.manual_seed(1)
-    net = TravNet(scale=0.5, tem_kernel=k).eval()
+    net = TravNet(scale=0.5, tem_kernel=k, tem_hidden=hidden).eval()
     with torch.no_grad():
         for m in net.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
                 m.running_var.uniform_(0.5, 2.0)
                 m.bias.uniform_(-0.5, 0.5)
-        net.tem.weight.normal_(0.0, 1.0)
-        net.tem.bias.fill_(0.3)
+        for conv in [m for m in net.tem.modules() if isinstance(m, torch.nn.Conv2d)]:
+            conv.weight.normal_(0.0, 1.0)
+            conv.bias.normal_(0.0, 0.5)  # the hidden layer's bias: some units off, some on, everywhere
         x = torch.randn(2, 3, 37, 61)  # sizes not divisible by 16 (resizes are not 2x)
         out = net(x)
         fused, tem = net.forward_deploy(x)

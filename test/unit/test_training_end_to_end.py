@@ -11,6 +11,7 @@ import pytest
 from trav_nav.datagen.simdata import export_source_domain, record_random_views, record_straight_drive
 from trav_nav.model.bundle import load_bundle
 from trav_nav.training import pipeline
+from trav_nav.training.checkpoint import CheckpointError, load_checkpoint
 from trav_nav.training.config import apply_overrides, load_config
 from trav_nav.training.tem import split_blocks
 
@@ -181,6 +182,30 @@ def test_the_pn_loss_runs_through_training_calibration_and_the_bundle(run, tmp_p
     text = (tmp_path / "pn.report.md").read_text()
     assert "TEM (pn: mask pixels against the known negatives" in text
     assert f"weight {summary['negative_weight']:g}" in text
+
+
+def test_a_hidden_layer_tem_runs_through_training_calibration_and_the_bundle(run, tmp_path):
+    # tem.hidden: train-tem puts a TEM with a hidden layer on the SSM (which the SSM step built
+    # with the paper's); the bundle records the architecture and runs it, the fast path as the
+    # reference; going back to tem.hidden 0 builds the paper's TEM again.
+    cfg, _ = run
+    cfg = apply_overrides(cfg, ["tem.hidden=8", "tem.epochs=2", f"bundle.path={tmp_path / 'mlp.bundle'}",
+                                f"bundle.report={tmp_path / 'mlp.report.json'}"])
+    summary = pipeline.step_train_tem(cfg)
+    assert summary["hidden"] == 8 and len(summary["history"]["val_loss"]) == 2
+    pipeline.step_calibrate(cfg)
+    pipeline.step_bundle(cfg)
+    fast, reference = load_bundle(tmp_path / "mlp.bundle"), load_bundle(tmp_path / "mlp.bundle", optimize=False)
+    assert fast.meta.architecture["tem_hidden"] == 8 and fast.meta.provenance["training"]["tem"]["hidden"] == 8
+    image = np.random.default_rng(0).integers(0, 256, (96, 128, 3), dtype=np.uint8)
+    np.testing.assert_allclose(fast.predict(image).traversability, reference.predict(image).traversability, atol=1e-4)
+    assert "TEM head: a 1x1 conv to 8 channels" in (tmp_path / "mlp.report.md").read_text()
+    with pytest.raises(CheckpointError, match="does not fit this TEM"):  # a checkpoint of the other head is not resumed
+        pipeline.step_train_tem(apply_overrides(cfg, ["tem.hidden=4", "tem.epochs=3"]), resume=True)
+    paper = pipeline.step_train_tem(apply_overrides(cfg, ["tem.hidden=0", "tem.epochs=1"]))
+    state = load_checkpoint(pipeline.work_dir(cfg) / "tem" / "model.pt")
+    assert paper["hidden"] == 0 and state["net_config"]["tem_hidden"] == 0
+    assert sorted(k for k in state["model"] if k.startswith("tem.")) == ["tem.bias", "tem.weight"]
 
 
 def test_a_second_drive_joins_the_masks_the_tem_and_the_tables(run, tmp_path):

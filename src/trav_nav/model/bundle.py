@@ -115,7 +115,8 @@ class BundleMeta:
         class_likelihood: (C, C) float64 P(observed z | true l), rows [true l] sum to 1.
         trav_likelihood: (2, TRAV_BINS) float64 P(bin | tau), row 0 = not traversable
             (mask == 0), row 1 = traversable (mask == 1); rows sum to 1; bins: :func:`traversability_bins`.
-        architecture: ``TravNet.config()`` (num_classes, scale, tem_kernel); filled by :func:`save_bundle`.
+        architecture: ``TravNet.config()`` (num_classes, scale, tem_kernel, tem_hidden; a bundle written before
+            tem_hidden existed has none: 0, the paper's TEM); filled by :func:`save_bundle`.
         provenance: free-form JSON: data, seeds, training settings; :func:`save_bundle` adds
             ``code_version`` when absent.
         training_warnings: one sentence per weak training step found by

@@ -7,7 +7,9 @@ segmentation module, SSM) and the traversability estimation module (TEM).
   Fused logits everywhere (pseudo-labels, loss input, deployment) are ``main + 0.5 * aux``.
 - TEM: one k x k conv (k = 3 as in the paper, 1 as in the authors' deployed model) from the
   32 channels of the detached, input-size-resized, concatenated 16-channel features before the
-  main and auxiliary classifiers, to one traversability logit.
+  main and auxiliary classifiers, to one traversability logit; or (``tem_hidden`` > 0) a 1x1
+  conv to ``tem_hidden`` channels, ReLU, then that k x k conv: a pixel-wise MLP on the same
+  features, for parts (stems, leaf stalks) that the frozen features do not separate linearly.
 - :class:`DeployModel`: what the bundle's weights run as (eager, or compiled for the machine): raw RGB in, normalisation
   inside, class probabilities and calibrated traversability ``clamp(sigmoid(logit) / c, 0, 1)`` out.
 """
@@ -59,27 +61,40 @@ class TravNet(nn.Module):
         num_classes: SSM classes C (3: plant, artificial, ground).
         scale: ESPNetv2 width scale, one of 0.5, 1.0, 1.5, 2.0.
         tem_kernel: TEM conv kernel size, 3 (paper) or 1.
+        tem_hidden: 0 (paper): the TEM is one conv; > 0: a 1x1 conv to this many channels and a
+            ReLU before it (:meth:`set_tem`).
     """
 
-    def __init__(self, num_classes: int = 3, scale: float = 2.0, tem_kernel: int = 3) -> None:
+    def __init__(self, num_classes: int = 3, scale: float = 2.0, tem_kernel: int = 3, tem_hidden: int = 0) -> None:
         super().__init__()
         if num_classes < 1:
             raise ValueError(f"num_classes must be >= 1, got {num_classes}")
-        if tem_kernel not in (1, 3):
-            raise ValueError(f"tem_kernel must be 1 or 3, got {tem_kernel}")
         kwargs = scale_kwargs(scale)
         self.num_classes = int(num_classes)
         self.scale = float(scale)
-        self.tem_kernel = int(tem_kernel)
         self.aux_weight = AUX_WEIGHT
         self.feature_width = PROJECTION_WIDTH
         self.encoder = ESPNetv2Encoder(**kwargs)
         self.decoder = SegmentationDecoder(kwargs["channels"], num_classes)
-        self.tem = nn.Conv2d(TEM_IN_CHANNELS, 1, tem_kernel, padding=tem_kernel // 2, bias=True)
+        self.set_tem(tem_kernel, tem_hidden)
+
+    def set_tem(self, kernel: int, hidden: int = 0) -> None:
+        """A new, freshly initialised TEM (torch's default init, from torch's global generator):
+        ``kernel`` 3 or 1; ``hidden`` 0 for one conv, else 1x1 conv (32 -> hidden), ReLU, conv."""
+        if kernel not in (1, 3):
+            raise ValueError(f"tem_kernel must be 1 or 3, got {kernel}")
+        if isinstance(hidden, bool) or int(hidden) != hidden or hidden < 0:
+            raise ValueError(f"tem_hidden must be an integer >= 0, got {hidden!r}")
+        self.tem_kernel, self.tem_hidden = int(kernel), int(hidden)
+        if self.tem_hidden == 0:
+            self.tem = nn.Conv2d(TEM_IN_CHANNELS, 1, kernel, padding=kernel // 2, bias=True)
+        else:
+            self.tem = nn.Sequential(nn.Conv2d(TEM_IN_CHANNELS, self.tem_hidden, 1, bias=True), nn.ReLU(),
+                                     nn.Conv2d(self.tem_hidden, 1, kernel, padding=kernel // 2, bias=True))
 
     def config(self) -> Dict[str, Any]:
         """The constructor kwargs: ``TravNet(**net.config())`` builds the same architecture."""
-        return {"num_classes": self.num_classes, "scale": self.scale, "tem_kernel": self.tem_kernel}
+        return {"num_classes": self.num_classes, "scale": self.scale, "tem_kernel": self.tem_kernel, "tem_hidden": self.tem_hidden}
 
     def forward(self, x: torch.Tensor) -> NetOutput:
         h, w = x.shape[2], x.shape[3]
@@ -98,6 +113,8 @@ class TravNet(nn.Module):
         ``w_tap . up(f)``; channel projection commutes with bilinear resizing, so each branch
         projects its 16 features to k*k tap maps at its own resolution (together with its
         classifier, one 1x1 conv), upsamples those, and one one-hot k x k conv sums the shifted taps.
+        With a hidden layer, its 1x1 conv is the projection instead (``tem_hidden`` maps, its bias
+        once: resizing keeps a constant), and ReLU and the k x k conv run on the upsampled sum.
         """
         h, w = x.shape[2], x.shape[3]
         enc = self.encoder(x)
@@ -105,14 +122,20 @@ class TravNet(nn.Module):
         main_features = self.decoder.head.features(self.decoder.pyramid_input(enc.level1, x4))
         aux_features = self.decoder.aux_head.features(x4)
         c = self.num_classes
-        taps = self.tem.weight[0].flatten(1).t()  # (k*k, 32): tap t = (dy * k + dx)
+        if self.tem_hidden:
+            first = self.tem[0]
+            proj, proj_b = first.weight.flatten(1), first.bias  # (hidden, 32), (hidden,)
+        else:
+            proj, proj_b = self.tem.weight[0].flatten(1).t(), None  # (k*k, 32): tap t = (dy * k + dx)
         head, aux_head = self.decoder.head.classify, self.decoder.aux_head.classify
-        zeros = torch.zeros(taps.shape[0], dtype=x.dtype, device=x.device)
-        main_w = torch.cat([head.weight.flatten(1), taps[:, :self.feature_width]], 0)[:, :, None, None]
-        aux_w = torch.cat([self.aux_weight * aux_head.weight.flatten(1), taps[:, self.feature_width:]], 0)[:, :, None, None]
-        main_b = torch.cat([_bias(head.bias, c), zeros], 0)
+        zeros = torch.zeros(proj.shape[0], dtype=x.dtype, device=x.device)
+        main_w = torch.cat([head.weight.flatten(1), proj[:, :self.feature_width]], 0)[:, :, None, None]
+        aux_w = torch.cat([self.aux_weight * aux_head.weight.flatten(1), proj[:, self.feature_width:]], 0)[:, :, None, None]
+        main_b = torch.cat([_bias(head.bias, c), zeros if proj_b is None else proj_b], 0)
         aux_b = torch.cat([self.aux_weight * _bias(aux_head.bias, c), zeros], 0)
         combined = _resize(F.conv2d(main_features, main_w, main_b), h, w) + _resize(F.conv2d(aux_features, aux_w, aux_b), h, w)
+        if self.tem_hidden:
+            return combined[:, :c], self.tem[2](F.relu(combined[:, c:]))
         k = self.tem_kernel
         onehot = torch.eye(k * k, dtype=x.dtype, device=x.device).view(1, k * k, k, k)
         tem = F.conv2d(combined[:, c:], onehot, self.tem.bias, padding=k // 2)
@@ -140,7 +163,7 @@ class TravNet(nn.Module):
         yield from self.decoder.parameters()
 
     def tem_parameters(self) -> Iterator[nn.Parameter]:
-        """Parameters of the TEM (one conv)."""
+        """Parameters of the TEM (one conv, or the hidden layer's and the output conv's)."""
         return self.tem.parameters()
 
     def freeze_ssm(self) -> None:

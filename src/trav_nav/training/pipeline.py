@@ -415,11 +415,16 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     net.freeze_ssm()
     features, masks, negatives, n = _tem_data(cfg, net, ctx, negatives=cfg.tem.negatives == "standing")
     tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
+    if net.tem_hidden != tem_cfg.hidden:  # the SSM step built the paper's TEM; this one has a hidden layer (or back)
+        torch.manual_seed(tem_cfg.seed)
+        net.set_tem(net.tem_kernel, tem_cfg.hidden)
+        net.to(ctx.device)
     plant = ssm_plant_mask(net, features, ctx.device)  # for the unlabelled set and the masks' check, computed once
     targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives, plant)
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume, frames=n)
     summary["unlabeled"] = tem_cfg.unlabeled
     summary["negatives"] = tem_cfg.negatives
+    summary["hidden"] = tem_cfg.hidden
     summary["photometric"] = tem_cfg.photometric
     summary["mask_plant_share"] = mask_plant_share(plant[:n], masks[:n])
     if ctx.is_main:
@@ -687,6 +692,8 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
                          f"{t.get('seconds', 0):.0f} s; c = {t.get('c'):.4f} (mean sigmoid over held-out mask pixels)"
                          + (f"; the prior it implies (mask pixels {_pct(t['labelled_share'], 2)} of the counted ones / c): "
                             f"{t['implied_prior']:.3f}." if "implied_prior" in t else "."))
+        if t.get("hidden"):
+            lines.append(f"- TEM head: a 1x1 conv to {t['hidden']} channels and a ReLU before the paper's conv (tem.hidden).")
         if t.get("mask_plant_share") is not None:
             lines.append(f"- Mask pixels that the SSM calls plant: {_pct(t['mask_plant_share'])}.")
         if "unlabeled" in t:

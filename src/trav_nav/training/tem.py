@@ -106,6 +106,9 @@ class TemConfig:
     #: copies' features are cached beside the frames' and train with the frames' masks
     photometric: float = 0.0
     photometric_copies: int = 2  #: camera-effect copies of every training frame (with ``photometric`` > 0)
+    #: 0 = the paper's TEM, one conv on the frozen features; > 0: a 1x1 conv to this many channels and a ReLU before it
+    #: (``trav_nav train-tem`` builds it on the SSM; :func:`train_tem` trains a network that has it)
+    hidden: int = 0
     seed: int = field(default=0, metadata={DERIVED: "the pipeline derives it from the top-level seed"})
 
     def __post_init__(self) -> None:
@@ -121,6 +124,8 @@ class TemConfig:
             raise ValueError(f"tem.photometric must be in [0, 1], got {self.photometric!r}")
         if self.photometric_copies < 1:
             raise ValueError(f"tem.photometric_copies must be at least 1, got {self.photometric_copies!r}")
+        if isinstance(self.hidden, bool) or not isinstance(self.hidden, int) or self.hidden < 0:
+            raise ValueError(f"tem.hidden must be an integer >= 0 (0 = the paper's one conv), got {self.hidden!r}")
 
     @property
     def copies(self) -> int:
@@ -401,10 +406,10 @@ def copy_split(train: np.ndarray, held: np.ndarray, frames: int, copies: int) ->
 
 def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemConfig, ckpt_dir: Path, ctx: DistContext,
               resume: bool = False, frames: Optional[int] = None) -> Dict:
-    """Train ``net``'s TEM (SSM frozen) on cached ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8
-    0/1, :data:`IGNORE` or :data:`NEGATIVE` (see :func:`tem_targets`). ``frames``: the number of
-    recorded frames when the rows after them are camera-effect copies (:func:`copy_split`); None:
-    every row is a frame.
+    """Train ``net``'s TEM (SSM frozen; ``cfg.hidden`` must be its hidden layer's width) on cached
+    ``features`` (N, 32, H, W) and ``masks`` (N, H, W) uint8 0/1, :data:`IGNORE` or :data:`NEGATIVE`
+    (see :func:`tem_targets`). ``frames``: the number of recorded frames when the rows after them
+    are camera-effect copies (:func:`copy_split`); None: every row is a frame.
 
     At the end ``net`` holds the best TEM. Returns a summary with the history, the best epoch and
     its held-out loss, ``epochs_run`` (by this call) and ``last_epoch`` (the last epoch trained,
@@ -414,6 +419,9 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     problem = loss_problem(cfg.loss, cfg.prior, cfg.negatives, cfg.nnpu_beta, cfg.nnpu_gamma)
     if problem:
         raise ValueError(problem)
+    if net.tem_hidden != cfg.hidden:
+        raise ValueError(f"tem.hidden is {cfg.hidden} but the network's TEM has {net.tem_hidden} hidden channels: build it "
+                         f"with net.set_tem(kernel, {cfg.hidden}) first (the train-tem step does)")
     ckpt_dir = Path(ckpt_dir)
     net.to(ctx.device)
     net.freeze_ssm()
