@@ -53,6 +53,12 @@ MIN_C = 0.05
 #: Least share of the traversal frames' pixels that are known negatives (``tem.negatives: standing``);
 #: 0.052 on the default drive (SSM plant pixels only, ``tem.unlabeled: plant``).
 MIN_NEGATIVE_FRACTION = 0.001
+#: Largest best held-out loss of a pn TEM (``tem.loss: pn``: mask pixels against the known
+#: negatives, the classes weighing the same, so 0.693 is a constant output); the default bundle's
+#: 0.1905. ``make model`` on a 2-core AMD EPYC (AVX2) trained an SSM on which the paper's one-conv
+#: TEM reached 0.3515 (that bundle: refined IoU 42.95 against the default's 64.63), the same SSM's
+#: TEM with ``tem.hidden: 16`` 0.2162 (README, "The TEM's hidden layer").
+MAX_PN_HELDOUT_LOSS = 0.3
 #: Least total-variation distance between the rows of P(z_tau | tau); default 0.348.
 MIN_TRAV_SEPARATION = 0.15
 #: Least margin of each diagonal entry of P(z_o | l) above chance (1 / classes), i.e. 0.533 for
@@ -239,6 +245,13 @@ def _check_tem(report: Mapping[str, Any]) -> List[TrainingWarning]:
                                    "through, land on something else (floor, walls): check the trajectory's time against the "
                                    "images (masks.trajectory), the camera's transform to base_link and the masks.body_* box, "
                                    "or the SSM (its warnings)."))
+    loss = _number(tem, "best_loss")
+    if tem.get("loss") == "pn" and loss is not None and loss > MAX_PN_HELDOUT_LOSS:
+        hint = ("with the paper's one-conv TEM (tem.hidden 0) rerun `trav_nav train-tem --set tem.hidden=16` and the steps after "
+                "it" if not tem.get("hidden") else "check the masks' and the known negatives' warnings")
+        out.append(TrainingWarning("train_tem", "weak_separation", f"the TEM's best held-out loss is {loss:.4f} (threshold "
+                                   f"{MAX_PN_HELDOUT_LOSS}; a constant output scores 0.693): it parts the mask pixels from the "
+                                   f"known negatives (mostly stems) poorly on frames it did not train on; {hint}."))
     negatives = _number(tem, "negative_pixel_fraction")
     if tem.get("negatives") == "standing" and negatives is not None and negatives < MIN_NEGATIVE_FRACTION:
         out.append(TrainingWarning("train_tem", "few_negatives", f"only {_pct(negatives)} of the traversal frames' pixels are "
