@@ -57,7 +57,8 @@ MIN_NEGATIVE_FRACTION = 0.001
 #: negatives, the classes weighing the same, so 0.693 is a constant output); the default bundle's
 #: 0.1905. ``make model`` on a 2-core AMD EPYC (AVX2) trained an SSM on which the paper's one-conv
 #: TEM reached 0.3515 (that bundle: refined IoU 42.95 against the default's 64.63), the same SSM's
-#: TEM with ``tem.hidden: 16`` 0.2162 (README, "The TEM's hidden layer").
+#: TEM with ``tem.hidden: 16`` 0.2162 (README, "The TEM's hidden layer": its map holds the robot
+#: more often; a low loss is needed, not enough).
 MAX_PN_HELDOUT_LOSS = 0.3
 #: Least total-variation distance between the rows of P(z_tau | tau); default 0.348.
 MIN_TRAV_SEPARATION = 0.15
@@ -247,8 +248,9 @@ def _check_tem(report: Mapping[str, Any]) -> List[TrainingWarning]:
                                    "or the SSM (its warnings)."))
     loss = _number(tem, "best_loss")
     if tem.get("loss") == "pn" and loss is not None and loss > MAX_PN_HELDOUT_LOSS:
-        hint = ("with the paper's one-conv TEM (tem.hidden 0) rerun `trav_nav train-tem --set tem.hidden=16` and the steps after "
-                "it" if not tem.get("hidden") else "check the masks' and the known negatives' warnings")
+        hint = ("`trav_nav train-tem --set tem.hidden=16` and the steps after it lower it (a hidden layer before the paper's "
+                "one conv), though that map held the robot more often (README, \"The TEM's hidden layer\"): judge the bundle by its "
+                "forward motion before deploying it" if not tem.get("hidden") else "check the masks' and the known negatives' warnings")
         out.append(TrainingWarning("train_tem", "weak_separation", f"the TEM's best held-out loss is {loss:.4f} (threshold "
                                    f"{MAX_PN_HELDOUT_LOSS}; a constant output scores 0.693): it parts the mask pixels from the "
                                    f"known negatives (mostly stems) poorly on frames it did not train on; {hint}."))
