@@ -374,8 +374,10 @@ def test_upgrade_rewrites_format_1_with_the_same_weights_and_metadata(tmp_path):
     assert new.format_version == 2 and written.format_version == 2
     assert new.provenance["upgraded_from_format"] == 1
     assert new.provenance["code_version"] == old.provenance["code_version"]  # who trained it, not who upgraded
-    for name in ("classes", "colours", "input_size", "c", "threshold", "architecture", "training_warnings"):
+    for name in ("classes", "colours", "input_size", "c", "threshold", "training_warnings"):
         assert getattr(new, name) == getattr(old, name), name
+    assert "tem_hidden" not in old.architecture  # written before it existed: read as the paper's TEM, now named
+    assert new.architecture == {**old.architecture, "tem_hidden": 0}
     np.testing.assert_array_equal(new.trav_likelihood, old.trav_likelihood)
     a, _ = load_network(LEGACY_V1)
     b, _ = load_network(dst)
