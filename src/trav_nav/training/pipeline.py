@@ -59,6 +59,7 @@ from .sources import MODEL_FILE, load_model_file, train_source_model
 from .ssm import train_ssm
 from .tem import (
     cache_features,
+    heldout_blocks,
     known_negatives_only,
     load_masks,
     mask_plant_share,
@@ -417,8 +418,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
     tem_cfg = replace(cfg.tem, seed=cfg.seed + 2000)
     if net.tem_hidden != tem_cfg.hidden:  # the SSM step built the paper's TEM; this one has a hidden layer (or back)
         torch.manual_seed(tem_cfg.seed)
-        net.set_tem(net.tem_kernel, tem_cfg.hidden)
-        net.to(ctx.device)
+        net.set_tem(net.tem_kernel, tem_cfg.hidden)  # train_tem moves it to the device
     plant = ssm_plant_mask(net, features, ctx.device)  # for the unlabelled set and the masks' check, computed once
     targets = tem_targets(net, features, masks, tem_cfg.unlabeled, ctx.device, negatives, plant)
     summary = train_tem(net, features, targets, tem_cfg, work_dir(cfg) / "tem" / "checkpoints", ctx, resume, frames=n)
@@ -492,8 +492,8 @@ def calibration_frames(cfg: Config, targets: np.ndarray) -> np.ndarray:
     n = len(targets)
     if cfg.calibration.frames == "all":
         return np.arange(n)
-    _, held = split_blocks(n, cfg.tem.heldout_fraction, cfg.tem.heldout_block)
-    if held.size and (targets[held] == 1).any():
+    _, held = heldout_blocks(targets, n, cfg.tem.heldout_fraction, cfg.tem.heldout_block)
+    if held.size:
         return held
     log.warning("calibration: the TEM's held-out frames hold no mask pixel; P(z_tau | tau) is made from every frame")
     return np.arange(n)

@@ -181,6 +181,16 @@ def split_blocks(n: int, fraction: float, block: int) -> Tuple[np.ndarray, np.nd
     return np.flatnonzero(~held), np.flatnonzero(held)
 
 
+def heldout_blocks(masks: np.ndarray, n: int, fraction: float, block: int) -> Tuple[np.ndarray, np.ndarray]:
+    """(train, held-out) frames of :func:`split_blocks` over the first ``n`` frames; the held-out
+    ones empty when none of their ``masks`` pixels is a mask pixel (== 1), so that the TEM's early
+    stopping and c (:func:`train_tem`) and the tables of ``calibration.frames: heldout`` fall back alike."""
+    train, held = split_blocks(n, fraction, block)
+    if held.size and not (masks[held] == 1).any():
+        held = held[:0]
+    return train, held
+
+
 @torch.no_grad()
 def cache_features(net: TravNet, images: np.ndarray, path: Path, device: torch.device, batch_size: int = 4) -> np.memmap:
     """Compute the TEM input features of (N, H, W, 3) uint8 images once; float16 memmap (N, 32, H, W) at ``path``."""
@@ -432,8 +442,8 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
     n = len(features) if frames is None else int(frames)
     if n < 1 or len(features) % n:
         raise ValueError(f"{len(features)} feature rows are not a whole number of copies of {n} frames")
-    train_idx, held_idx = split_blocks(n, cfg.heldout_fraction, cfg.heldout_block)
-    if held_idx.size == 0 or not (masks[held_idx] == 1).any():
+    train_idx, held_idx = heldout_blocks(masks, n, cfg.heldout_fraction, cfg.heldout_block)
+    if held_idx.size == 0:
         log.warning("TEM: the held-out split has no mask pixels; early stopping and c use the training frames")
         held_idx = train_idx
     copies = len(features) // n - 1
