@@ -215,9 +215,26 @@ def test_c_and_calibration_skip_ignored_pixels():
     masks = np.array([[[1, 0], [IGNORE, IGNORE]]], dtype=np.uint8)
     net = _constant_tem(0.4)
     assert estimate_c(net, feats, masks, np.array([0]), torch.device("cpu")) == pytest.approx(0.4, abs=1e-3)
-    acc = traversability_counts(net, feats, masks, c=0.5, index=[0], device=torch.device("cpu"))
+    (acc,) = traversability_counts(net, feats, [masks], c=0.5, index=[0], device=torch.device("cpu"))
     assert acc.counts.sum() == 2  # the two ignored pixels are not counted
     assert acc.counts[1, 16] == 1 and acc.counts[0, 16] == 1  # 0.4 / 0.5 = 0.8 -> bin 16
+
+
+def test_traversability_counts_fill_one_accumulator_per_mask_array_in_one_pass():
+    rng = np.random.default_rng(2)
+    feats = rng.standard_normal((5, 32, 4, 6)).astype(np.float16)
+    net = TravNet(num_classes=3, scale=0.5, tem_kernel=1)
+    first = rng.integers(0, 3, (5, 4, 6)).astype(np.uint8)  # 0, 1, IGNORE
+    second = np.where(first == 0, IGNORE, first).astype(np.uint8)
+    cpu = torch.device("cpu")
+    both = traversability_counts(net, feats, [first, second], c=0.7, index=[0, 2, 4], device=cpu)
+    alone = [traversability_counts(net, feats, [m], c=0.7, index=[0, 2, 4], device=cpu)[0] for m in (first, second)]
+    assert len(both) == 2
+    for a, b in zip(both, alone):
+        np.testing.assert_array_equal(a.counts, b.counts)
+    assert both[1].counts[0].sum() == 0 < both[0].counts[0].sum()
+    with pytest.raises(TypeError, match="a list of"):
+        traversability_counts(net, feats, first, c=0.7, index=[0], device=cpu)
 
 
 def _net_that_calls_plant_where_channel_0_is_positive() -> TravNet:

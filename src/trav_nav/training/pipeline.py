@@ -461,11 +461,13 @@ def step_calibrate(cfg: Config) -> Dict:
     unlabeled = cfg.tem.unlabeled
     targets = tem_targets(net, features, masks, unlabeled, ctx.device, negatives)
     frames = calibration_frames(cfg, targets)
-    trav_acc = traversability_counts(net, features, targets, c, frames, ctx.device)
+    # one TEM pass over the frames fills the table's histograms and (share > 0) the known negatives'
+    trav_acc, *more = traversability_counts(net, features, [targets] + ([known_negatives_only(targets)] if share > 0 else []),
+                                            c, frames, ctx.device)
     trav_likelihood = trav_acc.likelihood(prior)
     extra: Dict[str, Any] = {}
     if share > 0:
-        neg_acc = traversability_counts(net, features, known_negatives_only(targets), c, frames, ctx.device)
+        (neg_acc,) = more
         trav_likelihood = mix_negative_likelihood(trav_likelihood, neg_acc.likelihood(prior), share)
         extra["trav_negative_counts"] = neg_acc.counts
     ev = _ssm_accuracy(cfg, names, pred)

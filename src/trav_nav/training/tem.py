@@ -50,7 +50,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Dict, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -546,17 +546,22 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
 
 
 @torch.no_grad()
-def traversability_counts(net: TravNet, features: np.ndarray, masks: np.ndarray, c: float, index: Sequence[int],
-                          device: torch.device, batch_size: int = 8, num_bins: int = TRAV_BINS) -> TraversabilityLikelihoodAccumulator:
-    """Histograms of the normalised traversability clamp(sigmoid / c, 0, 1) over the mask == 1 and
-    mask == 0 pixels of frames ``index`` (P(z_tau | tau) is their ``likelihood``); pixels with mask
-    :data:`IGNORE` are not counted."""
-    acc = TraversabilityLikelihoodAccumulator(num_bins)
+def traversability_counts(net: TravNet, features: np.ndarray, masks: Sequence[np.ndarray], c: float, index: Sequence[int],
+                          device: torch.device, batch_size: int = 8,
+                          num_bins: int = TRAV_BINS) -> List[TraversabilityLikelihoodAccumulator]:
+    """For each array of ``masks``, histograms of the normalised traversability clamp(sigmoid / c,
+    0, 1) over its mask == 1 and mask == 0 pixels of frames ``index`` (P(z_tau | tau) is their
+    ``likelihood``; pixels with mask :data:`IGNORE` are not counted): one accumulator per array,
+    from one pass of the TEM over the frames."""
+    if isinstance(masks, np.ndarray):  # one (N, H, W) array would be taken as N arrays of one frame
+        raise TypeError("traversability_counts takes a list of (N, H, W) mask arrays, got one array")
+    accs = [TraversabilityLikelihoodAccumulator(num_bins) for _ in masks]
     for b in _batches(np.sort(np.asarray(index)), batch_size):
-        g = torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy()
-        m = masks[b]
-        acc.add(np.clip(g / c, 0.0, 1.0), m == 1, valid=m != IGNORE)
-    return acc
+        t = np.clip(torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy() / c, 0.0, 1.0)
+        for acc, mask in zip(accs, masks):
+            m = mask[b]
+            acc.add(t, m == 1, valid=m != IGNORE)
+    return accs
 
 
 def load_masks(mask_dir: Path, frames: Sequence[int], width: int, height: int, negative: bool = False) -> np.ndarray:
