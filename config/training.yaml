@@ -62,6 +62,8 @@ sources:                         # labelled source datasets, one model each (`tr
 pseudo_labels:                   # the source models' vote on the target images (`trav_nav pseudo-label`)
   target: ""                     # target images: a recording folder or an image folder; default <work_dir>/data/greenhouse_A
                                  # (with drive.bag: <work_dir>/data/drive, the bag's frames)
+  with_drives: false             # true: the masks' drives (Greenhouse B's traversal, simulate.extra_traversals,
+                                 # masks.more_recordings) join the target images, so the SSM sees the date the TEM learns on
   mode: majority                 # majority | unanimous (disagreement -> ignored)
   heldout_fraction: 0.15         # images kept out of SSM training for P(z_o | l)
   batch_size: 4

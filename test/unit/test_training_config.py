@@ -156,6 +156,21 @@ def test_further_drives_are_checked_and_resolved_in_order(tmp_path):
     assert pipeline.traversal_dirs(TrainingConfig()) == [pipeline.traversal_dir(TrainingConfig())]
 
 
+def test_the_drives_join_the_target_images_once(tmp_path):
+    # pseudo_labels.with_drives: the target views first, then each drive the masks learn from
+    work = tmp_path / "run"
+    cfg = load_config(overrides=[f"work_dir={work}", "simulate.extra_traversals=[A]"])
+    assert pipeline.target_dirs(cfg) == [work / "data" / "greenhouse_A"]  # off: the paper's target images alone
+    on = apply_overrides(cfg, ["pseudo_labels.with_drives=true"])
+    assert pipeline.target_dirs(on) == [work / "data" / "greenhouse_A", work / "data" / "greenhouse_B", work / "data" / "traversal_A"]
+    # a drive that is the target already (a bag's drive is both) or named twice joins once
+    assert pipeline.target_dirs(apply_overrides(on, ["drive.bag=run.bag"])) == [work / "data" / "drive"]
+    same = apply_overrides(on, [f"pseudo_labels.target={work / 'data' / 'greenhouse_B'}"])
+    assert pipeline.target_dirs(same) == [work / "data" / "greenhouse_B", work / "data" / "traversal_A"]
+    with pytest.raises(ConfigError, match="pseudo_labels.with_drives must be true or false"):
+        apply_overrides(cfg, ["pseudo_labels.with_drives=3"])
+
+
 def test_build_model_rejects_a_bad_config_before_any_step(tmp_path, capsys):
     from trav_nav.cli import main
 

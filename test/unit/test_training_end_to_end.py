@@ -244,3 +244,37 @@ def test_a_second_drive_joins_the_masks_the_tem_and_the_tables(run, tmp_path):
     np.testing.assert_array_equal(base_masks[first:], pipeline.load_masks(pipeline.mask_dirs(cfg)[1],
                                                                           pipeline.mask_frames(pipeline.mask_dirs(cfg)[1]), 96, 64))
     assert (work / "baseline_segmentation" / "pseudo_labels_B" / f"d1_{frames[first][1]:06d}.png").is_file()
+
+
+def test_the_drives_frames_join_the_ssms_target_images(run, tmp_path):
+    # pseudo_labels.with_drives: Greenhouse B's traversal frames are pseudo-labelled beside the
+    # target views (named d1_<frame>), split with them, and read back by the SSM and calibration.
+    cfg, _ = run
+    work = tmp_path / "with_drives"
+    work.mkdir()
+    for d in ("data", "source_models"):
+        (work / d).symlink_to(pipeline.work_dir(cfg) / d)
+    cfg = apply_overrides(cfg, [f"work_dir={work}", "pseudo_labels.with_drives=true"])
+    views, drive = pipeline.target_dirs(cfg)
+    n_views, n_drive = (len(pipeline.target_names([d])) for d in (views, drive))
+    stats = pipeline.step_pseudo_label(cfg)
+    assert stats["targets"] == [str(views), str(drive)] and stats["target_images"] == [n_views, n_drive]
+    split = json.loads((work / "pseudo_labels" / "split.json").read_text())
+    names = split["train"] + split["heldout"]
+    assert len(names) == len(set(names)) == n_views + n_drive
+    assert sum(n.startswith("d1_") for n in names) == n_drive
+    assert (work / "pseudo_labels" / "d1_000000.png").is_file()
+    # both folders are recordings with ground truth, so the evaluation-only agreement is measured
+    # (0 here: the tiny source models label no pixel)
+    assert 0.0 <= stats["eval_pseudo_label_accuracy_vs_gt"] <= 1.0
+    held_names, held = pipeline._target_arrays(cfg, "heldout", False)
+    assert held_names == split["heldout"] and len(held) == len(held_names)
+    # the SSM trains on both folders' images and calibration's accuracy finds each image's ground truth
+    pipeline.step_train_ssm(cfg)
+    pred = np.zeros((len(held_names), 64, 96), np.uint8)
+    assert 0.0 <= pipeline._ssm_accuracy(cfg, held_names, pred)["eval_ssm_accuracy_vs_gt_heldout"] <= 1.0
+    # a drive's own frame equals what load_targets read under its prefixed name
+    all_names, images = pipeline.load_targets([views, drive], 96, 64, False)
+    from trav_nav.training.images import load_target_images
+
+    np.testing.assert_array_equal(images[all_names.index("d1_000000")], load_target_images(drive, 96, 64, show=False)[1][0])

@@ -112,6 +112,9 @@ class PseudoLabelsConfig:
     """The vote of the source models on the target images (``trav_nav pseudo-label``)."""
 
     target: str = ""  #: recording or image folder of the target images; default <work_dir>/data/greenhouse_A (drive.bag: data/drive)
+    #: the masks' drives (every folder of trav_nav.training.pipeline.traversal_dirs) join the target images, so that the
+    #: SSM learns the date and house the TEM is trained on; their names get the prefix d<k>_ (README, Training)
+    with_drives: bool = False
     mode: str = "majority"  #: majority | unanimous (:data:`trav_nav.training.pseudo_labels.VOTE_MODES`)
     heldout_fraction: float = 0.15  #: images kept out of SSM training for P(z_o | l)
     batch_size: int = 4  #: inference batch

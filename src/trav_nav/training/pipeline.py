@@ -22,7 +22,7 @@ Layout of ``work_dir``::
     data/traversal_<date>/      simulate.extra_traversals: the same traversal on another date (TEM training)
     data/drive/                 with drive.bag: the bag's recording, in place of both greenhouses
     source_models/<domain>/     model.pt + checkpoints/
-    pseudo_labels/              <frame>.png, split.json, stats.json
+    pseudo_labels/              <frame>.png, split.json, stats.json (pseudo_labels.with_drives: d<k>_<frame>.png of the drives)
     ssm/                        model.pt + checkpoints/
     masks/                      <frame>.png, masks.json, report.json; standing/<frame>.png (negative masks)
     masks_<k>/                  the same for the k-th further drive (traversal_dirs; masks_summary.json: all drives)
@@ -52,7 +52,7 @@ from .common import SegmentationArrays, seed_everything, set_threads
 from .config import TrainingConfig, config_dict, save_resolved
 from .distributed import DistContext, barrier, init_distributed
 from .health import TrainingWarning, check_report, warning_dicts
-from .images import load_source_arrays, load_target_images
+from .images import list_target_images, load_source_arrays, load_target_images
 from .masks import evaluate_masks, evaluate_negatives, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
 from .sources import MODEL_FILE, load_model_file, train_source_model
@@ -94,6 +94,50 @@ def target_dir(cfg: Config) -> Path:
     if cfg.pseudo_labels.target:
         return Path(cfg.pseudo_labels.target)
     return drive_dir(cfg) if cfg.drive.bag else work_dir(cfg) / "data" / "greenhouse_A"
+
+
+def target_dirs(cfg: Config) -> List[Path]:
+    """The folders of the SSM's target images: :func:`target_dir`, then (``pseudo_labels.with_drives``)
+    every drive of :func:`traversal_dirs` that is not that folder (with ``drive.bag`` the drive is
+    already the target)."""
+    dirs = [target_dir(cfg)]
+    if cfg.pseudo_labels.with_drives:
+        for d in traversal_dirs(cfg):
+            if all(d.resolve() != t.resolve() for t in dirs):
+                dirs.append(d)
+    return dirs
+
+
+def _target_name(k: int, stem: str) -> str:
+    """The pseudo-label name of image ``stem`` of the k-th target folder."""
+    return stem if k == 0 else f"d{k}_{stem}"
+
+
+def target_names(roots: List[Path]) -> List[Tuple[int, str, str]]:
+    """(folder index, the image's name in its folder, its name in the pseudo-labels) of every target
+    image of ``roots`` in order: the first folder's names as they are, the k-th's prefixed ``d<k>_``."""
+    out = []
+    for k, root in enumerate(roots):
+        for name in list_target_images(root)[0]:
+            stem = name.rsplit(".", 1)[0]
+            out.append((k, stem, _target_name(k, stem)))
+    return out
+
+
+def load_targets(roots: List[Path], width: int, height: int, show: bool) -> Tuple[List[str], np.ndarray]:
+    """Names (:func:`target_names`) and (N, height, width, 3) uint8 RGB of the target images of ``roots``."""
+    names: List[str] = []
+    images = []
+    for k, root in enumerate(roots):
+        local, im = load_target_images(root, width, height, show=show)
+        names += [_target_name(k, n) for n in local]
+        images.append(im)
+    return names, images[0] if len(images) == 1 else np.concatenate(images)
+
+
+def _split_roots(split: Dict) -> List[Path]:
+    """The target folders of a ``pseudo_labels/split.json`` (one folder before ``with_drives``)."""
+    return [Path(p) for p in split.get("targets", [split["target"]])]
 
 
 def traversal_dir(cfg: Config) -> Path:
@@ -229,41 +273,53 @@ def _source_models(cfg: Config, device: torch.device) -> List[torch.nn.Module]:
 
 
 def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optional[Path] = None) -> Dict:
-    """Pseudo-label the target images by the source models' vote; write the SSM train/held-out split."""
+    """Pseudo-label the target images (``target``, else :func:`target_dirs`) by the source models'
+    vote; write the SSM train/held-out split."""
     ctx = start_step(cfg, "pseudo-label")
     w, h = input_size(cfg)
-    target = Path(target) if target is not None else target_dir(cfg)
+    roots = [Path(target)] if target is not None else target_dirs(cfg)
     out_dir = Path(out_dir) if out_dir is not None else work_dir(cfg) / "pseudo_labels"
-    names, images = load_target_images(target, w, h, show=ctx.is_main)
+    names, images = load_targets(roots, w, h, show=ctx.is_main)
     pc = cfg.pseudo_labels
     stats: Dict[str, Any] = {}
     if ctx.is_main:
         stats = generate_pseudo_labels(_source_models(cfg, ctx.device), images, names, out_dir, ctx.device, pc.mode, pc.batch_size)
         train_idx, held_idx = split_blocks(len(names), pc.heldout_fraction, 10)
-        write_json_atomic(out_dir / "split.json", {"target": str(target), "train": [names[i] for i in train_idx],
-                                                   "heldout": [names[i] for i in held_idx]})
-        stats.update(target=str(target), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)),
+        write_json_atomic(out_dir / "split.json", {"target": str(roots[0]), "targets": [str(r) for r in roots],
+                                                   "train": [names[i] for i in train_idx], "heldout": [names[i] for i in held_idx]})
+        stats.update(target=str(roots[0]), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)),
                      source_domains=list(cfg.sources.domains))
-        stats.update(_pseudo_label_accuracy(target, out_dir, names, w, h))
+        if len(roots) > 1:
+            per = np.bincount([k for k, _, _ in target_names(roots)], minlength=len(roots))
+            stats.update(targets=[str(r) for r in roots], target_images=[int(n) for n in per])
+        stats.update(_pseudo_label_accuracy(roots, out_dir, names, w, h))
         write_json_atomic(out_dir / "stats.json", _json(stats))
         print_warnings(update_report(cfg, "pseudo_labels", stats), "pseudo_labels")
     barrier(ctx)
     return stats
 
 
-def _pseudo_label_accuracy(target: Path, label_dir: Path, names: List[str], w: int, h: int) -> Dict:
-    """EVALUATION ONLY: agreement of the pseudo-labels with the simulator ground truth, if present."""
+def _ground_truth_recordings(roots: List[Path]) -> Dict[int, Any]:
+    """EVALUATION ONLY: index -> Recording of the target folders that are recordings with ground truth."""
     from ..data.recording import Recording
+
+    recs = {k: Recording(r) for k, r in enumerate(roots) if (r / "meta.json").is_file()}
+    return {k: rec for k, rec in recs.items() if rec.has_ground_truth}
+
+
+def _pseudo_label_accuracy(roots: List[Path], label_dir: Path, names: List[str], w: int, h: int) -> Dict:
+    """EVALUATION ONLY: agreement of the pseudo-labels with the simulator ground truth, over the
+    target folders that have it (every one, or none: a mix would not be the same measure)."""
     from .images import resize_labels
 
-    if not (target / "meta.json").is_file():
+    recs = _ground_truth_recordings(roots)
+    if len(recs) != len(roots):
         return {}
-    rec = Recording(target)
-    if not rec.has_ground_truth:
-        return {}
+    local = {full: (k, n) for k, n, full in target_names(roots)}
     correct = labelled = 0
     for name in names:
-        gt = resize_labels(rec.ground_truth(int(name))[0], w, h)
+        k, n = local[name]
+        gt = resize_labels(recs[k].ground_truth(int(n))[0], w, h)
         lab = load_pseudo_labels(label_dir, [name], w, h)[0]
         m = (lab != IGNORE_INDEX) & (lab < NUM_SSM_CLASSES) & (gt < NUM_SSM_CLASSES)
         correct += int((lab[m] == gt[m]).sum())
@@ -275,7 +331,7 @@ def _target_arrays(cfg: Config, which: str, show: bool) -> Tuple[List[str], Segm
     w, h = input_size(cfg)
     label_dir = work_dir(cfg) / "pseudo_labels"
     split = json.loads((label_dir / "split.json").read_text())
-    names_all, images = load_target_images(Path(split["target"]), w, h, show=show)
+    names_all, images = load_targets(_split_roots(split), w, h, show)
     index = {n: i for i, n in enumerate(names_all)}
     names = split[which]
     sel = np.array([index[n] for n in names], dtype=np.int64)
@@ -503,17 +559,18 @@ def calibration_frames(cfg: Config, targets: np.ndarray) -> np.ndarray:
 
 def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
     """EVALUATION ONLY: pixel accuracy of the SSM on the held-out target images against the simulator GT, if present."""
-    from ..data.recording import Recording
     from .images import resize_labels
 
-    target = Path(json.loads((work_dir(cfg) / "pseudo_labels" / "split.json").read_text())["target"])
-    if not (target / "meta.json").is_file() or not Recording(target).has_ground_truth:
+    roots = _split_roots(json.loads((work_dir(cfg) / "pseudo_labels" / "split.json").read_text()))
+    recs = _ground_truth_recordings(roots)
+    if len(recs) != len(roots):
         return {}
-    rec = Recording(target)
+    local = {full: (k, n) for k, n, full in target_names(roots)}
     w, h = input_size(cfg)
     correct = total = 0
     for name, p in zip(names, pred):
-        gt = resize_labels(rec.ground_truth(int(name))[0], w, h)
+        k, n = local[name]
+        gt = resize_labels(recs[k].ground_truth(int(n))[0], w, h)
         m = gt < NUM_SSM_CLASSES
         correct += int((p[m] == gt[m]).sum())
         total += int(m.sum())
@@ -556,7 +613,8 @@ def _bundle(cfg: Config) -> Dict:
                 "source domains " + ", ".join(f"{d} ({sources.get(d, 'unknown')})" for d in cfg.sources.domains)
                 + "; no target ground truth used in training")
     else:
-        data = ("simulator stand-ins: Greenhouse A (unlabeled target images), Greenhouse B (traversal + masks), "
+        data = ("simulator stand-ins: Greenhouse A (unlabeled target images), Greenhouse B (traversal + masks"
+                + (", its frames also target images" if cfg.pseudo_labels.with_drives else "") + "), "
                 f"source domains {cfg.sources.domains}; no target ground truth used in training")
     provenance = {
         "data": data,
@@ -654,6 +712,8 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
     p = report.get("pseudo_labels", {})
     if p:
         line = f"- Pseudo-labels ({p.get('mode')} vote, {p.get('images')} images): {_pct(p.get('labelled_fraction', 0))} of pixels labelled"
+        if isinstance(p.get("target_images"), list):  # pseudo_labels.with_drives
+            line += " (" + " + ".join(str(n) for n in p["target_images"]) + " images of the target views and the drives)"
         if "source_agreement_all" in p:
             line += f"; all source models agree on {_pct(p['source_agreement_all'])}"
         agreement, domains = p.get("model_agreement_with_labels"), p.get("source_domains")
