@@ -151,6 +151,8 @@ def test_each_check_fires_on_its_weak_report_only(name):
     ("tem_weak_separation", "0.3515", "threshold 0.3;"),
     ("tem_weak_separation", "0.3515", "--set tem.hidden=16"),
     ("tem_weak_separation", "0.3515", "forward motion before deploying it"),
+    ("tem_weak_separation", "0.3515", "`trav_nav train-ssm --set seed=1`"),
+    ("tem_weak_separation_hidden", "0.3515", "`trav_nav train-ssm --set seed=1`"),
     ("tem_weak_separation_hidden", "0.3515", "check the masks' and the known negatives' warnings"),
     ("ssm_not_converged", "epoch 14 of 14", "--set ssm.fit.epochs="),
     ("trav_not_separated", "0.050", "0.15"),

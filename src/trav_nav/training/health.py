@@ -248,9 +248,13 @@ def _check_tem(report: Mapping[str, Any]) -> List[TrainingWarning]:
                                    "or the SSM (its warnings)."))
     loss = _number(tem, "best_loss")
     if tem.get("loss") == "pn" and loss is not None and loss > MAX_PN_HELDOUT_LOSS:
-        hint = ("`trav_nav train-tem --set tem.hidden=16` and the steps after it lower it (a hidden layer before the paper's "
-                "one conv), though that map held the robot more often (README, \"The TEM's hidden layer\"): judge the bundle by its "
-                "forward motion before deploying it" if not tem.get("hidden") else "check the masks' and the known negatives' warnings")
+        seed = ("the SSM's features, which the TEM reads out, move that far from one seed to the next: train the SSM and the "
+                "steps after it again with another seed (`trav_nav train-ssm --set seed=1`, then make-masks, train-tem, calibrate "
+                "and bundle with the same --set; README, \"Run-to-run spread\")")
+        hint = (seed + ", or `trav_nav train-tem --set tem.hidden=16` and the steps after it (a hidden layer before the paper's "
+                "one conv; that map held the robot more often, README, \"The TEM's hidden layer\"): judge the bundle by its "
+                "forward motion before deploying it" if not tem.get("hidden") else seed + "; check the masks' and the known "
+                "negatives' warnings")
         out.append(TrainingWarning("train_tem", "weak_separation", f"the TEM's best held-out loss is {loss:.4f} (threshold "
                                    f"{MAX_PN_HELDOUT_LOSS}; a constant output scores 0.693): it parts the mask pixels from the "
                                    f"known negatives (mostly stems) poorly on frames it did not train on; {hint}."))
