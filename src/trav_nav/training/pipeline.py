@@ -299,27 +299,33 @@ def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optio
     return stats
 
 
-def _ground_truth_recordings(roots: List[Path]) -> Dict[int, Any]:
-    """EVALUATION ONLY: index -> Recording of the target folders that are recordings with ground truth."""
+def _ground_truth_of(roots: List[Path], w: int, h: int) -> Optional[Callable[[str], np.ndarray]]:
+    """EVALUATION ONLY: the (h, w) simulator class labels of a target image by its pseudo-label
+    name, or None unless every target folder is a recording with ground truth (a mix would not be
+    the same measure)."""
     from ..data.recording import Recording
+    from .images import resize_labels
 
-    recs = {k: Recording(r) for k, r in enumerate(roots) if (r / "meta.json").is_file()}
-    return {k: rec for k, rec in recs.items() if rec.has_ground_truth}
+    recs = [Recording(r) if (r / "meta.json").is_file() else None for r in roots]
+    if not all(rec is not None and rec.has_ground_truth for rec in recs):
+        return None
+    local = {full: (k, n) for k, n, full in target_names(roots)}
+
+    def labels(name: str) -> np.ndarray:
+        k, n = local[name]
+        return resize_labels(recs[k].ground_truth(int(n))[0], w, h)
+
+    return labels
 
 
 def _pseudo_label_accuracy(roots: List[Path], label_dir: Path, names: List[str], w: int, h: int) -> Dict:
-    """EVALUATION ONLY: agreement of the pseudo-labels with the simulator ground truth, over the
-    target folders that have it (every one, or none: a mix would not be the same measure)."""
-    from .images import resize_labels
-
-    recs = _ground_truth_recordings(roots)
-    if len(recs) != len(roots):
+    """EVALUATION ONLY: agreement of the pseudo-labels with the simulator ground truth, if present."""
+    truth = _ground_truth_of(roots, w, h)
+    if truth is None:
         return {}
-    local = {full: (k, n) for k, n, full in target_names(roots)}
     correct = labelled = 0
     for name in names:
-        k, n = local[name]
-        gt = resize_labels(recs[k].ground_truth(int(n))[0], w, h)
+        gt = truth(name)
         lab = load_pseudo_labels(label_dir, [name], w, h)[0]
         m = (lab != IGNORE_INDEX) & (lab < NUM_SSM_CLASSES) & (gt < NUM_SSM_CLASSES)
         correct += int((lab[m] == gt[m]).sum())
@@ -559,18 +565,13 @@ def calibration_frames(cfg: Config, targets: np.ndarray) -> np.ndarray:
 
 def _ssm_accuracy(cfg: Config, names: List[str], pred: np.ndarray) -> Dict:
     """EVALUATION ONLY: pixel accuracy of the SSM on the held-out target images against the simulator GT, if present."""
-    from .images import resize_labels
-
     roots = _split_roots(json.loads((work_dir(cfg) / "pseudo_labels" / "split.json").read_text()))
-    recs = _ground_truth_recordings(roots)
-    if len(recs) != len(roots):
+    truth = _ground_truth_of(roots, *input_size(cfg))
+    if truth is None:
         return {}
-    local = {full: (k, n) for k, n, full in target_names(roots)}
-    w, h = input_size(cfg)
     correct = total = 0
     for name, p in zip(names, pred):
-        k, n = local[name]
-        gt = resize_labels(recs[k].ground_truth(int(n))[0], w, h)
+        gt = truth(name)
         m = gt < NUM_SSM_CLASSES
         correct += int((p[m] == gt[m]).sum())
         total += int(m.sum())
