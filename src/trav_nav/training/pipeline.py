@@ -108,8 +108,9 @@ def target_dirs(cfg: Config) -> List[Path]:
     return dirs
 
 
-def _target_name(k: int, stem: str) -> str:
-    """The pseudo-label name of image ``stem`` of the k-th target folder."""
+def folder_image_name(k: int, stem: str) -> str:
+    """The name under which image ``stem`` of the k-th of several folders is kept beside the
+    others' (pseudo-labels of target folders, or of drives): ``stem`` for the first, ``d<k>_<stem>`` after."""
     return stem if k == 0 else f"d{k}_{stem}"
 
 
@@ -120,7 +121,7 @@ def target_names(roots: List[Path]) -> List[Tuple[int, str, str]]:
     for k, root in enumerate(roots):
         for name in list_target_images(root)[0]:
             stem = name.rsplit(".", 1)[0]
-            out.append((k, stem, _target_name(k, stem)))
+            out.append((k, stem, folder_image_name(k, stem)))
     return out
 
 
@@ -130,7 +131,7 @@ def load_targets(roots: List[Path], width: int, height: int, show: bool) -> Tupl
     images = []
     for k, root in enumerate(roots):
         local, im = load_target_images(root, width, height, show=show)
-        names += [_target_name(k, n) for n in local]
+        names += [folder_image_name(k, n) for n in local]
         images.append(im)
     return names, images[0] if len(images) == 1 else np.concatenate(images)
 

@@ -51,7 +51,7 @@ def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
 
     from ...data.recording import Recording
     from ...training.images import resize_rgb
-    from ...training.pipeline import drive_masks, input_size, work_dir
+    from ...training.pipeline import drive_masks, folder_image_name, input_size, work_dir
     from ...training.pseudo_labels import generate_pseudo_labels, load_pseudo_labels
     from ...training.sources import MODEL_FILE, load_model_file
     from ...training.tem import load_masks
@@ -66,7 +66,7 @@ def load_training_data(cfg: "TrainingConfig", device: str = "cpu"):
         frames += [(k, int(f)) for f in drive]
         masks.append(load_masks(mask_dir, drive, w, h))
         images += [resize_rgb(rec.rgb(int(f)), w, h) for f in drive]
-        names += [f"{int(f):06d}" if k == 0 else f"d{k}_{int(f):06d}" for f in drive]
+        names += [folder_image_name(k, f"{int(f):06d}") for f in drive]
     masks, images = np.concatenate(masks), np.stack(images)
     label_dir = work / "baseline_segmentation" / "pseudo_labels_B"
     stats_path = label_dir / "stats.json"
