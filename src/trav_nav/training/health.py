@@ -251,10 +251,12 @@ def _check_tem(report: Mapping[str, Any]) -> List[TrainingWarning]:
         seed = ("the SSM's features, which the TEM reads out, move that far from one seed to the next: train the SSM and the "
                 "steps after it again with another seed (`trav_nav train-ssm --set seed=1`, then make-masks, train-tem, calibrate "
                 "and bundle with the same --set; README, \"Run-to-run spread\")")
-        hint = (seed + ", or `trav_nav train-tem --set tem.hidden=16` and the steps after it (a hidden layer before the paper's "
-                "one conv; that map held the robot more often, README, \"The TEM's hidden layer\"): judge the bundle by its "
-                "forward motion before deploying it" if not tem.get("hidden") else seed + "; check the masks' and the known "
-                "negatives' warnings")
+        if tem.get("hidden"):
+            hint = seed + "; check the masks' and the known negatives' warnings"
+        else:
+            hint = (seed + ", or `trav_nav train-tem --set tem.hidden=16` and the steps after it (a hidden layer before the "
+                    "paper's one conv; that map held the robot more often, README, \"The TEM's hidden layer\"): judge the "
+                    "bundle by its forward motion before deploying it")
         out.append(TrainingWarning("train_tem", "weak_separation", f"the TEM's best held-out loss is {loss:.4f} (threshold "
                                    f"{MAX_PN_HELDOUT_LOSS}; a constant output scores 0.693): it parts the mask pixels from the "
                                    f"known negatives (mostly stems) poorly on frames it did not train on; {hint}."))
