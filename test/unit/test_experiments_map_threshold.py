@@ -126,6 +126,21 @@ def test_command_line(tmp_path, capsys):
     assert main(["map-threshold", "--model", str(tmp_path / "missing.bundle"), "--out", str(tmp_path)]) == 2
 
 
+def test_command_line_takes_other_map_settings(tmp_path, capsys):
+    from trav_nav.cli import main
+
+    out = tmp_path / "foot"
+    assert main(["map-threshold", "--model", "ground_truth", "--paths", "0", "--max-frames", "2", "--map", "standing_foot_top=0.07",
+                 "--out", str(out)]) == 0
+    (report,) = out.glob("*.json")
+    assert json.loads(report.read_text())["config"]["voxel_map"]["standing_foot_top"] == 0.07
+    capsys.readouterr()
+    assert main(["map-threshold", "--model", "ground_truth", "--map", "threshold=0.3", "--out", str(tmp_path)]) == 2
+    assert "use --threshold" in capsys.readouterr().err
+    assert main(["map-threshold", "--model", "ground_truth", "--map", "no_such_thing=1", "--out", str(tmp_path)]) == 2
+    assert "unknown voxel map setting" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(x_min=1.0, x_max=0.5), "region"),
     (dict(speed=0.0), "speed"),

@@ -31,6 +31,11 @@ def add_map_arguments(parser: argparse.ArgumentParser) -> None:
                              f"the paper: {PAPER_THRESHOLD})")
     parser.add_argument("--standing-net", default="on", choices=("on", "off"),
                         help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
+    add_map_settings_argument(parser)
+
+
+def add_map_settings_argument(parser: argparse.ArgumentParser) -> None:
+    """``--map KEY=VALUE`` (repeatable; read by :func:`map_settings`)."""
     parser.add_argument("--map", dest="map_settings", action="append", default=[], metavar="KEY=VALUE",
                         help="any other setting of the voxel map (a field of trav_nav.mapping.voxel_map.VoxelMapConfig, "
                              "as config/perception.yaml's voxel_map names it), e.g. --map standing_foot_top=0.07; repeatable")

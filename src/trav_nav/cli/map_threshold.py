@@ -8,7 +8,7 @@ from typing import List, Optional
 from ..base.constants import DEFAULT_BUNDLE, GREENHOUSE_DATES
 from ..experiments.map_threshold import MapThresholdConfig, evaluate, evaluate_houses
 from ..mapping.voxel_map import VoxelMapConfig
-from .common import comma_ints, comma_words, load
+from .common import add_map_settings_argument, comma_ints, comma_words, load, map_settings
 
 
 def add_arguments(parser) -> None:
@@ -33,6 +33,7 @@ def add_arguments(parser) -> None:
                         help="the map's standing-column safety net (default: %(default)s; off = the paper's map)")
     parser.add_argument("--standing-max-height", type=float, default=d.voxel_map.standing_max_height,
                         help="top of the band a standing column fills [m] (default: %(default)s)")
+    add_map_settings_argument(parser)
     parser.add_argument("--max-frames", type=int, default=0, help="frames per path, 0 = the whole path (default: %(default)s)")
     parser.add_argument("--out", default="out/map_threshold", help="output folder (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
@@ -58,10 +59,14 @@ def run(args) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
         paths = tuple(comma_ints(args.paths))
+        settings = map_settings(args.map_settings)
+        for key in ("threshold", "standing_net", "standing_max_height"):
+            if key in settings:
+                raise ValueError(f"--map {key}=...: use --{key.replace('_', '-')}")
         cfg = MapThresholdConfig(variant=args.variant, house_seed=args.house_seed, look_seed=args.look_seed, paths=paths, seed=args.seed,
                                  max_frames=args.max_frames,
                                  voxel_map=VoxelMapConfig(threshold=args.threshold, standing_net=args.standing_net == "on",
-                                                          standing_max_height=args.standing_max_height))
+                                                          standing_max_height=args.standing_max_height, **settings))
         several = args.houses is not None or args.variants is not None or args.looks is not None
         houses = comma_ints(args.houses if args.houses is not None else args.house_seed)
         variants = comma_words(args.variants if args.variants is not None else args.variant)
