@@ -51,6 +51,15 @@ def test_the_safety_net_costs_a_stop_at_a_leaf_lying_on_the_floor(perception):
     # until the intervention (a map reset), then drives through.
     r = run_trial(TrialConfig(scenario="leaves", mode="traversability", **SHORT), perception)
     assert r.traversed and r.collisions == 0 and r.interventions == 1
+    # The trial says what held it: the net's voxels (ground truth calls every plant part what it is), leaves
+    (hold,) = r.holds
+    assert hold["event"] == "intervention" and 0.0 < hold["distance"] < 2.5
+    assert hold["causes"]["net"] >= 3 and hold["causes"]["traversability"] == 0
+    assert sum(hold["parts"].values()) == sum(hold["causes"].values())
+    assert hold["parts"]["leaf"] + hold["parts"]["stalk"] >= hold["causes"]["net"] - hold["parts"]["other"]
+    row = summarize([r])[0]
+    assert row["holds"] == 1 and row["held_by"] == hold["causes"] and row["held_parts"] == hold["parts"]
+    assert "What held the robot" in markdown_table([row])
 
 
 @pytest.mark.parametrize("net", [True, False])
@@ -69,6 +78,7 @@ def test_an_unseen_post_that_the_network_calls_traversable_plant(net):
 
 def test_geometry_only_baseline_stops_at_the_leaves(perception):
     r = run_trial(TrialConfig(scenario="leaves", mode="geometry", **SHORT), perception)
+    assert r.holds == []  # every voxel holds by design: no causes recorded
     assert not r.traversed and r.stuck
     assert r.interventions == 1  # one map reset, then stuck again
     assert r.collisions == 0
@@ -236,3 +246,17 @@ def test_demo_command_line(tmp_path, capsys):
     assert "--path must be 0-2" in capsys.readouterr().err
     assert main(args[:-4] + ["--threshold", "1.5", "--out", str(tmp_path)]) == 2
     assert "threshold must be in [0, 1]" in capsys.readouterr().err
+
+
+def test_hold_causes_name_one_reason_per_obstacle_voxel():
+    from types import SimpleNamespace
+
+    from trav_nav.base.classes import ARTIFICIAL, PLANT
+    from trav_nav.experiments.closed_loop import HOLD_CAUSES, hold_causes
+
+    snap = SimpleNamespace(obstacle=np.array([True, True, True, True, False, True]),
+                           labels=np.array([ARTIFICIAL, PLANT, PLANT, PLANT, PLANT, PLANT]),
+                           p_traversable=np.array([0.9, 0.2, 0.5, 0.8, 0.9, 0.1]))
+    selected = np.array([True, True, True, True, True, False])  # the last voxel lies outside the box
+    # artificial -> class; plant at or below 0.5 -> traversability; plant above it yet an obstacle -> net; free: none
+    assert dict(zip(HOLD_CAUSES, hold_causes(snap, selected, 0.5))) == {"class": 1, "traversability": 2, "net": 1}

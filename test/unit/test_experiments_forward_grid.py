@@ -44,9 +44,20 @@ def test_summary_rows_and_totals():
     t = totals(rows)
     assert (t["trials"], t["traversed"], t["interventions"], t["cells"], t["cells_goal_met"]) == (20, 13, 3, 2, 1)
     md = summary_markdown(rows)
-    assert "| 0 | A | default | 0 | 10 | 9 (0) | 1 | 0 | 0 | 2 | 1.50 | met |" in md
-    assert "| 1 | B | 1004 | 2 | 10 | 4 (2) | 6 | 3 | 0 | 2 | 1.50 | not met |" in md
-    assert "| all | | | | 20 | 13 | 7 | 3 | 0 | | | 1 of 2 |" in md
+    assert "| 0 | A | default | 0 | 10 | 9 (0) | 1 | 0 | 0 | 2 | 1.50 | - | met |" in md
+    assert "| 1 | B | 1004 | 2 | 10 | 4 (2) | 6 | 3 | 0 | 2 | 1.50 | - | not met |" in md
+    assert "| all | | | | 20 | 13 | 7 | 3 | 0 | | | | 1 of 2 |" in md
+
+
+def test_summary_says_what_held_the_robot_per_hold():
+    held = {**_row(2, 0, interventions=2), "holds": 4, "held_by": {"class": 2, "traversability": 24, "net": 0},
+            "held_parts": {"leaf": 20, "stalk": 4, "stem": 0, "floor": 2}}
+    row = cell_row(Cell(0, "B", 1), held)
+    assert (row["holds"], row["held_by"]["traversability"]) == (4, 24)
+    md = summary_markdown([row])
+    assert "| 0 | B | default | 1 | 2 | 0 (0) | 2 | 2 | 0 | 2 | 1.50 | traversability 6.0, class 0.5 (leaf 5.0, stalk 1.0, floor 0.5) | not met |" in md
+    # a cell finished before holds were recorded reads back without them
+    assert cell_row(Cell(0, "A", 0), _row(1, 1))["holds"] == 0
 
 
 def test_grid_drives_each_path_and_reads_finished_paths_back(tmp_path, monkeypatch):
@@ -64,7 +75,7 @@ def test_grid_drives_each_path_and_reads_finished_paths_back(tmp_path, monkeypat
         assert (tmp_path / cell.folder() / "topdown.png").is_file()
     for name in ("forward_grid_summary.md", "forward_grid_summary.json", "forward_grid_summary.png"):
         assert (tmp_path / name).is_file()
-    assert "| all | | | | 2 | 2 | 0 | 0 | 0 | | | 2 of 2 |" in (tmp_path / "forward_grid_summary.md").read_text()
+    assert "| all | | | | 2 | 2 | 0 | 0 | 0 | | | | 2 of 2 |" in (tmp_path / "forward_grid_summary.md").read_text()
 
     # the same settings: both paths are read back, nothing is driven
     def no_driving(*a, **k):

@@ -23,6 +23,10 @@ with the pose at that stamp, as the ROS node does with tf). The controller runs 
 * ``kill``: started on the headland (``kill_start_offset``), so that it is driving whatever the
   map makes of the leaves, perception stops for good at ``kill_time``; the robot must stop within the
   watchdog timeout.
+
+What held the robot (``leaves``, traversability-aware map): at each intervention and at a stuck
+end the trial records the obstacle voxels in the safety box by why the map did not free them
+(:data:`HOLD_CAUSES`) and by what the simulator says they are (:func:`hold_record`).
 """
 
 import logging
@@ -34,10 +38,10 @@ from typing import Any, Dict, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
-from trav_nav.base.classes import NUM_SSM_CLASSES
+from trav_nav.base.classes import NUM_SSM_CLASSES, PLANT
 from trav_nav.base.constants import TRAV_BINS
 from trav_nav.base.geometry import invert, transform_points
-from trav_nav.control.safety import DRIVING, HOLDOFF, NO_TF, OBSTACLE, STALE_CLOUD, SafetyConfig, SafetyController
+from trav_nav.control.safety import DRIVING, HOLDOFF, NO_TF, OBSTACLE, STALE_CLOUD, SafetyConfig, SafetyController, points_in_box
 from trav_nav.mapping.pipeline import PerceptionPipeline
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 
@@ -45,6 +49,19 @@ log = logging.getLogger(__name__)
 
 SCENARIOS = ("leaves", "post", "kill", "unseen")
 MODES = ("traversability", "geometry")
+#: Why an obstacle voxel in the safety box is not free, one reason each (:func:`hold_causes`): its
+#: class is not plant; plant with P(traversable) at or below the threshold; plant above the
+#: threshold in a standing column (the safety net alone holds it).
+HOLD_CAUSES = ("class", "traversability", "net")
+
+
+def hold_causes(snap, selected: np.ndarray, threshold: float) -> List[int]:
+    """The obstacle voxels of the map snapshot ``snap`` among ``selected`` ((V,) bool), counted
+    by :data:`HOLD_CAUSES` (``threshold``: the map's)."""
+    held = snap.obstacle & np.asarray(selected, dtype=bool)
+    plant = snap.labels[held] == PLANT
+    low = snap.p_traversable[held] <= threshold
+    return [int((~plant).sum()), int((plant & low).sum()), int((plant & ~low).sum())]
 
 
 @dataclass
@@ -117,6 +134,7 @@ class TrialResult:
     wall_time: float = 0.0  # [s]
     frames: int = 0
     stops: List[Dict[str, Any]] = field(default_factory=list)  # every stop for a reason (obstacle, stale cloud, no tf)
+    holds: List[Dict[str, Any]] = field(default_factory=list)  # what held the robot at each intervention and a stuck end (hold_record)
     time_held: float = 0.0  # [s] with a zero command
     stopped_before_post: Optional[bool] = None
     stopping_distance: Optional[float] = None  # [m] body front -> post surface at rest
@@ -238,6 +256,8 @@ def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
             "stops": sum(len(r.stops) for r in rs),
             "mean_distance": round(float(np.mean([r.distance for r in rs])), 3),
         }
+        if scenario == "leaves" and mode == "traversability":
+            row.update(held_by(rs))
         if scenario in ("post", "unseen"):
             d = [r.stopping_distance for r in rs if r.stopping_distance is not None]
             row["stopped_before_post"] = sum(bool(r.stopped_before_post) for r in rs)
@@ -252,6 +272,29 @@ def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
             row["kill_travel_max"] = round(max(travel), 3) if travel else None
         rows.append(row)
     return rows
+
+
+def held_by(results: Sequence[TrialResult]) -> Dict[str, Any]:
+    """``holds``: the hold records of ``results`` (:func:`hold_record`); ``held_by`` and
+    ``held_parts``: their voxel counts by cause and by what the voxels are, summed (None without a hold)."""
+    records = [h for r in results for h in r.holds]
+    if not records:
+        return {"holds": 0, "held_by": None, "held_parts": None}
+    return {"holds": len(records),
+            "held_by": {k: int(sum(h["causes"].get(k, 0) for h in records)) for k in records[0]["causes"]},
+            "held_parts": {k: int(sum(h["parts"].get(k, 0) for h in records)) for k in records[0]["parts"]}}
+
+
+def held_by_text(holds: int, by: Optional[Dict[str, int]], parts: Optional[Dict[str, int]]) -> str:
+    """"traversability 6.0, class 1.0 (leaf 5.0, stalk 2.0)": voxels per hold, the nonzero ones, largest first; "-" without a hold."""
+    if not holds or by is None:
+        return "-"
+
+    def per_hold(counts: Dict[str, int]) -> str:
+        items = sorted(((v, k) for k, v in counts.items() if v), reverse=True)
+        return ", ".join(f"{k} {v / holds:.1f}" for v, k in items) or "none"
+
+    return f"{per_hold(by)} ({per_hold(parts or {})})"
 
 
 def _fmt(v, unit: str = "") -> str:
@@ -271,6 +314,12 @@ def markdown_table(rows: List[Dict[str, Any]], cloud_timeout: Optional[float] = 
         )
     notes = []
     for r in rows:
+        if r.get("holds"):
+            notes.append(
+                f"- What held the robot ({_MODE_NAMES[r['mode']]}, {_count(r['holds'], 'hold')}: the interventions and stuck ends): "
+                f"obstacle voxels in the safety box per hold by why the map keeps them, and (in brackets) by what they are: "
+                f"{held_by_text(r['holds'], r['held_by'], r['held_parts'])}."
+            )
         if r["scenario"] in ("post", "unseen"):
             what = "the post" if r["scenario"] == "post" else "the nearest unseen object"
             notes.append(
@@ -619,6 +668,22 @@ def run_trial(cfg: TrialConfig, perception, progress: bool = False) -> TrialResu
         world.close()
 
 
+def hold_record(event: str, t: float, distance: float, vmap: VoxelMap, frame, T_base_camera: np.ndarray,
+                cfg: TrialConfig) -> Dict[str, Any]:
+    """What holds the robot now: the map's obstacle voxels in the safety box (the box at the pose
+    of ``frame``, the map's latest) by :data:`HOLD_CAUSES`, and the same voxels by what they are
+    (:data:`~trav_nav.experiments.map_threshold.HOLD_TRUTH`, from the simulator's part ids of
+    ``frame`` alone: a voxel that frame does not see counts as "other")."""
+    from trav_nav.experiments.map_threshold import HOLD_TRUTH, truth_groups  # it imports this module
+
+    snap = vmap.snapshot()
+    in_box = points_in_box(transform_points(invert(frame.T_world_camera @ invert(T_base_camera)), snap.centroids), cfg.safety)
+    held = snap.obstacle & in_box
+    return {"event": event, "t": round(t, 3), "distance": round(distance, 3),
+            "causes": dict(zip(HOLD_CAUSES, hold_causes(snap, in_box, cfg.voxel_map.threshold))),
+            "parts": dict(zip(HOLD_TRUTH, truth_groups(frame, cfg.voxel_map, snap.keys[held]).tolist()))}
+
+
 def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progress: bool) -> TrialResult:
     mcfg = VoxelMapConfig(**{**asdict(cfg.voxel_map), "geometry_only": cfg.mode == "geometry"})
     vmap = VoxelMap(mcfg, perception.class_likelihood, perception.trav_likelihood)
@@ -634,6 +699,7 @@ def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progres
     limit = cfg.time_limit()
     n_steps = int(math.ceil(limit / dt))
     history = _MapHistory()
+    frame = None  # the latest rendered frame
     pending: deque = deque()  # (available step, stamp, obstacle points in base_link at the stamp)
     cloud = None
     traj = []
@@ -709,6 +775,9 @@ def _run(cfg: TrialConfig, perception, world: TrialWorld, t_wall: float, progres
             held = cmd.state in (OBSTACLE, HOLDOFF)
             held_since = (t if held_since is None else held_since) if held else None
             if held_since is not None and t - held_since >= cfg.stuck_time:
+                if cfg.mode == "traversability" and frame is not None:
+                    event = "intervention" if res.interventions < cfg.max_interventions else "stuck"
+                    res.holds.append(hold_record(event, t, progress_m, vmap, frame, T_base_camera, cfg))
                 if res.interventions < cfg.max_interventions:
                     res.interventions += 1  # a person clears the map (the paper restarts move_base)
                     pipeline.reset()

@@ -22,6 +22,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 
 from trav_nav.base.constants import GREENHOUSE_DATES
+from trav_nav.experiments.closed_loop import held_by_text
 from trav_nav.experiments.map_threshold import finish_figure, house_folder, look_name
 
 log = logging.getLogger(__name__)
@@ -66,6 +67,8 @@ def cell_row(cell: Cell, forward_row: Dict[str, Any]) -> Dict[str, Any]:
     """The summary row of a cell from its report's forward-motion row (``summarize``'s)."""
     keys = ("trials", "traversed", "traversed_intervened", "stuck", "interventions", "collisions", "stops", "mean_distance")
     row: Dict[str, Any] = {**asdict(cell), **{k: forward_row[k] for k in keys}}
+    for k in ("holds", "held_by", "held_parts"):  # cells written before 2026-12-25 have none
+        row[k] = forward_row.get(k, 0 if k == "holds" else None)
     row["goal_met"] = goal_met(row)
     return row
 
@@ -82,15 +85,19 @@ def summary_markdown(rows: Sequence[Dict[str, Any]]) -> str:
     """One line per cell and a total line."""
     lines = [f"Forward motion, traversability-aware map; goal per path: at least {GOAL_TRAVERSED_SHARE:.0%} of the trials "
              "traversed, 0 collisions, 0 interventions. Distance: mean progress along the path [m].", "",
+             "Held by: at the interventions and stuck ends, the obstacle voxels in the safety box per hold, by why the map "
+             "keeps them (class: not plant; traversability: plant at or below the threshold; net: a standing column) and, in "
+             "brackets, by what the simulator says they are.", "",
              "| house | date | look | path | trials | traversed (intervened) | stuck | interventions | collisions | stops "
-             "| distance | goal |",
-             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| distance | held by | goal |",
+             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
     for r in rows:
         lines.append(f"| {r['house_seed']} | {r['variant']} | {look_name(r['look_seed'])} | {r['path_index']} | {r['trials']} | "
                      f"{r['traversed']} ({r['traversed_intervened']}) | {r['stuck']} | {r['interventions']} | {r['collisions']} | "
-                     f"{r['stops']} | {r['mean_distance']:.2f} | {'met' if r['goal_met'] else 'not met'} |")
+                     f"{r['stops']} | {r['mean_distance']:.2f} | {held_by_text(r['holds'], r['held_by'], r['held_parts'])} | "
+                     f"{'met' if r['goal_met'] else 'not met'} |")
     t = totals(rows)
-    lines.append(f"| all | | | | {t['trials']} | {t['traversed']} | {t['stuck']} | {t['interventions']} | {t['collisions']} | | | "
+    lines.append(f"| all | | | | {t['trials']} | {t['traversed']} | {t['stuck']} | {t['interventions']} | {t['collisions']} | | | | "
                  f"{t['cells_goal_met']} of {t['cells']} |")
     return "\n".join(lines) + "\n"
 

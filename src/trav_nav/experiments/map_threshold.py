@@ -44,7 +44,7 @@ from trav_nav.base.constants import PAPER_THRESHOLD
 from trav_nav.base.geometry import invert, transform_points
 from trav_nav.base.parts import NUM_PARTS, PART_TO_TRAVERSABLE, PARTS
 from trav_nav.control.safety import SafetyConfig, points_in_box
-from trav_nav.experiments.closed_loop import GroundTruthPrediction, TrialConfig, TrialWorld
+from trav_nav.experiments.closed_loop import HOLD_CAUSES, GroundTruthPrediction, TrialConfig, TrialWorld, hold_causes
 from trav_nav.mapping.pipeline import PerceptionPipeline
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 
@@ -124,10 +124,6 @@ def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
 PART_BLOCKS = np.array([not p.traversable and p.cls != GROUND and p.name not in ("void", "sky", "roof_glass") for p in PARTS])
 
 
-#: Why an obstacle voxel in the safety box is not free, one reason each (:func:`hold_summary`):
-#: its class is not plant; plant with P(traversable) at or below the threshold; plant above the
-#: threshold in a standing column (the safety net alone holds it).
-HOLD_CAUSES = ("class", "traversability", "net")
 #: What the ground truth says those voxels are: the part groups of :data:`PART_GROUPS`, "floor"
 #: (ground parts) and "other" (any other part, or no ground-truth voxel at that key).
 HOLD_TRUTH = tuple(PART_GROUPS) + ("floor", "other")
@@ -221,6 +217,21 @@ def _truth_parts(truth, keys: np.ndarray) -> np.ndarray:
     return part
 
 
+def _truth_groups_of(truth, keys: np.ndarray) -> np.ndarray:
+    """(len(HOLD_TRUTH),) int64: the voxel ``keys`` counted by what the ground-truth part map ``truth`` (a snapshot) says they are."""
+    return np.bincount(_TRUTH_INDEX[_truth_parts(truth, keys)], minlength=len(HOLD_TRUTH))
+
+
+def truth_groups(frame, voxel_map: VoxelMapConfig, keys: np.ndarray) -> np.ndarray:
+    """(len(HOLD_TRUTH),) int64: the voxel ``keys`` counted by what they are in the simulator
+    ``frame`` alone (its part ids, fused as :func:`part_map` does; keys it does not see: "other")."""
+    parts = _PartPrediction()
+    parts.frame = frame
+    truth = PerceptionPipeline(parts, part_map(voxel_map))
+    truth.process(frame.rgb, frame.depth, frame.camera, frame.T_world_camera, 0.0)
+    return _truth_groups_of(truth.map.snapshot(), keys)
+
+
 def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> VoxelSamples:
     T_base_map = invert(T_map_base)
     base = transform_points(T_base_map, snap.centroids)
@@ -229,10 +240,8 @@ def _score(cfg: MapThresholdConfig, snap, truth, T_map_base: np.ndarray) -> Voxe
     freeable = (snap.labels[inside] == PLANT) & ~snap.standing[inside]
     in_box = snap.obstacle & points_in_box(base, cfg.safety)
     blocking = int((PART_BLOCKS[truth.labels] & points_in_box(transform_points(T_base_map, truth.centroids), cfg.safety)).sum())
-    plant = snap.labels[in_box] == PLANT
-    low = snap.p_traversable[in_box] <= cfg.voxel_map.threshold
-    causes = [int((~plant).sum()), int((plant & low).sum()), int((plant & ~low).sum())]  # HOLD_CAUSES; the last: standing
-    by_truth = np.bincount(_TRUTH_INDEX[_truth_parts(truth, snap.keys[in_box])], minlength=len(HOLD_TRUTH))
+    causes = hold_causes(snap, in_box, cfg.voxel_map.threshold)
+    by_truth = _truth_groups_of(truth, snap.keys[in_box])
     return VoxelSamples(freeable, snap.p_traversable[inside].astype(np.float32), part, frames=1,
                         box_obstacles=np.array([int(in_box.sum())], np.int32), box_blocking=np.array([blocking], np.int32),
                         box_causes=np.array([causes], np.int32), box_truth=by_truth[None].astype(np.int32))
