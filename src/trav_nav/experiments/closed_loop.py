@@ -257,7 +257,7 @@ def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
             "mean_distance": round(float(np.mean([r.distance for r in rs])), 3),
         }
         if scenario == "leaves" and mode == "traversability":
-            row.update(held_by(rs))
+            row.update(hold_totals(rs))
         if scenario in ("post", "unseen"):
             d = [r.stopping_distance for r in rs if r.stopping_distance is not None]
             row["stopped_before_post"] = sum(bool(r.stopped_before_post) for r in rs)
@@ -274,7 +274,7 @@ def summarize(results: List[TrialResult]) -> List[Dict[str, Any]]:
     return rows
 
 
-def held_by(results: Sequence[TrialResult]) -> Dict[str, Any]:
+def hold_totals(results: Sequence[TrialResult]) -> Dict[str, Any]:
     """``holds``: the hold records of ``results`` (:func:`hold_record`); ``held_by`` and
     ``held_parts``: their voxel counts by cause and by what the voxels are, summed (None without a hold)."""
     records = [h for r in results for h in r.holds]

@@ -124,7 +124,8 @@ def part_map(voxel_map: VoxelMapConfig) -> VoxelMap:
 PART_BLOCKS = np.array([not p.traversable and p.cls != GROUND and p.name not in ("void", "sky", "roof_glass") for p in PARTS])
 
 
-#: What the ground truth says those voxels are: the part groups of :data:`PART_GROUPS`, "floor"
+#: What the ground truth says the obstacle voxels in the safety box are (their causes:
+#: :data:`~trav_nav.experiments.closed_loop.HOLD_CAUSES`): the part groups of :data:`PART_GROUPS`, "floor"
 #: (ground parts) and "other" (any other part, or no ground-truth voxel at that key).
 HOLD_TRUTH = tuple(PART_GROUPS) + ("floor", "other")
 _TRUTH_INDEX = np.array([next((i for i, members in enumerate(PART_GROUPS.values()) if p.name in members),
