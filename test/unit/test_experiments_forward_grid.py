@@ -55,7 +55,8 @@ def test_summary_says_what_held_the_robot_per_hold():
     row = cell_row(Cell(0, "B", 1), held)
     assert (row["holds"], row["held_by"]["traversability"]) == (4, 24)
     md = summary_markdown([row])
-    assert "| 0 | B | default | 1 | 2 | 0 (0) | 2 | 2 | 0 | 2 | 1.50 | traversability 6.0, class 0.5 (leaf 5.0, stalk 1.0, floor 0.5) | not met |" in md
+    assert ("| 0 | B | default | 1 | 2 | 0 (0) | 2 | 2 | 0 | 2 | 1.50 | traversability 6.0, class 0.5 (leaf 5.0, stalk 1.0, floor 0.5) "
+            "| not met |") in md
     # a cell finished before holds were recorded reads back without them
     assert cell_row(Cell(0, "A", 0), _row(1, 1))["holds"] == 0
 
