@@ -90,6 +90,10 @@ def test_grid_drives_each_path_and_reads_finished_paths_back(tmp_path, monkeypat
         run_grid(cells[:1], perception, tmp_path, trials=1, seed=5, **SHORT, progress=False, **SHORT_OVERRIDES)
     with pytest.raises(AssertionError, match="driven again"):
         run_grid(cells[:1], perception, tmp_path, trials=1, identity="retrained", **SHORT, progress=False, **SHORT_OVERRIDES)
+    # other code (another commit): the paths are driven again
+    monkeypatch.setattr("trav_nav.model.bundle.code_version", lambda: "0.0.0+git.another")
+    with pytest.raises(AssertionError, match="driven again"):
+        run_grid(cells[:1], perception, tmp_path, trials=1, **SHORT, progress=False, **SHORT_OVERRIDES)
     with pytest.raises(AssertionError, match="driven again"):
         run_grid(cells[:1], perception, tmp_path, trials=1, **SHORT, resume=False, progress=False, **SHORT_OVERRIDES)
 

@@ -10,8 +10,9 @@ least 90 % of the trials traversed, no collision, no intervention.
 
 A finished cell also writes ``cell.json`` (what it was run with); a later run with the same
 perception (``identity``: a bundle's weights digest, so a bundle retrained into the same file is
-driven anew), trials, seed and settings reads the cell back instead of driving it again, so an
-interrupted grid continues where it stopped (``resume=False`` drives every cell anew).
+driven anew), trials, seed, settings and code version (a commit, or uncommitted changes, drive
+it anew) reads the cell back instead of driving it again, so an interrupted grid continues where
+it stopped (``resume=False`` drives every cell anew).
 """
 
 import logging
@@ -67,7 +68,7 @@ def cell_row(cell: Cell, forward_row: Dict[str, Any]) -> Dict[str, Any]:
     """The summary row of a cell from its report's forward-motion row (``summarize``'s)."""
     keys = ("trials", "traversed", "traversed_intervened", "stuck", "interventions", "collisions", "stops", "mean_distance")
     row: Dict[str, Any] = {**asdict(cell), **{k: forward_row[k] for k in keys}}
-    for k in ("holds", "held_by", "held_parts"):  # cells written before 2026-12-25 have none
+    for k in ("holds", "held_by", "held_parts"):  # a row of another scenario than the leaves has none
         row[k] = forward_row.get(k, 0 if k == "holds" else None)
     row["goal_met"] = goal_met(row)
     return row
@@ -133,13 +134,16 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     finish_figure(fig, ax, path, title, "upper left", ncol=3, frameon=False)
 
 
-def _cell_key(label: str, identity: str, trials: int, seed: int, path_length: float, overrides: Dict[str, Any]) -> Dict[str, Any]:
-    """What a finished cell was run with (``cell.json``); equal keys -> the same trials."""
+def _cell_key(label: str, identity: str, trials: int, seed: int, path_length: float, overrides: Dict[str, Any],
+              code: str = "") -> Dict[str, Any]:
+    """What a finished cell was run with (``cell.json``); equal keys -> the same trials. ``code``:
+    the code's version (:func:`~trav_nav.model.bundle.code_version`), since the trials' outcome
+    depends on the mapping and control code as much as on the bundle."""
     def plain(v):
         return asdict(v) if hasattr(v, "__dataclass_fields__") else v
 
     return {"perception": label, "identity": identity, "trials": int(trials), "seed": int(seed), "path_length": float(path_length),
-            "overrides": {k: plain(v) for k, v in sorted(overrides.items())}}
+            "overrides": {k: plain(v) for k, v in sorted(overrides.items())}, "code": code}
 
 
 def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int = 0, path_length: float = 7.5,
@@ -164,7 +168,9 @@ def run_grid(cells: Sequence[Cell], perception, out_dir, trials: int, seed: int 
         if key in overrides:
             raise ValueError(f"{key} is set per cell, not as an override")
     name = label or getattr(perception, "name", "?")
-    key = _cell_key(name, identity, trials, seed, path_length, overrides)
+    from trav_nav.model.bundle import code_version
+
+    key = _cell_key(name, identity, trials, seed, path_length, overrides, code_version())
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows: List[Dict[str, Any]] = []
