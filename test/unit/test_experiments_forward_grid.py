@@ -57,8 +57,13 @@ def test_summary_says_what_held_the_robot_per_hold():
     md = summary_markdown([row])
     assert ("| 0 | B | default | 1 | 2 | 0 (0) | 2 | 2 | 0 | 2 | 1.50 | traversability 6.0, class 0.5 (leaf 5.0, stalk 1.0, floor 0.5) "
             "| not met |") in md
-    # a cell finished before holds were recorded reads back without them
-    assert cell_row(Cell(0, "A", 0), _row(1, 1))["holds"] == 0
+    assert cell_row(Cell(0, "A", 0), _row(1, 1))["holds"] == 0  # a row without hold records (another scenario's)
+    assert forward_grid.main_hold_cause(row) == "traversability"
+    assert forward_grid.main_hold_cause(cell_row(Cell(0, "A", 0), _row(1, 1))) is None
+    tie = {**held, "held_by": {"class": 0, "traversability": 3, "net": 3}}
+    assert forward_grid.main_hold_cause(tie) == "traversability"  # the first of HOLD_CAUSES on a tie
+    none_held = {**held, "held_by": {"class": 0, "traversability": 0, "net": 0}}
+    assert forward_grid.main_hold_cause(none_held) is None
 
 
 def test_grid_drives_each_path_and_reads_finished_paths_back(tmp_path, monkeypatch):

@@ -103,9 +103,23 @@ def summary_markdown(rows: Sequence[Dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The figure's short names of the hold causes.
+_CAUSE_SHORT = {"traversability": "trav."}
+
+
+def main_hold_cause(row: Dict[str, Any]) -> Optional[str]:
+    """The cause (:data:`~trav_nav.experiments.closed_loop.HOLD_CAUSES`) of most of a cell's held
+    voxels, the first of them on a tie; None without a hold or a held voxel."""
+    by = row.get("held_by") or {}
+    if not row.get("holds") or not any(by.values()):
+        return None
+    return max(by, key=lambda k: by[k])
+
+
 def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     """PNG: per cell the share of trials traversed (without and with an intervention), the goal's
-    line, and over the bar the count, the mean progress where a trial did not traverse, and the collisions."""
+    line, and over the bar the count, the mean progress where a trial did not traverse, the
+    collisions, and what held the robot most (:func:`main_hold_cause`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,11 +139,13 @@ def plot_summary(rows: Sequence[Dict[str, Any]], path, title: str = "") -> None:
     for i, r in enumerate(rows):
         note = f"{r['traversed']}/{r['trials']}" + ("" if r["traversed"] == r["trials"] else f"\n{r['mean_distance']:.1f} m")
         note += f"\n{r['collisions']} coll." if r["collisions"] else ""
+        cause = main_hold_cause(r)
+        note += f"\nheld: {_CAUSE_SHORT.get(cause, cause)}" if cause else ""
         ax.text(i, 101, note, ha="center", va="bottom", fontsize=7, color="tab:red" if r["collisions"] else "k")
     ax.set_xticks(x)
     ax.set_xticklabels(labels, fontsize=7)
     ax.set_xlim(-0.5, len(rows) - 0.5)
-    ax.set_ylim(0, 125)
+    ax.set_ylim(0, 140 if any(main_hold_cause(r) for r in rows) else 125)
     ax.set_ylabel("% of trials")
     finish_figure(fig, ax, path, title, "upper left", ncol=3, frameon=False)
 
