@@ -256,7 +256,9 @@ def test_the_drives_frames_join_the_ssms_target_images(run, tmp_path):
         (work / d).symlink_to(pipeline.work_dir(cfg) / d)
     cfg = apply_overrides(cfg, [f"work_dir={work}", "pseudo_labels.with_drives=true"])
     views, drive = pipeline.target_dirs(cfg)
-    n_views, n_drive = (len(pipeline.target_names([d])) for d in (views, drive))
+    from trav_nav.training.images import list_target_images, load_target_images
+
+    n_views, n_drive = (len(list_target_images(d)[0]) for d in (views, drive))
     stats = pipeline.step_pseudo_label(cfg)
     assert stats["targets"] == [str(views), str(drive)] and stats["target_images"] == [n_views, n_drive]
     split = json.loads((work / "pseudo_labels" / "split.json").read_text())
@@ -274,7 +276,7 @@ def test_the_drives_frames_join_the_ssms_target_images(run, tmp_path):
     pred = np.zeros((len(held_names), 64, 96), np.uint8)
     assert 0.0 <= pipeline._ssm_accuracy(cfg, held_names, pred)["eval_ssm_accuracy_vs_gt_heldout"] <= 1.0
     # a drive's own frame equals what load_targets read under its prefixed name
-    all_names, images = pipeline.load_targets([views, drive], 96, 64, False)
-    from trav_nav.training.images import load_target_images
-
+    all_names, images, per_folder = pipeline.load_targets([views, drive], 96, 64, False)
+    assert per_folder == [n_views, n_drive]
+    assert pipeline.recording_image_of("d1_000007") == (1, "000007") and pipeline.recording_image_of("000007") == (0, "000007")
     np.testing.assert_array_equal(images[all_names.index("d1_000000")], load_target_images(drive, 96, 64, show=False)[1][0])

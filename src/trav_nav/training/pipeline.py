@@ -35,6 +35,7 @@ Layout of ``work_dir``::
 import json
 import logging
 import math
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -52,7 +53,7 @@ from .common import SegmentationArrays, seed_everything, set_threads
 from .config import TrainingConfig, config_dict, save_resolved
 from .distributed import DistContext, barrier, init_distributed
 from .health import TrainingWarning, check_report, warning_dicts
-from .images import list_target_images, load_source_arrays, load_target_images
+from .images import load_source_arrays, load_target_images
 from .masks import evaluate_masks, evaluate_negatives, make_masks, mask_frames
 from .pseudo_labels import generate_pseudo_labels, load_pseudo_labels, predict_classes
 from .sources import MODEL_FILE, load_model_file, train_source_model
@@ -114,26 +115,24 @@ def folder_image_name(k: int, stem: str) -> str:
     return stem if k == 0 else f"d{k}_{stem}"
 
 
-def target_names(roots: List[Path]) -> List[Tuple[int, str, str]]:
-    """(folder index, the image's name in its folder, its name in the pseudo-labels) of every target
-    image of ``roots`` in order: the first folder's names as they are, the k-th's prefixed ``d<k>_``."""
-    out = []
-    for k, root in enumerate(roots):
-        for name in list_target_images(root)[0]:
-            stem = name.rsplit(".", 1)[0]
-            out.append((k, stem, folder_image_name(k, stem)))
-    return out
+def recording_image_of(name: str) -> Tuple[int, str]:
+    """(folder index, name in its folder) of a :func:`folder_image_name` ``name`` of recording
+    folders, whose own names (``000000``) never look like ``d<k>_...``."""
+    m = re.fullmatch(r"d(\d+)_(.+)", name)
+    return (int(m.group(1)), m.group(2)) if m else (0, name)
 
 
-def load_targets(roots: List[Path], width: int, height: int, show: bool) -> Tuple[List[str], np.ndarray]:
-    """Names (:func:`target_names`) and (N, height, width, 3) uint8 RGB of the target images of ``roots``."""
+def load_targets(roots: List[Path], width: int, height: int, show: bool) -> Tuple[List[str], np.ndarray, List[int]]:
+    """Names (:func:`folder_image_name`: the first folder's as they are, the k-th's prefixed
+    ``d<k>_``), (N, height, width, 3) uint8 RGB and the number of images per folder of the target
+    images of ``roots``."""
     names: List[str] = []
     images = []
     for k, root in enumerate(roots):
         local, im = load_target_images(root, width, height, show=show)
         names += [folder_image_name(k, n) for n in local]
         images.append(im)
-    return names, images[0] if len(images) == 1 else np.concatenate(images)
+    return names, images[0] if len(images) == 1 else np.concatenate(images), [len(im) for im in images]
 
 
 def _split_roots(split: Dict) -> List[Path]:
@@ -280,7 +279,7 @@ def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optio
     w, h = input_size(cfg)
     roots = [Path(target)] if target is not None else target_dirs(cfg)
     out_dir = Path(out_dir) if out_dir is not None else work_dir(cfg) / "pseudo_labels"
-    names, images = load_targets(roots, w, h, show=ctx.is_main)
+    names, images, per_folder = load_targets(roots, w, h, show=ctx.is_main)
     pc = cfg.pseudo_labels
     stats: Dict[str, Any] = {}
     if ctx.is_main:
@@ -291,8 +290,7 @@ def step_pseudo_label(cfg: Config, target: Optional[Path] = None, out_dir: Optio
         stats.update(target=str(roots[0]), train_images=int(len(train_idx)), heldout_images=int(len(held_idx)),
                      source_domains=list(cfg.sources.domains))
         if len(roots) > 1:
-            per = np.bincount([k for k, _, _ in target_names(roots)], minlength=len(roots))
-            stats.update(targets=[str(r) for r in roots], target_images=[int(n) for n in per])
+            stats.update(targets=[str(r) for r in roots], target_images=per_folder)
         stats.update(_pseudo_label_accuracy(roots, out_dir, names, w, h))
         write_json_atomic(out_dir / "stats.json", _json(stats))
         print_warnings(update_report(cfg, "pseudo_labels", stats), "pseudo_labels")
@@ -310,10 +308,9 @@ def _ground_truth_of(roots: List[Path], w: int, h: int) -> Optional[Callable[[st
     recs = [Recording(r) if (r / "meta.json").is_file() else None for r in roots]
     if not all(rec is not None and rec.has_ground_truth for rec in recs):
         return None
-    local = {full: (k, n) for k, n, full in target_names(roots)}
 
     def labels(name: str) -> np.ndarray:
-        k, n = local[name]
+        k, n = recording_image_of(name)
         return resize_labels(recs[k].ground_truth(int(n))[0], w, h)
 
     return labels
@@ -338,7 +335,7 @@ def _target_arrays(cfg: Config, which: str, show: bool) -> Tuple[List[str], Segm
     w, h = input_size(cfg)
     label_dir = work_dir(cfg) / "pseudo_labels"
     split = json.loads((label_dir / "split.json").read_text())
-    names_all, images = load_targets(_split_roots(split), w, h, show)
+    names_all, images, _ = load_targets(_split_roots(split), w, h, show)
     index = {n: i for i, n in enumerate(names_all)}
     names = split[which]
     sel = np.array([index[n] for n in names], dtype=np.int64)
