@@ -5,8 +5,8 @@
    depth size (every pixel) and at the network size 480x256 (what the perception node does),
    there with the safety net on and off. Target: <= 15 ms.
 2. The whole pipeline with the model bundle (``models/trav_nav_default.bundle`` if present,
-   else a freshly initialised bundle in a temp file): predict, project, integrate, clouds and
-   PointCloud2 packing; the image -> cloud latency.
+   else a freshly initialised bundle in a temp file): predict, the date alignment of its
+   traversability, project, integrate, clouds and PointCloud2 packing; the image -> cloud latency.
 3. Memory (VmRSS) and voxel count over a long drive (default 10 simulated minutes at 10 Hz):
    the simulator core driving the greenhouse traversal, with ground-truth classes and
    traversability as the predictions (``--drive-source synthetic`` for the analytic corridor).
@@ -36,6 +36,7 @@ from trav_nav.base.classes import ARTIFICIAL, GROUND, PLANT  # noqa: E402
 from trav_nav.base.constants import DEFAULT_BUNDLE  # noqa: E402
 from trav_nav.base.geometry import R_BODY_OPTICAL, planar_transform  # noqa: E402
 from trav_nav.mapping import VoxelMap, VoxelMapConfig  # noqa: E402
+from trav_nav.mapping.alignment import TraversabilityAligner  # noqa: E402
 
 
 class Corridor:
@@ -175,8 +176,10 @@ def bench_pipeline(frames: int, runtime: str = "eager") -> None:
     scene = Corridor(cam, seed=1)
     cfg = VoxelMapConfig()  # the node's defaults
     m = VoxelMap(cfg, meta.class_likelihood, meta.trav_likelihood)
+    # the date alignment as PerceptionPipeline runs it (timed also for a bundle without a level)
+    aligner = TraversabilityAligner((bundle.trav_level or 0.0) + cfg.trav_align_offset, max(1, cfg.trav_align_window))
     rgb_table = np.array([[120, 160, 60], [180, 180, 190], [130, 100, 70]], np.uint8)
-    stages = ("network (resize+fwd)", "project+transform", "integrate", "clouds", "PointCloud2 x3", "latency")
+    stages = ("network (resize+fwd)", "date alignment", "project+transform", "integrate", "clouds", "PointCloud2 x3", "latency")
     times: Dict[str, List[float]] = {k: [] for k in stages}
     for i in range(frames):
         T = scene.pose(0.1 * i)
@@ -184,8 +187,10 @@ def bench_pipeline(frames: int, runtime: str = "eager") -> None:
         rgb = rgb_table[lab]
         t0 = time.perf_counter()
         pred = bundle.predict(rgb)
+        ta = time.perf_counter()
+        trav, _ = aligner(pred.labels, pred.traversability)
         t1 = time.perf_counter()
-        obs = m.observe(depth, pred.labels, pred.traversability, cam, T)
+        obs = m.observe(depth, pred.labels, trav, cam, T)
         t2 = time.perf_counter()
         m.integrate(obs)
         t3 = time.perf_counter()
@@ -199,7 +204,7 @@ def bench_pipeline(frames: int, runtime: str = "eager") -> None:
         t5 = time.perf_counter()
         if i < 3:
             continue
-        for k, v in zip(times, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0)):
+        for k, v in zip(times, (ta - t0, t1 - ta, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0)):
             times[k].append(v)
     print(f"\n== whole pipeline at {meta.input_size[0]}x{meta.input_size[1]} network input, 640x480 RGB-D, {what}, "
           f"{bundle.runtime} runtime")

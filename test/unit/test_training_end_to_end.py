@@ -280,3 +280,23 @@ def test_the_drives_frames_join_the_ssms_target_images(run, tmp_path):
     assert per_folder == [n_views, n_drive]
     assert pipeline.recording_image_of("d1_000007") == (1, "000007") and pipeline.recording_image_of("000007") == (0, "000007")
     np.testing.assert_array_equal(images[all_names.index("d1_000000")], load_target_images(drive, 96, 64, show=False)[1][0])
+
+
+def test_calibration_measures_the_drives_plant_level_as_the_map_does(run):
+    # trav_level: the median over the traversal frames of the plant level, from the cached
+    # features; the bundle carries it, and the deployed bundle measures the same on the drive.
+    from trav_nav.data.recording import Recording
+    from trav_nav.mapping.alignment import drive_plant_levels
+
+    cfg, _ = run
+    work = pipeline.work_dir(cfg)
+    cal = json.loads((work / "calibration.json").read_text())
+    bundle = load_bundle(cfg.bundle.path)
+    assert cal["trav_level_frames"] == cal["trav_table_frames"]
+    assert bundle.trav_level == pytest.approx(cal["trav_level"])
+    lo, hi = cal["trav_level_spread"]
+    assert lo <= cal["trav_level"] <= hi
+    frames = json.loads((work / "masks" / "masks.json").read_text())["frames"]
+    deployed = drive_plant_levels(bundle, Recording(pipeline.traversal_dir(cfg)), frames)
+    assert float(np.nanmedian(deployed)) == pytest.approx(cal["trav_level"], abs=0.05)
+    assert "plant level" in (work / "test.report.md").read_text()

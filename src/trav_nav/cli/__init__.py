@@ -29,6 +29,7 @@ SUBCOMMANDS: Dict[str, Tuple[str, str]] = {
     "calibrate": ("trav_nav.cli.calibrate", "likelihood tables P(z_o|l), P(z_tau|tau) of the voxel map"),
     "bundle": ("trav_nav.cli.bundle", "write the model bundle from the trained network and calibration"),
     "bundle-compile": ("trav_nav.cli.bundle_compile", "compile a model bundle for this machine (AOTInductor) and time it"),
+    "bundle-level": ("trav_nav.cli.bundle_level", "measure a bundle's plant level on its drive and write it in (the map's date alignment)"),
     "bundle-upgrade": ("trav_nav.cli.bundle_upgrade", "rewrite a model bundle of an older format (1: TorchScript) in the current one"),
     "build-model": ("trav_nav.cli.build_model", "the whole training pipeline from nothing (make model), or from a robot's drive (--bag)"),
     "bag-to-recording": ("trav_nav.cli.bag_to_recording", "convert a robot's rosbag (RGB, depth, camera_info, tf) to a recording folder"),

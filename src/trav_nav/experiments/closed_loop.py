@@ -171,6 +171,11 @@ class BundlePerception:
         self.class_likelihood = np.asarray(bundle.meta.class_likelihood, dtype=np.float64)
         self.trav_likelihood = np.asarray(bundle.meta.trav_likelihood, dtype=np.float64)
 
+    @property
+    def trav_level(self) -> Optional[float]:
+        """The bundle's calibration-drive plant level (the map's date alignment reads it)."""
+        return self.bundle.meta.trav_level
+
     def predict(self, rgb: np.ndarray):
         """The bundle's :class:`~trav_nav.model.bundle.Prediction` (labels, traversability) at its input size."""
         return self.bundle.predict(rgb)

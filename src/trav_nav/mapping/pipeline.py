@@ -20,7 +20,8 @@ import numpy as np
 from trav_nav.base.camera import PinholeCamera
 from trav_nav.base.classes import colourize
 from trav_nav.base.geometry import invert, transform_points
-from trav_nav.mapping.voxel_map import IntegrationResult, VoxelMap
+from trav_nav.mapping.alignment import TraversabilityAligner
+from trav_nav.mapping.voxel_map import IntegrationResult, VoxelMap, VoxelMapConfig
 
 #: Stages timed by :meth:`PerceptionPipeline.process`, in order.
 STAGES = ("network", "projection", "binning", "bayes_update", "pruning", "clouds")
@@ -72,10 +73,12 @@ class FrameOutput:
         obstacle_points, clearing_points: the two costmap clouds.
         map_points, map_colours (M, 3) uint8, map_labels (M,) uint8, map_traversability (M,)
             float32: every voxel, for rviz.
-        labels: (h, w) uint8 prediction; traversability: (h, w) float32, at the network size.
+        labels: (h, w) uint8 prediction; traversability: (h, w) float32, at the network size, as
+            the map received it (after the date alignment, when on).
         integration: what the map did.
         timings: stage -> seconds (see :data:`STAGES`).
         was_reset: the map was reset before this frame (time jumped backwards).
+        trav_shift: the date alignment's shift of this frame's traversability [logit]; None: alignment off.
     """
 
     stamp: float
@@ -91,10 +94,31 @@ class FrameOutput:
     integration: IntegrationResult
     timings: Dict[str, float] = field(default_factory=dict)
     was_reset: bool = False
+    trav_shift: Optional[float] = None
 
     def segmentation_rgb(self) -> np.ndarray:
         """(h, w, 3) uint8 colourised prediction (paper colours)."""
         return colourize(self.labels)
+
+
+def make_aligner(trav_level: Optional[float], config: VoxelMapConfig) -> Optional[TraversabilityAligner]:
+    """The date alignment for a predictor whose calibration drive had plant level ``trav_level``
+    (None: no alignment), with ``config``'s window and offset (window 0, or a geometry-only map: none)."""
+    if trav_level is None or config.trav_align_window <= 0 or config.geometry_only:
+        return None
+    return TraversabilityAligner(float(trav_level) + config.trav_align_offset, config.trav_align_window)
+
+
+def alignment_note(trav_level: Optional[float], config: VoxelMapConfig) -> str:
+    """One sentence on whether and how the date alignment runs (for a node's start-up log)."""
+    if config.geometry_only:
+        return "date alignment off (geometry-only map)"
+    if config.trav_align_window <= 0:
+        return "date alignment off (voxel_map/trav_align_window 0)"
+    if trav_level is None:
+        return "date alignment off: the bundle has no trav_level (written before 2026-12-25; `trav_nav bundle-level` adds it)"
+    return (f"date alignment on: the plant level brought to {trav_level + config.trav_align_offset:.2f} (the calibration "
+            f"drive's {trav_level:.2f} + offset {config.trav_align_offset:g}), running median of {config.trav_align_window} frames")
 
 
 class PerceptionPipeline:
@@ -103,8 +127,11 @@ class PerceptionPipeline:
     Args:
         predictor: anything with ``predict(rgb (H, W, 3) uint8) -> obj`` where ``obj.labels`` is
             (h, w) uint8 and ``obj.traversability`` (h, w) float32 (a
-            :class:`trav_nav.model.bundle.ModelBundle`).
-        voxel_map: the map to fuse into (its config sets ranges, voxel size, threshold, mode).
+            :class:`trav_nav.model.bundle.ModelBundle`); its ``trav_level`` (the calibration
+            drive's plant level, :attr:`trav_nav.model.bundle.BundleMeta.trav_level`; absent or None:
+            no alignment) turns on the date alignment (:mod:`trav_nav.mapping.alignment`).
+        voxel_map: the map to fuse into (its config sets ranges, voxel size, threshold, mode and
+            the alignment's ``trav_align_window`` and ``trav_align_offset``).
         clouds_in_camera_frame: express the clouds in the camera optical frame (else the map frame).
         time_jump_tolerance: a stamp older than the last processed one by more than this [s]
             is a time jump (rosbag loop, simulator restart): the map is reset. A smaller step
@@ -118,11 +145,14 @@ class PerceptionPipeline:
         self.time_jump_tolerance = float(time_jump_tolerance)
         self.last_stamp: Optional[float] = None
         self.num_resets = 0
+        self.aligner = make_aligner(getattr(predictor, "trav_level", None), voxel_map.config)
 
     def reset(self) -> None:
-        """Forget the map and the last stamp."""
+        """Forget the map, the last stamp and the alignment's levels."""
         self.map.reset()
         self.last_stamp = None
+        if self.aligner is not None:
+            self.aligner.reset()
 
     def check_stamp(self, stamp: float) -> bool:
         """Return True (and reset the map) if ``stamp`` jumped back; raise :class:`StaleFrame` if merely old."""
@@ -150,8 +180,11 @@ class PerceptionPipeline:
         was_reset = self.check_stamp(stamp)
         t0 = time.perf_counter()
         pred = self.predictor.predict(rgb)
+        traversability, shift = pred.traversability, None
+        if self.aligner is not None:
+            traversability, shift = self.aligner(pred.labels, traversability)
         t1 = time.perf_counter()
-        obs = self.map.observe(depth, pred.labels, pred.traversability, camera, T_map_camera)
+        obs = self.map.observe(depth, pred.labels, traversability, camera, T_map_camera)
         t2 = time.perf_counter()
         result = self.map.integrate(obs)
         self.last_stamp = stamp
@@ -170,9 +203,10 @@ class PerceptionPipeline:
             map_labels=snap.labels,
             map_traversability=snap.p_traversable,
             labels=pred.labels,
-            traversability=pred.traversability,
+            traversability=traversability,
             integration=result,
             was_reset=was_reset,
+            trav_shift=shift,
         )
         t4 = time.perf_counter()
         out.timings = {

@@ -129,6 +129,12 @@ class VoxelMapConfig:
         standing_lid_thickness: a lid on the boundary between two voxel layers fills two voxels
             of its column, whose centroids lie at most this far apart [m] (less than
             ``voxel_size``); 0: one-voxel lids only.
+        trav_align_window: the date alignment of the TEM's output before this map
+            (:mod:`trav_nav.mapping.alignment`, applied by :class:`~trav_nav.mapping.pipeline.PerceptionPipeline`
+            for a bundle with a ``trav_level``): frames whose plant levels make the running median;
+            0: off (the paper's map, and every bundle without a level).
+        trav_align_offset: the aligned level sits this far above the calibration drive's level
+            [logit]: the map's operating point on the TEM's output (higher: more plant freed).
     """
 
     voxel_size: float = 0.1
@@ -152,6 +158,8 @@ class VoxelMapConfig:
     standing_roof_height: float = 0.6
     standing_roof_rings: int = 4
     standing_lid_thickness: float = 0.03
+    trav_align_window: int = 10
+    trav_align_offset: float = 1.4
 
     def __post_init__(self) -> None:
         if not self.voxel_size > 0:
@@ -185,6 +193,9 @@ class VoxelMapConfig:
                              f"{self.standing_roof_height}")
         if not 0.0 <= self.standing_lid_thickness < self.voxel_size:
             raise ValueError(f"need 0 <= standing_lid_thickness < voxel_size, got {self.standing_lid_thickness}")
+        if self.trav_align_window < 0 or not math.isfinite(self.trav_align_offset):
+            raise ValueError(f"need trav_align_window >= 0 (0: off) and a finite trav_align_offset, got {self.trav_align_window}, "
+                             f"{self.trav_align_offset}")
 
     def standing_cells(self) -> Tuple[int, int]:
         """The voxel z indices ``[lo, hi)`` of the standing band (at least one cell)."""

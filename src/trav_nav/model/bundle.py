@@ -69,7 +69,7 @@ RUNTIMES = BUNDLE_RUNTIMES
 HEAP_TRIM_EVERY = 1000
 DEFAULT_INPUT_SIZE: Tuple[int, int] = (480, 256)
 #: :class:`BundleMeta` fields that ``meta.json`` may lack; they then take their defaults.
-OPTIONAL_FIELDS = ("training_warnings",)
+OPTIONAL_FIELDS = ("training_warnings", "trav_level")
 _ROW_SUM_TOL = 1e-4
 
 
@@ -119,6 +119,11 @@ class BundleMeta:
             tem_hidden existed has none: 0, the paper's TEM); filled by :func:`save_bundle`.
         provenance: free-form JSON: data, seeds, training settings; :func:`save_bundle` adds
             ``code_version`` when absent.
+        trav_level: the plant level of the calibration drive's frames (the median over its
+            frames of :func:`trav_nav.base.levels.plant_level`, the median logit of the
+            normalised traversability over the pixels the SSM calls plant), which the map's date
+            alignment brings every frame near (:mod:`trav_nav.mapping.alignment`); None: unknown
+            (a bundle written before it), no alignment.
         training_warnings: one sentence per weak training step found by
             :func:`trav_nav.training.health.check_report` (``"<step>: <message>"``); empty when none
             were found or the bundle predates them.
@@ -138,6 +143,7 @@ class BundleMeta:
     architecture: Dict[str, Any] = field(default_factory=dict)
     provenance: Dict[str, Any] = field(default_factory=dict)
     training_warnings: List[str] = field(default_factory=list)
+    trav_level: Optional[float] = None
     format_version: int = FORMAT_VERSION
 
     def __post_init__(self) -> None:
@@ -152,6 +158,8 @@ class BundleMeta:
             self.c = float(self.c)
         if isinstance(self.threshold, np.floating):
             self.threshold = float(self.threshold)
+        if isinstance(self.trav_level, (np.floating, np.integer)):
+            self.trav_level = float(self.trav_level)
         self.mean = tuple(float(v) for v in self.mean)
         self.std = tuple(float(v) for v in self.std)
         if isinstance(self.training_warnings, tuple):
@@ -181,6 +189,9 @@ class BundleMeta:
             raise BundleError(f"threshold must be in [0, 1], got {self.threshold!r}")
         _check_likelihood("class_likelihood", self.class_likelihood, (n, n), f"for {n} classes")
         _check_likelihood("trav_likelihood", self.trav_likelihood, (2, TRAV_BINS), f"(tau, {TRAV_BINS} bins)")
+        if self.trav_level is not None and not (isinstance(self.trav_level, (int, float)) and not isinstance(self.trav_level, bool)
+                                                    and math.isfinite(self.trav_level)):
+            raise BundleError(f"trav_level must be a finite number or null, got {self.trav_level!r}")
         if not (isinstance(self.training_warnings, list) and all(isinstance(w, str) for w in self.training_warnings)):
             raise BundleError(f"training_warnings must be a list of strings, got {self.training_warnings!r}")
         arch_classes = self.architecture.get("num_classes")
@@ -276,6 +287,11 @@ class ModelBundle:
     @property
     def classes(self) -> List[str]:
         return list(self.meta.classes)
+
+    @property
+    def trav_level(self) -> Optional[float]:
+        """The calibration drive's plant level (:attr:`BundleMeta.trav_level`): the map's date alignment reads it."""
+        return self.meta.trav_level
 
     def _resize(self, rgb: np.ndarray, out: np.ndarray) -> np.ndarray:
         if not (isinstance(rgb, np.ndarray) and rgb.ndim == 3 and rgb.shape[2] == 3 and rgb.dtype == np.uint8):
@@ -605,6 +621,16 @@ def upgrade_bundle(src: PathLike, dst: PathLike) -> BundleMeta:
     if meta.format_version != FORMAT_VERSION:
         provenance.setdefault("upgraded_from_format", meta.format_version)
     return save_bundle(dst, net, replace(meta, provenance=provenance))
+
+
+def set_trav_level(src: PathLike, dst: PathLike, level: Optional[float], how: Dict[str, Any]) -> BundleMeta:
+    """Rewrite the bundle ``src`` at ``dst`` (atomically; ``dst`` may be ``src``) with
+    ``trav_level`` = ``level`` (None: removed), the same weights and every other field;
+    ``provenance["trav_level"]`` records ``how`` it was measured. Returns the metadata as written."""
+    net, meta = load_network(src)
+    provenance = dict(meta.provenance)
+    provenance["trav_level"] = dict(how)
+    return save_bundle(dst, net, replace(meta, trav_level=level, provenance=provenance))
 
 
 def init_bundle(path: PathLike, scale: float = 2.0, seed: int = 0, tem_kernel: int = 3,

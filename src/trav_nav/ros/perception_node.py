@@ -24,7 +24,8 @@ Publishes (every processed frame, also when empty; stamp = image stamp)
   before the worker was free (``dropped_replaced``; over a run, processed + dropped + skipped =
   received, but for the pair in flight),
   stage times, image-stamp -> publish latency, voxel count, skipped frames by reason, map resets,
-  the network runtime (``runtime``: eager or aoti; ``~runtime`` auto picks one at start).
+  the network runtime (``runtime``: eager or aoti; ``~runtime`` auto picks one at start), the
+  date alignment's latest shift of the traversability (``trav_shift`` [logit], ``off`` without it).
 Parameters: :class:`PerceptionParams` (YAML with units: ``config/perception.yaml``).
 Bad input: no camera_info yet -> frames wait (warned once); tf missing / extrapolation -> frame
 skipped (throttled warning with the reason); stamp jumping back by more than
@@ -52,7 +53,7 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from trav_nav.base.camera import PinholeCamera
 from trav_nav.base.constants import BUNDLE_RUNTIMES, DEFAULT_BUNDLE, DEFAULT_BUNDLE_NAME
 from trav_nav.base.priority import MAX_NICE, MIN_NICE, set_priority
-from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, depth_camera, size_note
+from trav_nav.mapping.pipeline import STAGES, FrameOutput, PerceptionPipeline, StaleFrame, alignment_note, depth_camera, size_note
 from trav_nav.mapping.voxel_map import VoxelMap, VoxelMapConfig
 from trav_nav.ros.conversions import (
     ConversionError,
@@ -201,6 +202,7 @@ class _Stats:
         self.voxels = 0
         self.obstacles = 0
         self.clearing = 0
+        self.trav_shift: Optional[float] = None
 
     def skip(self, reason: str, detail: str) -> None:
         with self.lock:
@@ -233,6 +235,7 @@ class PerceptionNode:
         cfg = p.map_config(float(meta.threshold), int(meta.num_classes), int(np.asarray(meta.trav_likelihood).shape[1]))
         voxel_map = VoxelMap(cfg, meta.class_likelihood, meta.trav_likelihood)
         self.pipeline = PerceptionPipeline(bundle, voxel_map, p.clouds_in_camera_frame, p.time_jump_tolerance)
+        rospy.loginfo("%s: %s", NODE, alignment_note(bundle.trav_level, cfg))
         self.input_size: Tuple[int, int] = tuple(bundle.input_size)
         self.runtime = str(bundle.runtime)  # the network runtime that runs (``~runtime`` auto picks one)
         self.stats = _Stats()
@@ -391,6 +394,7 @@ class PerceptionNode:
             self.stats.voxels = out.integration.num_voxels
             self.stats.obstacles = int(out.obstacle_points.shape[0])
             self.stats.clearing = int(out.clearing_points.shape[0])
+            self.stats.trav_shift = out.trav_shift
         return out
 
     # ------------------------------------------------------------- diagnostics
@@ -420,6 +424,7 @@ class PerceptionNode:
             ("clearing_points", str(self.stats.clearing)),
             ("map_resets", str(self.pipeline.num_resets)),
             ("runtime", self.runtime),
+            ("trav_shift", "off" if self.stats.trav_shift is None else f"{self.stats.trav_shift:.2f}"),
         ]
         for name in ("convert", "tf_lookup") + STAGES + ("publish", "cycle"):
             if name in timings:

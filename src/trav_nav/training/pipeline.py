@@ -64,6 +64,7 @@ from .tem import (
     known_negatives_only,
     load_masks,
     mask_plant_share,
+    plant_levels,
     split_blocks,
     ssm_plant_mask,
     tem_targets,
@@ -498,7 +499,7 @@ def step_train_tem(cfg: Config, resume: bool = False) -> Dict:
 
 @torch.no_grad()
 def step_calibrate(cfg: Config) -> Dict:
-    """P(z_o | l) on the held-out pseudo-labelled target images, P(z_tau | tau) over the mask frames."""
+    """P(z_o | l) on the held-out pseudo-labelled target images, P(z_tau | tau) and the plant level (trav_level) over the mask frames."""
     ctx = start_step(cfg, "calibrate")
     state = load_checkpoint(work_dir(cfg) / "tem" / MODEL_FILE, map_location=ctx.device)
     from ..model.network import TravNet
@@ -530,6 +531,12 @@ def step_calibrate(cfg: Config) -> Dict:
         (neg_acc,) = more
         trav_likelihood = mix_negative_likelihood(trav_likelihood, neg_acc.likelihood(prior), share)
         extra["trav_negative_counts"] = neg_acc.counts
+    # the plant level of the same frames, which the map's date alignment brings every frame near
+    levels = plant_levels(net, features, c, frames, ctx.device)
+    if np.isfinite(levels).any():
+        extra["trav_level"] = float(np.nanmedian(levels))
+        extra["trav_level_spread"] = [float(q) for q in np.nanquantile(levels, [0.1, 0.9])]
+    extra["trav_level_frames"] = int(np.isfinite(levels).sum())
     ev = _ssm_accuracy(cfg, names, pred)
     summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
                "trav_likelihood": trav_likelihood, "trav_counts": trav_acc.counts, **extra, "prior": prior, "tem_unlabeled": unlabeled,
@@ -625,7 +632,8 @@ def _bundle(cfg: Config) -> Dict:
     }
     meta = BundleMeta(input_size=input_size(cfg), c=float(cal["c"]), threshold=cfg.bundle.threshold,
                       class_likelihood=np.asarray(cal["class_likelihood"]), trav_likelihood=np.asarray(cal["trav_likelihood"]),
-                      provenance=_json(provenance), training_warnings=[str(w) for w in check_report(report)])
+                      provenance=_json(provenance), training_warnings=[str(w) for w in check_report(report)],
+                      trav_level=cal.get("trav_level"))
     path = bundle_path(cfg)
     save_bundle(path, net, meta)
     size = path.stat().st_size
@@ -781,6 +789,10 @@ def training_report_markdown(report: Dict[str, Any], config: str, negative_weigh
             t_ = np.asarray(table, dtype=np.float64)
             diag = np.diag(t_) / np.maximum(t_.sum(axis=1), 1e-300)
             line += "; P(z_o = l | l) " + ", ".join(f"{diag[k]:.3f}" for k in range(diag.size))
+        if cal.get("trav_level") is not None:
+            lo, hi = cal.get("trav_level_spread") or (float("nan"), float("nan"))
+            line += (f"; plant level {cal['trav_level']:.2f} logit over {cal.get('trav_level_frames')} frames (10-90 %: "
+                     f"{lo:.2f} to {hi:.2f}; the map's date alignment brings frames near it)")
         lines.append(line + ".")
     b = report.get("bundle", {})
     if b:

@@ -60,6 +60,7 @@ from tqdm import tqdm
 
 from ..base.classes import PLANT
 from ..base.constants import TRAV_BINS
+from ..base.levels import plant_level
 from ..model.network import TEM_IN_CHANNELS, TravNet
 from .calibration import TraversabilityLikelihoodAccumulator
 from .checkpoint import CheckpointError, latest_checkpoint, load_checkpoint, save_checkpoint
@@ -562,6 +563,25 @@ def traversability_counts(net: TravNet, features: np.ndarray, masks: Sequence[np
             m = mask[b]
             acc.add(t, m == 1, valid=m != IGNORE)
     return accs
+
+
+@torch.no_grad()
+def plant_levels(net: TravNet, features: np.ndarray, c: float, index: Sequence[int], device: torch.device,
+                 batch_size: int = 8) -> np.ndarray:
+    """(len(index),) float64 plant level of frames ``index`` (in that order;
+    :func:`trav_nav.base.levels.plant_level` of the normalised traversability clamp(sigmoid / c,
+    0, 1) over the pixels the frozen SSM's fused output calls plant; NaN for a frame with too few):
+    what the map's date alignment measures in deployment, from the cached features."""
+    index = np.asarray(index, dtype=np.int64)
+    out = np.full(index.shape[0], np.nan)
+    for b in _batches(np.arange(index.shape[0]), batch_size):
+        feats = _feature_tensor(features[index[b]], device)
+        t = np.clip(torch.sigmoid(net.forward_tem(feats))[:, 0].cpu().numpy() / c, 0.0, 1.0)
+        labels = net.classify_features(feats).argmax(1).cpu().numpy()
+        for j, k in enumerate(b):
+            level = plant_level(labels[j], t[j])
+            out[k] = np.nan if level is None else level
+    return out
 
 
 def load_masks(mask_dir: Path, frames: Sequence[int], width: int, height: int, negative: bool = False) -> np.ndarray:
