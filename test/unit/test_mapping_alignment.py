@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from trav_nav.base.classes import PLANT
-from trav_nav.base.levels import LOGIT_EPS, MIN_PLANT_PIXELS, logit, plant_level, plant_logit_level
+from trav_nav.base.levels import LOGIT_EPS, MIN_PLANT_PIXELS, logit, plant_level
 from trav_nav.mapping import VoxelMap, VoxelMapConfig
 from trav_nav.mapping.alignment import TraversabilityAligner, drive_plant_levels
 from trav_nav.mapping.pipeline import PerceptionPipeline, alignment_note, make_aligner
@@ -29,16 +29,15 @@ def frame_of(plant_logits, other_logits=(), shape=None):
 
 def test_logit_inverts_the_sigmoid_and_clips_the_ends():
     x = np.array([-3.0, 0.0, 2.5])
-    np.testing.assert_allclose(logit(sigmoid(x), np.float64), x, atol=1e-9)
+    np.testing.assert_allclose(logit(sigmoid(x)), x, atol=1e-9)
     end = np.log(LOGIT_EPS / (1 - LOGIT_EPS))
-    np.testing.assert_allclose(logit(np.array([0.0, 1.0]), np.float64), [end, -end])
-    assert logit(np.array([0.5])).dtype == np.float32
+    np.testing.assert_allclose(logit(np.array([0.0, 1.0])), [end, -end])
+    assert logit(np.array([0.5]), np.float32).dtype == np.float32
 
 
 def test_plant_level_is_the_median_logit_of_the_plant_pixels_only():
     labels, trav = frame_of(np.linspace(-1.0, 3.0, 201), other_logits=np.full(300, -8.0))
     assert plant_level(labels, trav) == pytest.approx(1.0, abs=1e-5)  # the other classes' low outputs do not count
-    assert plant_logit_level(labels, logit(trav)) == pytest.approx(1.0, abs=1e-5)
     few_labels, few_trav = frame_of(np.zeros(MIN_PLANT_PIXELS - 1), other_logits=np.zeros(50))
     assert plant_level(few_labels, few_trav) is None
     assert plant_level(few_labels, few_trav, min_pixels=10) == pytest.approx(0.0, abs=1e-6)
@@ -52,8 +51,10 @@ def test_aligner_brings_a_frame_to_the_reference_and_keeps_its_ranking():
     out, shift = aligner(labels, trav)
     assert shift == pytest.approx(1.5, abs=1e-5) and out.dtype == np.float32 and out.shape == trav.shape
     assert plant_level(labels, out) == pytest.approx(1.5, abs=1e-4)
-    np.testing.assert_allclose(logit(out, np.float64), logit(trav, np.float64) + 1.5, atol=1e-4)
+    np.testing.assert_allclose(logit(out), logit(trav) + 1.5, atol=1e-4)
     assert np.all(np.diff(out.ravel()) > 0)  # the order within the frame is unchanged
+    ends = aligner(labels, np.where(np.arange(401) % 2, 1.0, 0.0).astype(np.float32).reshape(1, 401))[0]
+    assert set(np.unique(ends)) == {0.0, 1.0}  # saturated outputs stay saturated
 
 
 def test_aligner_follows_the_running_median_and_holds_over_frames_without_plant():
@@ -67,7 +68,7 @@ def test_aligner_follows_the_running_median_and_holds_over_frames_without_plant(
     labels, trav = frame_of(np.full(5, 0.0), other_logits=np.zeros(300))  # too few plant pixels: no new level
     out, shift = aligner(labels, trav)
     assert shift == pytest.approx(-3.0, abs=1e-4)
-    np.testing.assert_allclose(logit(out, np.float64), -3.0, atol=1e-4)
+    np.testing.assert_allclose(logit(out), -3.0, atol=1e-4)
     aligner.reset()
     out, shift = aligner(labels, trav)  # after a reset and before any level: the input, unshifted
     assert shift == 0.0 and np.array_equal(out, trav)

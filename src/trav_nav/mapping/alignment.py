@@ -15,12 +15,13 @@ traversability over the pixels the SSM calls plant; a frame with fewer than
 :data:`~trav_nav.base.levels.MIN_PLANT_PIXELS` plant pixels adds no level (the last shift holds).
 """
 
+import math
 from collections import deque
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from trav_nav.base.levels import MIN_PLANT_PIXELS, logit, plant_level, plant_logit_level
+from trav_nav.base.levels import MIN_PLANT_PIXELS, plant_level
 
 
 class TraversabilityAligner:
@@ -51,18 +52,19 @@ class TraversabilityAligner:
         """The frame's traversability shifted by the current shift (float32, same shape), and the shift [logit].
 
         Before any frame with enough plant pixels the output is the input (shift 0)."""
-        logits = logit(traversability)
-        level = plant_logit_level(labels, logits, self.min_pixels)
+        level = plant_level(labels, traversability, self.min_pixels)
         if level is not None:
             self._levels.append(level)
             self.shift = self.reference - float(np.median(self._levels))
+        t = np.asarray(traversability, dtype=np.float32)
         if not self._levels:
-            return np.asarray(traversability, dtype=np.float32), 0.0
-        logits += np.float32(self.shift)
-        np.negative(logits, out=logits)
-        np.exp(logits, out=logits)
-        logits += np.float32(1.0)
-        return np.reciprocal(logits, out=logits), self.shift
+            return t, 0.0
+        # sigmoid(logit(t) + shift) = t / (t + (1 - t) exp(-shift)): no logarithm per pixel; 0 and 1 stay
+        scale = np.float32(math.exp(-self.shift))
+        denominator = np.subtract(np.float32(1.0), t)
+        denominator *= scale
+        denominator += t
+        return np.divide(t, denominator, out=denominator), self.shift
 
 
 def drive_plant_levels(predictor, recording, frames: Optional[Sequence[int]] = None, progress: bool = False) -> np.ndarray:
