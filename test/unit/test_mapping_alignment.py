@@ -152,31 +152,28 @@ def test_pipeline_aligns_a_bundle_with_a_level_and_reports_the_shift(bundle_path
     assert pipe.aligner.shift == 0.0
 
 
+def _rewrite_meta(src, dst, edit) -> None:
+    """Copy the bundle ``src`` to ``dst`` with ``edit(meta.json dict)`` applied (the weights as they are)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "meta.json":
+                doc = json.loads(data)
+                edit(doc)
+                data = json.dumps(doc).encode()
+            zout.writestr(item, data)
+
+
 def test_bundle_level_is_optional_checked_and_round_trips(bundle_path, tmp_path):
     from trav_nav.model.bundle import BundleError, load_bundle, read_meta, set_trav_level
 
     old = tmp_path / "old.bundle"
-    # a bundle written before trav_level: its meta.json lacks the key
-    with zipfile.ZipFile(bundle_path) as zin, zipfile.ZipFile(old, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "meta.json":
-                doc = json.loads(data)
-                doc.pop("trav_level", None)
-                data = json.dumps(doc).encode()
-            zout.writestr(item, data)
+    _rewrite_meta(bundle_path, old, lambda doc: doc.pop("trav_level", None))  # written before trav_level existed
     assert read_meta(old).trav_level is None
     set_trav_level(old, old, 1.25, {"how": "test"})
     assert read_meta(old).trav_level == 1.25
     bad = tmp_path / "bad.bundle"
-    with zipfile.ZipFile(old) as zin, zipfile.ZipFile(bad, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "meta.json":
-                doc = json.loads(data)
-                doc["trav_level"] = "high"
-                data = json.dumps(doc).encode()
-            zout.writestr(item, data)
+    _rewrite_meta(old, bad, lambda doc: doc.update(trav_level="high"))
     with pytest.raises(BundleError, match="trav_level"):
         load_bundle(bad, warmup=0)
 
