@@ -282,21 +282,26 @@ def test_the_drives_frames_join_the_ssms_target_images(run, tmp_path):
     np.testing.assert_array_equal(images[all_names.index("d1_000000")], load_target_images(drive, 96, 64, show=False)[1][0])
 
 
-def test_calibration_measures_the_drives_plant_level_as_the_map_does(run):
+def test_calibration_measures_the_drives_plant_level_as_the_map_does(run, tmp_path):
     # trav_level: the median over the traversal frames of the plant level, from the cached
     # features; the bundle carries it, and the deployed bundle measures the same on the drive.
+    # A pn TEM (c = 1): with the bce loss's c most outputs clamp to 1 and every level is the clip's.
+    from trav_nav.base.levels import LOGIT_EPS, logit
     from trav_nav.data.recording import Recording
     from trav_nav.mapping.alignment import drive_plant_levels
 
     cfg, _ = run
-    work = pipeline.work_dir(cfg)
-    cal = json.loads((work / "calibration.json").read_text())
-    bundle = load_bundle(cfg.bundle.path)
+    cfg = apply_overrides(cfg, ["tem.loss=pn", "tem.epochs=2", "tem.negatives=standing", "calibration.negative_share=0.5",
+                                f"bundle.path={tmp_path / 'level.bundle'}", f"bundle.report={tmp_path / 'level.report.json'}"])
+    pipeline.step_train_tem(cfg)
+    cal = pipeline.step_calibrate(cfg)
+    pipeline.step_bundle(cfg)
+    bundle = load_bundle(tmp_path / "level.bundle")
     assert cal["trav_level_frames"] == cal["trav_table_frames"]
     assert bundle.trav_level == pytest.approx(cal["trav_level"])
     lo, hi = cal["trav_level_spread"]
-    assert lo <= cal["trav_level"] <= hi
-    frames = json.loads((work / "masks" / "masks.json").read_text())["frames"]
+    assert lo <= cal["trav_level"] <= hi < float(logit(1.0 - LOGIT_EPS)) - 1e-3  # not the clip's
+    frames = json.loads((pipeline.work_dir(cfg) / "masks" / "masks.json").read_text())["frames"]
     deployed = drive_plant_levels(bundle, Recording(pipeline.traversal_dir(cfg)), frames)
-    assert float(np.nanmedian(deployed)) == pytest.approx(cal["trav_level"], abs=0.05)
-    assert "plant level" in (work / "test.report.md").read_text()
+    assert float(np.nanmedian(deployed)) == pytest.approx(cal["trav_level"], abs=0.01)
+    assert "plant level" in (tmp_path / "level.report.md").read_text()
