@@ -7,7 +7,7 @@ calls plant, ``t`` the normalised traversability that the map receives (computed
 of the median ``t``).
 """
 
-from typing import Optional
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -39,4 +39,15 @@ def plant_level(labels: np.ndarray, traversability: np.ndarray, min_pixels: int 
     return float(logit(np.median(values)))
 
 
-__all__ = ["LOGIT_EPS", "MIN_PLANT_PIXELS", "logit", "plant_level"]
+def level_summary(levels: np.ndarray) -> Optional[Tuple[float, float, float, int]]:
+    """The level of a drive from its frames' levels ((F,), NaN: a frame without one): their
+    median, 10 % and 90 % quantiles and the number of frames counted; None when no frame has one."""
+    levels = np.asarray(levels, dtype=np.float64)
+    counted = levels[np.isfinite(levels)]
+    if counted.size == 0:
+        return None
+    lo, hi = np.quantile(counted, [0.1, 0.9])
+    return float(np.median(counted)), float(lo), float(hi), int(counted.size)
+
+
+__all__ = ["LOGIT_EPS", "MIN_PLANT_PIXELS", "level_summary", "logit", "plant_level"]

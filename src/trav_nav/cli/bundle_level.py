@@ -18,8 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
-
+    from trav_nav.base.levels import level_summary
     from trav_nav.data.recording import Recording, RecordingError
     from trav_nav.mapping.alignment import drive_plant_levels
     from trav_nav.model.bundle import BundleError, load_bundle, set_trav_level
@@ -33,19 +32,18 @@ def run(args) -> int:
         sys.stderr.write(f"trav_nav bundle-level: {e}\n")
         return 1
     levels = drive_plant_levels(bundle, rec, progress=True)
-    counted = np.isfinite(levels)
-    if not counted.any():
+    summary = level_summary(levels)
+    if summary is None:
         sys.stderr.write(f"trav_nav bundle-level: none of the {len(levels)} frames of {args.recording} has enough pixels "
                          "that the SSM calls plant; is it a drive through the crop?\n")
         return 1
-    level = float(np.median(levels[counted]))
-    lo, hi = np.quantile(levels[counted], [0.1, 0.9])
+    level, lo, hi, counted = summary
     before = bundle.trav_level
-    print(f"{src}: plant level {level:.3f} logit over {int(counted.sum())} of {len(levels)} frames of {args.recording} "
+    print(f"{src}: plant level {level:.3f} logit over {counted} of {len(levels)} frames of {args.recording} "
           f"(10-90 %: {lo:.2f} to {hi:.2f}); before: {'none' if before is None else f'{before:.3f}'}")
     if args.dry_run:
         return 0
     set_trav_level(src, dst, level, {"how": "trav_nav bundle-level", "recording": str(args.recording),
-                                     "frames": int(counted.sum()), "spread_10_90": [float(lo), float(hi)]})
+                                     "frames": counted, "spread_10_90": [lo, hi]})
     print(f"wrote {dst}")
     return 0

@@ -47,6 +47,7 @@ import torch
 from ..base.classes import IGNORE_INDEX, NUM_SSM_CLASSES
 from ..base.constants import DEFAULT_BUNDLE_NAME
 from ..base.io_utils import write_json_atomic, write_text_atomic
+from ..base.levels import level_summary
 from .calibration import ClassLikelihoodAccumulator, mix_negative_likelihood
 from .checkpoint import load_checkpoint, save_checkpoint
 from .common import SegmentationArrays, seed_everything, set_threads
@@ -532,11 +533,11 @@ def step_calibrate(cfg: Config) -> Dict:
         trav_likelihood = mix_negative_likelihood(trav_likelihood, neg_acc.likelihood(prior), share)
         extra["trav_negative_counts"] = neg_acc.counts
     # the plant level of the same frames, which the map's date alignment brings every frame near
-    levels = plant_levels(net, features, c, frames, ctx.device)
-    if np.isfinite(levels).any():
-        extra["trav_level"] = float(np.nanmedian(levels))
-        extra["trav_level_spread"] = [float(q) for q in np.nanquantile(levels, [0.1, 0.9])]
-    extra["trav_level_frames"] = int(np.isfinite(levels).sum())
+    drive_level = level_summary(plant_levels(net, features, c, frames, ctx.device))
+    if drive_level is not None:
+        extra["trav_level"], lo, hi, _ = drive_level
+        extra["trav_level_spread"] = [lo, hi]
+    extra["trav_level_frames"] = 0 if drive_level is None else drive_level[3]
     ev = _ssm_accuracy(cfg, names, pred)
     summary = {"c": c, "class_likelihood": cls_acc.likelihood(prior), "class_counts": cls_acc.counts, **ev,
                "trav_likelihood": trav_likelihood, "trav_counts": trav_acc.counts, **extra, "prior": prior, "tem_unlabeled": unlabeled,

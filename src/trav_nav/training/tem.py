@@ -546,6 +546,11 @@ def train_tem(net: TravNet, features: np.ndarray, masks: np.ndarray, cfg: TemCon
             "ignored_pixel_fraction": float((masks == IGNORE).mean()) if masks.size else 0.0}
 
 
+def _normalised(tem_logits: torch.Tensor, c: float) -> np.ndarray:
+    """(B, H, W) float32 normalised traversability clamp(sigmoid / c, 0, 1) of (B, 1, H, W) TEM logits, as deployment computes it."""
+    return np.clip(torch.sigmoid(tem_logits)[:, 0].cpu().numpy() / c, 0.0, 1.0)
+
+
 @torch.no_grad()
 def traversability_counts(net: TravNet, features: np.ndarray, masks: Sequence[np.ndarray], c: float, index: Sequence[int],
                           device: torch.device, batch_size: int = 8,
@@ -558,7 +563,7 @@ def traversability_counts(net: TravNet, features: np.ndarray, masks: Sequence[np
         raise TypeError("traversability_counts takes a list of (N, H, W) mask arrays, got one array")
     accs = [TraversabilityLikelihoodAccumulator(num_bins) for _ in masks]
     for b in _batches(np.sort(np.asarray(index)), batch_size):
-        t = np.clip(torch.sigmoid(_tem_logits(net, features[b], device))[:, 0].cpu().numpy() / c, 0.0, 1.0)
+        t = _normalised(_tem_logits(net, features[b], device), c)
         for acc, mask in zip(accs, masks):
             m = mask[b]
             acc.add(t, m == 1, valid=m != IGNORE)
@@ -576,7 +581,7 @@ def plant_levels(net: TravNet, features: np.ndarray, c: float, index: Sequence[i
     out = np.full(index.shape[0], np.nan)
     for b in _batches(np.arange(index.shape[0]), batch_size):
         feats = _feature_tensor(features[index[b]], device)
-        t = np.clip(torch.sigmoid(net.forward_tem(feats))[:, 0].cpu().numpy() / c, 0.0, 1.0)
+        t = _normalised(net.forward_tem(feats), c)
         labels = net.classify_features(feats).argmax(1).cpu().numpy()
         for j, k in enumerate(b):
             level = plant_level(labels[j], t[j])
