@@ -9,8 +9,10 @@ import pytest
 
 from trav_nav.cli.subgoal_report import add_arguments, plan_from_args
 from trav_nav.experiments.subgoal_trials import (
+    CostmapHistory,
     SubgoalMonitor,
     SubgoalTrialConfig,
+    contact_cost_summary,
     contact_episodes,
     full_plan,
     kill_latency,
@@ -113,6 +115,52 @@ def test_contact_episodes_merge_events_close_in_time():
     eps = contact_episodes(events)
     assert [(e["events"], e["parts"]) for e in eps] == [(3, ["pipe", "stem"]), (1, ["post"])]
     assert contact_episodes([]) == []
+
+
+def test_costmap_history_tells_the_cost_at_a_point_over_the_last_seconds():
+    h = CostmapHistory(window=2.0)
+    grid = np.zeros((10, 10), np.int8)
+    grid[4, 6] = 100  # the cell x 0.6-0.7, y 0.4-0.5 of a grid at origin (0, 0), 0.1 m cells
+    h.add(0.0, (0.0, 0.0), 0.1, grid)
+    cleared = grid.copy()
+    cleared[4, 6] = 0  # the footprint cleared it
+    h.add(1.0, (0.0, 0.0), 0.1, cleared)
+    assert h.max_cost_near((0.65, 0.45), radius=0.05) == [(0.0, 100), (1.0, 0)]
+    # the neighbourhood: a point 0.1 m off sees the lethal cell within 0.1 m, not within 0.05 m
+    assert h.max_cost_near((0.75, 0.45), radius=0.1)[0] == (0.0, 100)
+    assert h.max_cost_near((0.75, 0.45), radius=0.05)[0] == (0.0, 0)
+    # radius 0: the cell that holds the point, wherever in it the point lies
+    assert h.max_cost_near((0.61, 0.49), radius=0.0)[0] == (0.0, 100)
+    assert h.max_cost_near((0.71, 0.49), radius=0.0)[0] == (0.0, 0)
+    # a grid moved with the robot (a rolling window): its own origin counts
+    moved = np.zeros((10, 10), np.int8)
+    moved[2, 3] = 99
+    h.add(1.5, (0.3, 0.2), 0.1, moved)
+    assert h.max_cost_near((0.65, 0.45), radius=0.05)[-1] == (1.5, 99)
+    # off the grid, or unknown only: -1
+    assert h.max_cost_near((5.0, 5.0))[-1] == (1.5, -1)
+    unknown = np.full((10, 10), -1, np.int8)
+    h.add(2.5, (0.0, 0.0), 0.1, unknown)
+    assert [t for t, _ in h.max_cost_near((0.65, 0.45))] == [1.0, 1.5, 2.5]  # 0.0 is more than 2 s before 2.5
+    assert h.max_cost_near((0.65, 0.45))[-1] == (2.5, -1) and len(h) == 3
+    with pytest.raises(ValueError):
+        CostmapHistory(window=0.0)
+    with pytest.raises(ValueError):
+        h.add(3.0, (0.0, 0.0), 0.1, np.zeros(4, np.int8))
+
+
+def test_contact_costs_reach_the_summary_and_the_trial_table():
+    entry = {"stamp": 14.0, "part": "pipe", "position": [-0.1, 0.54, 0.12], "local_cell": [[-1.0, 99], [0.0, 0]],
+             "local": [[-2.1, 0], [-1.0, 100], [-0.5, 99], [0.0, 0]], "global": []}
+    assert contact_cost_summary(entry) == {"part": "pipe", "stamp": 14.0, "local_cell_before": 99, "local_cell_at": 0,
+                                           "local_before": 100, "local_at": 0, "global_before": None, "global_at": None}
+    cfg = SubgoalTrialConfig(variant="B")
+    data = _result(cfg, "stuck", collisions=[{"stamp": 14.0, "part": "pipe", "position": [-0.1, 0.54, 0.12]}])
+    data["contact_costs"] = [entry]
+    data["summary"] = summarize(cfg, data)
+    assert data["summary"]["contact_costs"][0]["local_before"] == 100
+    assert "pipe at 14.0 s: its cell 99 before, 0 at it, within 0.1 m 100, 0 (local); None, None (global)" in markdown([data], "T")
+    assert "contact_costs" not in _result(cfg, "stuck")["summary"]
 
 
 def test_kill_latency_is_from_the_last_cloud_to_the_lasting_stop():

@@ -30,6 +30,7 @@ import shutil
 import socket
 import subprocess
 import time
+from collections import deque
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -128,6 +129,55 @@ class SubgoalMonitor:
             "end_time": round(self.end_time, 2),
             "end_xy": [round(v, 3) for v in self.end_xy],
         }
+
+
+class CostmapHistory:
+    """The last ``window`` seconds of a costmap, to ask after a contact what it held at that point.
+
+    A contact is known only when it happens, and by then the footprint's clearing
+    (``footprint_clearing_enabled``) has usually emptied the cell under the body's edge; what the
+    planner saw is in the grids before. Each :meth:`add` keeps one grid (row = y, the
+    OccupancyGrid's values: 100 lethal, 99 inscribed, -1 unknown) with its origin, both in the
+    costmap's frame; grids older than ``window`` s before the newest are dropped.
+    """
+
+    def __init__(self, window: float = 3.0) -> None:
+        if not window > 0:
+            raise ValueError(f"window must be > 0 s, got {window}")
+        self.window = float(window)
+        self._grids: deque = deque()
+
+    def __len__(self) -> int:
+        return len(self._grids)
+
+    def add(self, t: float, origin_xy: Tuple[float, float], resolution: float, grid: np.ndarray) -> None:
+        """Keep ``grid`` (H, W), received at time ``t`` [s], whose cell (0, 0) starts at ``origin_xy`` [m]."""
+        if grid.ndim != 2 or not resolution > 0:
+            raise ValueError(f"a 2D grid with a resolution > 0 is needed, got shape {grid.shape}, resolution {resolution}")
+        self._grids.append((float(t), float(origin_xy[0]), float(origin_xy[1]), float(resolution), grid))
+        while self._grids and t - self._grids[0][0] > self.window:
+            self._grids.popleft()
+
+    def max_cost_near(self, xy: Tuple[float, float], radius: float = 0.1) -> List[Tuple[float, int]]:
+        """(t, the highest known cost of the cell that holds ``xy`` and of the cells whose centre
+        lies within ``radius`` of it (0: that cell alone)) per kept grid, oldest first; -1 where
+        every such cell is unknown or off the grid."""
+        out = []
+        for t, ox, oy, res, grid in self._grids:
+            h, w = grid.shape
+            r = int(math.ceil(radius / res))
+            ci, cj = int(math.floor((xy[1] - oy) / res)), int(math.floor((xy[0] - ox) / res))
+            i0, i1, j0, j1 = max(ci - r, 0), min(ci + r + 1, h), max(cj - r, 0), min(cj + r + 1, w)
+            best = -1
+            if i0 < i1 and j0 < j1:
+                ii, jj = np.mgrid[i0:i1, j0:j1]
+                near = np.hypot(ox + (jj + 0.5) * res - xy[0], oy + (ii + 0.5) * res - xy[1]) <= radius + 1e-9
+                near |= (ii == ci) & (jj == cj)
+                vals = grid[i0:i1, j0:j1][near]
+                if vals.size:
+                    best = int(vals.max())
+            out.append((t, best))
+        return out
 
 
 @dataclass
@@ -274,6 +324,20 @@ def contact_episodes(collisions: List[Dict[str, Any]], gap: float = 1.0) -> List
     return episodes
 
 
+def contact_cost_summary(entry: Dict[str, Any]) -> Dict[str, Any]:
+    """What the costmaps held at a contact point (an entry of a trial's ``contact_costs``): per
+    series (``local_cell``: the local costmap's cell under the point; ``local``, ``global``: the
+    highest cost within the node's ``contact_radius``) the highest cost in the grids before the
+    contact (``*_before``; None: no grid) and in the newest grid at it (``*_at``)."""
+    out: Dict[str, Any] = {"part": entry.get("part", "?"), "stamp": entry.get("stamp")}
+    for name in ("local_cell", "local", "global"):
+        series = [(float(dt), int(c)) for dt, c in entry.get(name) or []]
+        before = [c for dt, c in series if dt < 0.0]
+        out[f"{name}_before"] = max(before) if before else None
+        out[f"{name}_at"] = series[-1][1] if series else None
+    return out
+
+
 def kill_latency(kill: Dict[str, Any]) -> Optional[float]:
     """Seconds from the last cloud before the kill to the first zero command after which move_base
     commanded nothing but zero; None when the base was never stopped."""
@@ -304,6 +368,8 @@ def summarize(cfg: SubgoalTrialConfig, data: Dict[str, Any]) -> Dict[str, Any]:
         "contact_parts": sorted({p for e in episodes for p in e["parts"]}),
         "collision_events": len(data.get("collisions", [])),
     }
+    if data.get("contact_costs"):
+        s["contact_costs"] = [contact_cost_summary(e) for e in data["contact_costs"]]
     if cfg.scenario == "post":
         post_contact = any("post" in e["parts"] for e in episodes)
         s["post_contact"] = post_contact
@@ -375,6 +441,9 @@ def markdown(results: List[Dict[str, Any]], title: str) -> str:
             notes.append(f"stop {s.get('stop_latency_s')} s after the last cloud")
         if s.get("contact_parts"):
             notes.append("hit " + ", ".join(s["contact_parts"]))
+        for cc in s.get("contact_costs", []):
+            notes.append(f"{cc['part']} at {cc['stamp']:.1f} s: its cell {cc['local_cell_before']} before, {cc['local_cell_at']} at it, "
+                         f"within 0.1 m {cc['local_before']}, {cc['local_at']} (local); {cc['global_before']}, {cc['global_at']} (global)")
         if s["outcome"] == "error":
             notes.append(s.get("error", ""))
         end = s.get("end_xy") or ["-", "-"]
@@ -477,8 +546,10 @@ __all__ = [
     "MODES",
     "PAPER_ROW",
     "SCENARIOS",
+    "CostmapHistory",
     "SubgoalMonitor",
     "SubgoalTrialConfig",
+    "contact_cost_summary",
     "contact_episodes",
     "full_plan",
     "kill_latency",

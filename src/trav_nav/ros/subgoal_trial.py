@@ -17,6 +17,9 @@ stops the base (``Sensor data is out of date``).
 Subscribes ``ground_truth/odom``, ``collisions`` (the simulator's JSON events), ``cmd_vel``,
 ``obstacle_cloud`` (receive times only), ``move_base/status``, ``move_base/NavfnROS/plan``,
 ``move_base/global_costmap/costmap``, ``/rosout_agg`` (move_base's warnings, counted).
+At the first event of each contact with an object it keeps what both costmaps held at the contact
+point over the last ``contact_history`` s (:class:`~trav_nav.experiments.subgoal_trials.CostmapHistory`):
+was the object in the costmap when the planner drove into it.
 Writes ``~result`` (JSON, atomically) and exits; ``required="true"`` in the launch file ends
 the graph with it.
 """
@@ -45,7 +48,7 @@ from std_srvs.srv import Empty
 
 from trav_nav.base.geometry import invert
 from trav_nav.base.io_utils import write_json_atomic
-from trav_nav.experiments.subgoal_trials import SubgoalMonitor
+from trav_nav.experiments.subgoal_trials import CostmapHistory, SubgoalMonitor
 from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array
 from trav_nav.ros.tf_utils import lookup_matrix
 
@@ -70,6 +73,9 @@ class SubgoalTrialParams:
     startup_timeout: float = 120.0  # [s] wall time for the simulator, tf and move_base to come up
     result: str = ""  # JSON output file (required; absolute: roslaunch starts nodes in ROS_HOME)
     costmap_crop: List[float] = field(default_factory=lambda: [-2.0, 10.0, -3.0, 6.0])  # world x0, x1, y0, y1 kept
+    contact_history: float = 3.0  # [s] of costmaps kept to say, at a contact, what they held at its point
+    contact_radius: float = 0.1  # [m] around the contact point
+    max_contact_records: int = 20  # contacts recorded with their costs (the first of each episode of an object)
 
 
 class SubgoalTrialNode:
@@ -95,6 +101,10 @@ class SubgoalTrialNode:
         self.costmap: Optional[tuple] = None  # (MapMetaData, (H, W) int8) with the updates applied
         self.local_costmap: Optional[tuple] = None
         self.statuses: List[GoalStatus] = []
+        self.local_history = CostmapHistory(params.contact_history)
+        self.global_history = CostmapHistory(params.contact_history)
+        self.contact_costs: List[dict] = []
+        self.last_contact = {}  # geom id -> stamp of its latest event
         self.last_cloud = -1.0
         self.cmd_log: List[list] = []  # [t, v, w] after a kill
         self.last_cmd = (0.0, 0.0)
@@ -135,6 +145,12 @@ class SubgoalTrialNode:
             return
         with self.lock:
             self.collisions.append(event)
+            geom, stamp = event.get("geom"), float(event.get("stamp", 0.0))
+            new_episode = stamp - self.last_contact.get(geom, -1e9) > 1.0  # contact_episodes' gap
+            self.last_contact[geom] = stamp
+            record = new_episode and len(self.contact_costs) < self.p.max_contact_records and bool(event.get("position"))
+        if record:
+            self._record_contact_costs(event)
 
     def _on_cmd(self, msg: Twist) -> None:
         with self.lock:
@@ -158,16 +174,18 @@ class SubgoalTrialNode:
         grid = (msg.info, occupancy_grid_to_array(msg))
         with self.lock:
             self.costmap = grid
+            self._keep(self.global_history, grid)
 
     def _on_local_costmap(self, msg: OccupancyGrid) -> None:
         grid = (msg.info, occupancy_grid_to_array(msg))
         with self.lock:
             self.local_costmap = grid
+            self._keep(self.local_history, grid)
 
     def _on_costmap_update(self, msg: OccupancyGridUpdate) -> None:
         with self.lock:
-            if self.costmap is not None:
-                apply_grid_update(self.costmap[1], msg)  # False: for a grid not received yet
+            if self.costmap is not None and apply_grid_update(self.costmap[1], msg):  # False: for a grid not received yet
+                self._keep(self.global_history, (self.costmap[0], self.costmap[1].copy()))
 
     def _on_log(self, msg: Log) -> None:
         if msg.name != "/move_base" or msg.level < Log.WARN:
@@ -177,6 +195,27 @@ class SubgoalTrialNode:
             self.warnings[text[:160]] += 1
 
     # --- helpers ---
+    @staticmethod
+    def _keep(history: CostmapHistory, grid) -> None:
+        info, data = grid
+        history.add(rospy.get_time(), (info.origin.position.x, info.origin.position.y), info.resolution, data)
+
+    def _record_contact_costs(self, event: dict) -> None:
+        """Keep the costs at a contact point in the last ``contact_history`` s of both costmaps
+        (which are in odom; the contact is in world)."""
+        T = self.T_world_odom()
+        if T is None:
+            return
+        p = invert(T) @ np.array([event["position"][0], event["position"][1], 0.0, 1.0])
+        stamp = float(event.get("stamp", 0.0))
+        record = {"stamp": stamp, "part": event.get("part", "?"), "position": event["position"]}
+        with self.lock:
+            for name, history, radius in (("local_cell", self.local_history, 0.0), ("local", self.local_history, self.p.contact_radius),
+                                          ("global", self.global_history, self.p.contact_radius)):
+                costs = history.max_cost_near((p[0], p[1]), radius)
+                record[name] = [[round(t - stamp, 2), c] for t, c in costs]
+            self.contact_costs.append(record)
+
     def T_world_odom(self) -> Optional[np.ndarray]:
         """(4, 4) world <- odom, the latest; None (throttled warning) while tf has none."""
         return lookup_matrix(self.tf_buffer, "world", "odom", rospy.Time(0), 0.5, NODE)
@@ -274,6 +313,7 @@ class SubgoalTrialNode:
                 "monitor": self.monitor.as_dict(),
                 "trajectory": [[round(r[0] - t0, 2), *r[1:]] for r in self.trajectory if r[0] >= t0 - 1.0],  # t, x, y, yaw, cmd v, cmd w
                 "collisions": list(self.collisions),
+                "contact_costs": list(self.contact_costs),  # per contact episode's first event: [t - stamp, cost] per costmap
                 "move_base_warnings": dict(self.warnings),
             }
             if self.killed_at >= 0:
