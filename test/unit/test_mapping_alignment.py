@@ -10,7 +10,7 @@ from trav_nav.base.classes import PLANT
 from trav_nav.base.levels import LOGIT_EPS, MIN_PLANT_PIXELS, logit, plant_level
 from trav_nav.mapping import VoxelMap, VoxelMapConfig
 from trav_nav.mapping.alignment import TraversabilityAligner, drive_plant_levels
-from trav_nav.mapping.pipeline import PerceptionPipeline, alignment_note, make_aligner
+from trav_nav.mapping.pipeline import PerceptionPipeline, alignment_note, alignment_off_reason, make_aligner
 
 OTHER_CLASS = 1 if PLANT != 1 else 0
 
@@ -95,6 +95,11 @@ def test_map_config_checks_and_turns_the_alignment_off():
     assert "no trav_level" in alignment_note(None, cfg)
     assert "trav_align_window 0" in alignment_note(1.4, VoxelMapConfig(trav_align_window=0))
     assert alignment_note(1.4, VoxelMapConfig(trav_align_offset=0.5)).startswith("date alignment on: the plant level brought to 1.90")
+    # one reason decides both: the aligner is built exactly where the note says it is on
+    for level, c in [(None, cfg), (1.4, cfg), (1.4, VoxelMapConfig(trav_align_window=0)), (1.4, VoxelMapConfig(geometry_only=True))]:
+        reason = alignment_off_reason(level, c)
+        assert (make_aligner(level, c) is None) == (reason is not None)
+        assert alignment_note(level, c).startswith("date alignment on" if reason is None else f"date alignment off ({reason})")
 
 
 # ------------------------------------------------------------------ with a real (untrained) bundle

@@ -101,22 +101,32 @@ class FrameOutput:
         return colourize(self.labels)
 
 
+def alignment_off_reason(trav_level: Optional[float], config: VoxelMapConfig) -> Optional[str]:
+    """Why the date alignment does not run for a predictor whose calibration drive had plant level
+    ``trav_level`` under ``config`` (None: it runs)."""
+    if config.geometry_only:
+        return "geometry-only map"
+    if config.trav_align_window <= 0:
+        return "voxel_map/trav_align_window 0"
+    if trav_level is None:
+        return "the bundle has no trav_level (written before 2026-12-25; `trav_nav bundle-level` adds it)"
+    return None
+
+
 def make_aligner(trav_level: Optional[float], config: VoxelMapConfig) -> Optional[TraversabilityAligner]:
     """The date alignment for a predictor whose calibration drive had plant level ``trav_level``
-    (None: no alignment), with ``config``'s window and offset (window 0, or a geometry-only map: none)."""
-    if trav_level is None or config.trav_align_window <= 0 or config.geometry_only:
+    (None: no alignment), with ``config``'s window and offset; None where it does not run
+    (:func:`alignment_off_reason`)."""
+    if alignment_off_reason(trav_level, config) is not None:
         return None
     return TraversabilityAligner(float(trav_level) + config.trav_align_offset, config.trav_align_window)
 
 
 def alignment_note(trav_level: Optional[float], config: VoxelMapConfig) -> str:
     """One sentence on whether and how the date alignment runs (for a node's start-up log)."""
-    if config.geometry_only:
-        return "date alignment off (geometry-only map)"
-    if config.trav_align_window <= 0:
-        return "date alignment off (voxel_map/trav_align_window 0)"
-    if trav_level is None:
-        return "date alignment off: the bundle has no trav_level (written before 2026-12-25; `trav_nav bundle-level` adds it)"
+    reason = alignment_off_reason(trav_level, config)
+    if reason is not None:
+        return f"date alignment off ({reason})"
     return (f"date alignment on: the plant level brought to {trav_level + config.trav_align_offset:.2f} (the calibration "
             f"drive's {trav_level:.2f} + offset {config.trav_align_offset:g}), running median of {config.trav_align_window} frames")
 
