@@ -150,9 +150,9 @@ def test_costmap_history_tells_the_cost_at_a_point_over_the_last_seconds():
 
 
 def test_contact_costs_reach_the_summary_and_the_trial_table():
-    entry = {"stamp": 14.0, "part": "pipe", "position": [-0.1, 0.54, 0.12], "local_cell": [[-1.0, 99], [0.0, 0]],
+    entry = {"stamp": 14.0, "part": "pipe", "position": [-0.1, 0.54, 0.12], "radius": 0.1, "local_cell": [[-1.0, 99], [0.0, 0]],
              "local": [[-2.1, 0], [-1.0, 100], [-0.5, 99], [0.0, 0]], "global": []}
-    assert contact_cost_summary(entry) == {"part": "pipe", "stamp": 14.0, "local_cell_before": 99, "local_cell_at": 0,
+    assert contact_cost_summary(entry) == {"part": "pipe", "stamp": 14.0, "radius": 0.1, "local_cell_before": 99, "local_cell_at": 0,
                                            "local_before": 100, "local_at": 0, "global_before": None, "global_at": None}
     cfg = SubgoalTrialConfig(variant="B")
     data = _result(cfg, "stuck", collisions=[{"stamp": 14.0, "part": "pipe", "position": [-0.1, 0.54, 0.12]}])

@@ -135,7 +135,7 @@ class CostmapHistory:
     """The last ``window`` seconds of a costmap, to ask after a contact what it held at that point.
 
     A contact is known only when it happens, and by then the footprint's clearing
-    (``footprint_clearing_enabled``) has usually emptied the cell under the body's edge; what the
+    (``footprint_clearing_enabled``) may have emptied the cell under the body's edge; what the
     planner saw is in the grids before. Each :meth:`add` keeps one grid (row = y, the
     OccupancyGrid's values: 100 lethal, 99 inscribed, -1 unknown) with its origin, both in the
     costmap's frame; grids older than ``window`` s before the newest are dropped.
@@ -327,9 +327,9 @@ def contact_episodes(collisions: List[Dict[str, Any]], gap: float = 1.0) -> List
 def contact_cost_summary(entry: Dict[str, Any]) -> Dict[str, Any]:
     """What the costmaps held at a contact point (an entry of a trial's ``contact_costs``): per
     series (``local_cell``: the local costmap's cell under the point; ``local``, ``global``: the
-    highest cost within the node's ``contact_radius``) the highest cost in the grids before the
-    contact (``*_before``; None: no grid) and in the newest grid at it (``*_at``)."""
-    out: Dict[str, Any] = {"part": entry.get("part", "?"), "stamp": entry.get("stamp")}
+    highest cost within ``radius``, the node's ``contact_radius``) the highest cost in the grids
+    before the contact (``*_before``; None: no grid) and in the newest grid at it (``*_at``)."""
+    out: Dict[str, Any] = {"part": entry.get("part", "?"), "stamp": entry.get("stamp"), "radius": entry.get("radius")}
     for name in ("local_cell", "local", "global"):
         series = [(float(dt), int(c)) for dt, c in entry.get(name) or []]
         before = [c for dt, c in series if dt < 0.0]
@@ -443,7 +443,8 @@ def markdown(results: List[Dict[str, Any]], title: str) -> str:
             notes.append("hit " + ", ".join(s["contact_parts"]))
         for cc in s.get("contact_costs", []):
             notes.append(f"{cc['part']} at {cc['stamp']:.1f} s: its cell {cc['local_cell_before']} before, {cc['local_cell_at']} at it, "
-                         f"within 0.1 m {cc['local_before']}, {cc['local_at']} (local); {cc['global_before']}, {cc['global_at']} (global)")
+                         f"within {cc.get('radius')} m {cc['local_before']}, {cc['local_at']} (local); "
+                         f"{cc['global_before']}, {cc['global_at']} (global)")
         if s["outcome"] == "error":
             notes.append(s.get("error", ""))
         end = s.get("end_xy") or ["-", "-"]

@@ -208,7 +208,7 @@ class SubgoalTrialNode:
             return
         p = invert(T) @ np.array([event["position"][0], event["position"][1], 0.0, 1.0])
         stamp = float(event.get("stamp", 0.0))
-        record = {"stamp": stamp, "part": event.get("part", "?"), "position": event["position"]}
+        record = {"stamp": stamp, "part": event.get("part", "?"), "position": event["position"], "radius": self.p.contact_radius}
         with self.lock:
             for name, history, radius in (("local_cell", self.local_history, 0.0), ("local", self.local_history, self.p.contact_radius),
                                           ("global", self.global_history, self.p.contact_radius)):
