@@ -73,36 +73,24 @@ obstacle_layer:
 
 # Floor-level structure (heating pipes at z 0.09-0.15 m, their supports, hoses on reels): below
 # the laser plane (0.3 m) and, beside the robot, in the camera's blind spot (the camera sees the
-# floor from about 1 m ahead). In obstacle_layer the laser's 2D rays (270 deg, at 0.3 m) and the
-# camera's rays to the floor beyond a pipe pass over it and clear its cell, so a pipe beside or
-# just ahead of the robot vanished from the costmap (at every contact recorded in the 2026-12-25
-# subgoal runs the pipe's cell was not lethal: README, Subgoal navigation). This layer remembers
-# it: a costmap_2d::VoxelLayer (local_ and global_costmap_params.yaml) that marks the structure
-# cloud in the floor band (obstacle voxels the map does not label plant, with at least
-# perception.yaml's structure_min_points points: no leaf is remembered here) and clears in 3D
-# along the camera's rays: a ray to the floor beyond a pipe passes 0.3 m and more above it and
-# leaves it marked, a ray through the pipe's height clears it. A pipe once seen stays until a ray
-# through it, the footprint, /move_base/clear_costmaps or the rolling window clears it (the
-# recoveries clear obstacle_layer only).
+# floor from about 1 m ahead). In obstacle_layer the laser's 2D rays (270 deg, at 0.3 m) pass over
+# the pipes beside the robot and clear their cells, so a pipe beside the robot vanished from the
+# costmap. This layer marks what the camera saw in the floor band and clears only along the
+# camera's own rays (+-35 deg ahead of it): a pipe cell beside or behind the robot stays marked
+# until the footprint covers it, a recovery clears the layer, or the window rolls past it; a
+# cell in view is cleared and re-marked from the current clouds every update.
 low_obstacle_layer:
   enabled: true
   combination_method: 1
   footprint_clearing_enabled: true
-  origin_z: 0.0               # [m] the voxel grid from the floor
-  z_resolution: 0.05          # [m] 16 voxels (costmap_2d's most) up to 0.8 m, over the camera (0.7 m):
-  z_voxels: 16                # a sensor origin outside the grid is not ray-traced (raise z_resolution for a higher camera)
-  max_obstacle_height: 0.75   # [m] rays are traced up to here
-  mark_threshold: 0           # a column with one marked voxel is lethal
-  unknown_threshold: 15       # a column is unknown with more than 15 of its 16 voxels unknown
-  publish_voxel_map: false
   observation_sources: low_obstacle_cloud low_clearing_cloud
   low_obstacle_cloud:
-    topic: structure_cloud
+    topic: obstacle_cloud
     data_type: PointCloud2
     marking: true
     clearing: false
     # The band holds the heating pipes' voxel centroids and lies above the floor's and soil's
-    # (z < 0.05 m; bench/bench_floor_band.py measures it).
+    # (z < 0.05 m); few leaf voxels in the path fall in it (bench/bench_floor_band.py measures it).
     min_obstacle_height: 0.07 # [m]
     max_obstacle_height: 0.2  # [m] the pipes' tops (0.146) + a voxel's centroid spread
     obstacle_range: 2.5       # [m]

@@ -17,5 +17,5 @@ global_costmap:
   publish_frequency: 1.0      # [Hz]
   plugins:
     - {name: obstacle_layer, type: "costmap_2d::ObstacleLayer"}
-    - {name: low_obstacle_layer, type: "costmap_2d::VoxelLayer"}
+    - {name: low_obstacle_layer, type: "costmap_2d::ObstacleLayer"}
     - {name: inflation_layer, type: "costmap_2d::InflationLayer"}

@@ -12,5 +12,5 @@ local_costmap:
   publish_frequency: 2.0      # [Hz]
   plugins:
     - {name: obstacle_layer, type: "costmap_2d::ObstacleLayer"}
-    - {name: low_obstacle_layer, type: "costmap_2d::VoxelLayer"}
+    - {name: low_obstacle_layer, type: "costmap_2d::ObstacleLayer"}
     - {name: inflation_layer, type: "costmap_2d::InflationLayer"}

@@ -40,8 +40,6 @@ voxel_map:                    # the semantic voxel map and the back-projection t
   standing_roof_height: 0.6   # roofs of standing objects (a crate's lid over cells the camera cannot see) lower than this [m]
   standing_roof_rings: 4      # ... stand too, up to this many voxels from a standing column [-]; 0: off
   standing_lid_thickness: 0.03  # a lid on a voxel layer boundary: two voxels whose centroids lie this close [m]; 0: one-voxel lids only
-  structure_min_points: 100   # the structure cloud (obstacles not labelled plant, for the costmaps' low layer): voxels with
-                              # at least this many points (pipes: hundreds; leaves the SSM calls ground or artificial: a few) [points]
   trav_align_window: 10       # date alignment of the TEM's output (README, one level for both dates): frames of the running
                               # median of the plant level; 0: off (the paper's map; also for a bundle without trav_level)
   trav_align_offset: 1.4      # the aligned plant level, above the bundle's calibration drive's [logit]; higher frees more plant

@@ -1,12 +1,11 @@
 <launch>
-  <!-- move_base fed by the perception node's obstacle, clearing and structure clouds and the laser scan.
+  <!-- move_base fed by the perception node's obstacle and clearing clouds and the laser scan.
        The same common costmap parameters go into both costmaps; topics and frames are args.
        optional:=true starts move_base through trav_nav's run_if_installed wrapper, which logs a
        warning and idles where move_base is not installed instead of failing (move_base.test then skips).
        filter_scan:=true (default) puts scan_filter between the laser and the costmaps. -->
   <arg name="obstacle_cloud" default="obstacle_cloud" doc="obstacle cloud of the perception node (PointCloud2)"/>
   <arg name="clearing_cloud" default="clearing_cloud" doc="clearing cloud of the perception node (PointCloud2)"/>
-  <arg name="structure_cloud" default="structure_cloud" doc="structure cloud of the perception node, for the low layer (PointCloud2)"/>
   <arg name="scan" default="scan" doc="laser scan (LaserScan)"/>
   <arg name="odom" default="odom" doc="odometry (nav_msgs/Odometry)"/>
   <arg name="cmd_vel" default="cmd_vel" doc="velocity command output (Twist)"/>
@@ -32,7 +31,6 @@
   <group>
     <remap from="obstacle_cloud" to="$(arg obstacle_cloud)"/>
     <remap from="clearing_cloud" to="$(arg clearing_cloud)"/>
-    <remap from="structure_cloud" to="$(arg structure_cloud)"/>
     <remap from="scan" to="$(arg costmap_scan)"/>
     <remap from="odom" to="$(arg odom)"/>
     <remap from="cmd_vel" to="$(arg cmd_vel)"/>

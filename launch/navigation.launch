@@ -13,7 +13,6 @@
   <arg name="cmd_vel" default="cmd_vel" doc="velocity command output"/>
   <arg name="obstacle_cloud" default="obstacle_cloud" doc="obstacle cloud between perception and move_base"/>
   <arg name="clearing_cloud" default="clearing_cloud" doc="clearing cloud between perception and move_base"/>
-  <arg name="structure_cloud" default="structure_cloud" doc="structure cloud (obstacles not labelled plant) between perception and move_base"/>
   <arg name="map_frame" default="odom" doc="fixed frame of the voxel map and the costmaps"/>
   <arg name="base_frame" default="base_link" doc="robot base frame"/>
   <arg name="geometry_only" default="false" doc="true: the geometry-only baseline"/>
@@ -30,7 +29,6 @@
     <arg name="camera_info" value="$(arg camera_info)"/>
     <arg name="obstacle_cloud" value="$(arg obstacle_cloud)"/>
     <arg name="clearing_cloud" value="$(arg clearing_cloud)"/>
-    <arg name="structure_cloud" value="$(arg structure_cloud)"/>
     <arg name="map_frame" value="$(arg map_frame)"/>
     <arg name="geometry_only" value="$(arg geometry_only)"/>
     <arg name="device" value="$(arg device)"/>
@@ -41,7 +39,6 @@
   <include file="$(find trav_nav)/launch/move_base.launch">
     <arg name="obstacle_cloud" value="$(arg obstacle_cloud)"/>
     <arg name="clearing_cloud" value="$(arg clearing_cloud)"/>
-    <arg name="structure_cloud" value="$(arg structure_cloud)"/>
     <arg name="scan" value="$(arg scan)"/>
     <arg name="odom" value="$(arg odom)"/>
     <arg name="cmd_vel" value="$(arg cmd_vel)"/>

@@ -1,6 +1,6 @@
 <launch>
   <!-- The perception node: RGB-D + camera_info + tf -> semantic voxel map -> obstacle_cloud,
-       clearing_cloud, structure_cloud (for move_base / the safety controller), map_cloud, segmentation and
+       clearing_cloud (for move_base / the safety controller), map_cloud, segmentation and
        traversability images (for rviz). Parameters: config/perception.yaml; args override. -->
   <arg name="bundle" default="" doc="model bundle file (empty: the package's models/trav_nav_default.bundle)"/>
   <arg name="rgb" default="camera/rgb/image_raw" doc="RGB image topic (sensor_msgs/Image)"/>
@@ -8,7 +8,6 @@
   <arg name="camera_info" default="camera/rgb/camera_info" doc="camera_info of the RGB image"/>
   <arg name="obstacle_cloud" default="obstacle_cloud" doc="output: obstacle cloud (PointCloud2)"/>
   <arg name="clearing_cloud" default="clearing_cloud" doc="output: clearing cloud (PointCloud2)"/>
-  <arg name="structure_cloud" default="structure_cloud" doc="output: obstacles not labelled plant, for the costmaps' low layer (PointCloud2)"/>
   <arg name="map_cloud" default="map_cloud" doc="output: coloured voxel cloud for rviz (PointCloud2)"/>
   <arg name="segmentation" default="segmentation" doc="output: colourised segmentation image"/>
   <arg name="traversability" default="traversability" doc="output: traversability image (32FC1)"/>
@@ -36,7 +35,6 @@
     <remap from="rgb/camera_info" to="$(arg camera_info)"/>
     <remap from="obstacle_cloud" to="$(arg obstacle_cloud)"/>
     <remap from="clearing_cloud" to="$(arg clearing_cloud)"/>
-    <remap from="structure_cloud" to="$(arg structure_cloud)"/>
     <remap from="map_cloud" to="$(arg map_cloud)"/>
     <remap from="segmentation" to="$(arg segmentation)"/>
     <remap from="traversability" to="$(arg traversability)"/>

@@ -126,28 +126,13 @@ def test_low_layer_marks_the_floor_band_and_clears_only_along_camera_rays(common
     srcs = {n: layer[n] for n in layer["observation_sources"].split()}
     marking = [s for s in srcs.values() if s["marking"]]
     clearing = [s for s in srcs.values() if s["clearing"]]
-    # The structure cloud: no plant voxel, so no leaf is remembered where the camera cannot see it.
-    assert [s["topic"] for s in marking] == ["structure_cloud"]
+    assert [s["topic"] for s in marking] == ["obstacle_cloud"]
     assert all(s["clearing"] is False for s in marking)
     # The laser's 2D rays pass over the pipes beside the robot: it must not clear this layer.
     assert [s["topic"] for s in clearing] == ["clearing_cloud"] and all(s["data_type"] == "PointCloud2" for s in clearing)
     band = marking[0]["min_obstacle_height"], marking[0]["max_obstacle_height"]
     pipe_top = 0.146  # trav_nav.sim.greenhouse: pipes of radius 0.026 at z 0.12
     assert 0.05 < band[0] < 0.1 and pipe_top < band[1] <= 0.3  # floor voxels' centroids < 0.05 m, laser plane 0.3 m
-
-
-def test_low_layer_traces_rays_in_3d_from_a_camera_inside_its_grid(common):
-    # A 2D layer clears a pipe's cell under every ray that passes over it; the voxel layer only
-    # along rays through its height (test/rostest/low_layer.test runs it in costmap_2d).
-    for name in ("local_costmap_params.yaml", "global_costmap_params.yaml"):
-        params, _ = _plugins(name)
-        assert {p["name"]: p["type"] for p in params["plugins"]}["low_obstacle_layer"] == "costmap_2d::VoxelLayer"
-    layer = common["low_obstacle_layer"]
-    camera_z = 0.7  # trav_nav.sim.render.SensorRig.camera_xyz
-    top = layer["origin_z"] + layer["z_resolution"] * layer["z_voxels"]
-    assert layer["z_voxels"] <= 16 and layer["origin_z"] <= 0.0 < camera_z < top  # costmap_2d skips a sensor outside the grid
-    assert camera_z < layer["max_obstacle_height"] <= top
-    assert layer["mark_threshold"] == 0  # one marked voxel makes the column lethal
 
 
 def test_obstacle_band_covers_the_body_not_the_leaves_above_it(sources):

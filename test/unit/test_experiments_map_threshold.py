@@ -214,7 +214,7 @@ def _snapshot(centroids, labels, obstacle=None):
     flags = np.zeros(n, bool)
     return VoxelSnapshot(keys, np.array(centroids, np.float32), np.zeros((n, NUM_SSM_CLASSES), np.float32),
                          np.array(labels, np.uint8), np.full(n, 0.5, np.float32), flags.copy(), flags.copy(),
-                         np.array(obstacle if obstacle is not None else flags, bool), flags.copy(), flags.copy(), np.ones(n, np.int64))
+                         np.array(obstacle if obstacle is not None else flags, bool), flags.copy(), np.ones(n, np.int64))
 
 
 def test_score_counts_the_safety_box_obstacles_and_the_truths_blocking_voxels():
@@ -245,7 +245,7 @@ def test_score_says_why_the_box_obstacles_are_not_free_and_what_they_are():
     free = (labels == PLANT) & (p > 0.5) & ~standing
     n = len(labels)
     deployed = VoxelSnapshot(np.arange(n, dtype=np.int64), np.array([inside] * n, np.float32), np.zeros((n, NUM_SSM_CLASSES), np.float32),
-                             labels, p, free, standing, ~free, free.copy(), ~free & (labels != PLANT), np.ones(n, np.int64))
+                             labels, p, free, standing, ~free, free.copy(), np.ones(n, np.int64))
     truth = _snapshot([inside] * 3, [LEAF, STEM, PART_IDS["path"]])  # keys 0-2; keys 3 and 4 have no truth
     s = mt._score(cfg, deployed, truth, np.eye(4))
     assert s.box_obstacles.tolist() == [4]

@@ -134,7 +134,7 @@ def test_reobserved_voxel_restarts_its_stale_count():
 
 
 def test_obstacle_and_clearing_split():
-    cfg = exact_config(threshold=0.75, structure_min_points=3)
+    cfg = exact_config(threshold=0.75)
     m = VoxelMap(cfg, CLASS_LIK, TRAV_LIK)
     trav_plant, stem, post, ground = [0.05, 0.05, 1.05], [1.05, 0.05, 0.55], [2.05, 0.05, 0.55], [3.05, 0.05, 0.05]
     for _ in range(3):
@@ -147,31 +147,10 @@ def test_obstacle_and_clearing_split():
     assert sorted(np.flatnonzero(s.obstacle)) == sorted([i_stem, i_post, i_ground])
     # Clearing: traversable plant and ground.
     assert sorted(np.flatnonzero(s.clearing)) == sorted([i_leaf, i_ground])
-    # Structure: the obstacles not labelled plant (the post and the ground voxel; not the stem)
-    # with structure_min_points points (3 frames of one point each here).
-    assert sorted(np.flatnonzero(s.structure)) == sorted([i_post, i_ground])
     np.testing.assert_allclose(s.obstacle_points, s.centroids[s.obstacle])
-    np.testing.assert_allclose(s.structure_points, s.centroids[s.structure])
     rgb = s.colours()
     assert tuple(rgb[i_leaf]) == TRAVERSABLE_PLANT_COLOUR
     assert tuple(rgb[i_stem]) == (0, 0, 255) and tuple(rgb[i_post]) == (255, 0, 0) and tuple(rgb[i_ground]) == (255, 255, 0)
-
-
-def test_structure_cloud_needs_enough_points():
-    # A heating pipe's voxel gathers hundreds of points, a leaf voxel the SSM calls artificial a few:
-    # only the first joins the structure cloud, which the costmaps' low layer remembers out of view.
-    m = VoxelMap(exact_config(structure_min_points=50), CLASS_LIK, TRAV_LIK)
-    pipe, leaf = [0.55, 0.55, 0.15], [0.35, 0.05, 0.15]
-    for _ in range(10):
-        m.integrate(obs([pipe] * 6 + [leaf], [ARTIFICIAL] * 7, [0.5] * 7))
-    s = m.snapshot()
-    i_pipe, i_leaf = voxel_of(s, pipe), voxel_of(s, leaf)
-    assert s.num_points[i_pipe] == 60 and s.num_points[i_leaf] == 10
-    assert s.obstacle[i_pipe] and s.obstacle[i_leaf]  # both stay obstacles in the obstacle cloud
-    assert s.structure[i_pipe] and not s.structure[i_leaf]
-    assert VoxelMap(exact_config(structure_min_points=0), CLASS_LIK, TRAV_LIK).snapshot().structure.shape == (0,)
-    with pytest.raises(ValueError, match="structure_min_points"):
-        VoxelMapConfig(structure_min_points=-1)
 
 
 def test_threshold_decides_free_plant():
@@ -189,11 +168,6 @@ def test_geometry_only_mode_makes_every_voxel_an_obstacle_and_a_clearing_point()
         m.integrate(obs(pts, [PLANT, ARTIFICIAL, GROUND], [0.99, 0.99, 0.99]))
     s = m.snapshot()
     assert s.obstacle.all() and s.clearing.all() and not s.free.any()
-    assert not s.structure.any()  # 3 points a voxel, under structure_min_points
-    m3 = VoxelMap(exact_config(geometry_only=True, structure_min_points=3), CLASS_LIK, TRAV_LIK)
-    for _ in range(3):
-        m3.integrate(obs(pts, [PLANT, ARTIFICIAL, GROUND], [0.99, 0.99, 0.99]))
-    assert m3.snapshot().structure.all()  # geometry-only: every obstacle with enough points, plant labels or not
     assert s.obstacle_points.shape == (3, 3)
     assert s.labels.tolist() == [PLANT, ARTIFICIAL, GROUND]  # classes still fused for display
 

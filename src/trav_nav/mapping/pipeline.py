@@ -71,9 +71,6 @@ class FrameOutput:
         stamp: the frame's stamp [s].
         frame: "camera" (optical frame of this image) or "map".
         obstacle_points, clearing_points: the two costmap clouds.
-        structure_points: the obstacle voxels not labelled plant with enough points
-            (:attr:`~trav_nav.mapping.voxel_map.VoxelSnapshot.structure`; for the costmaps' low
-            layer, which remembers the heating pipes once out of view).
         map_points, map_colours (M, 3) uint8, map_labels (M,) uint8, map_traversability (M,)
             float32: every voxel, for rviz.
         labels: (h, w) uint8 prediction; traversability: (h, w) float32, at the network size, as
@@ -88,7 +85,6 @@ class FrameOutput:
     frame: str
     obstacle_points: np.ndarray
     clearing_points: np.ndarray
-    structure_points: np.ndarray
     map_points: np.ndarray
     map_colours: np.ndarray
     map_labels: np.ndarray
@@ -212,7 +208,6 @@ class PerceptionPipeline:
             frame="camera" if self.clouds_in_camera_frame else "map",
             obstacle_points=points[snap.obstacle],
             clearing_points=points[snap.clearing],
-            structure_points=points[snap.structure],
             map_points=points,
             map_colours=snap.colours(),
             map_labels=snap.labels,

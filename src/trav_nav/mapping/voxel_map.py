@@ -129,11 +129,6 @@ class VoxelMapConfig:
         standing_lid_thickness: a lid on the boundary between two voxel layers fills two voxels
             of its column, whose centroids lie at most this far apart [m] (less than
             ``voxel_size``); 0: one-voxel lids only.
-        structure_min_points: a voxel joins the structure cloud (obstacles not labelled plant, which
-            the costmaps' low layer remembers out of view) once this many points fell into it
-            [points]: a heating pipe's voxels gather hundreds, the few leaf voxels the SSM calls
-            ground or artificial a handful (house 4 A path 0: medians 1192 and 7). Counts grow with the
-            depth image's resolution (the simulator's 320x240 here). 0: every such obstacle.
         trav_align_window: the date alignment of the TEM's output before this map
             (:mod:`trav_nav.mapping.alignment`, applied by :class:`~trav_nav.mapping.pipeline.PerceptionPipeline`
             for a bundle with a ``trav_level``): frames whose plant levels make the running median;
@@ -163,7 +158,6 @@ class VoxelMapConfig:
     standing_roof_height: float = 0.6
     standing_roof_rings: int = 4
     standing_lid_thickness: float = 0.03
-    structure_min_points: int = 100
     trav_align_window: int = 10
     trav_align_offset: float = 1.4
 
@@ -199,8 +193,6 @@ class VoxelMapConfig:
                              f"{self.standing_roof_height}")
         if not 0.0 <= self.standing_lid_thickness < self.voxel_size:
             raise ValueError(f"need 0 <= standing_lid_thickness < voxel_size, got {self.standing_lid_thickness}")
-        if self.structure_min_points < 0:
-            raise ValueError(f"need structure_min_points >= 0, got {self.structure_min_points}")
         if self.trav_align_window < 0 or not math.isfinite(self.trav_align_offset):
             raise ValueError(f"need trav_align_window >= 0 (0: off) and a finite trav_align_offset, got {self.trav_align_window}, "
                              f"{self.trav_align_offset}")
@@ -246,9 +238,6 @@ class VoxelSnapshot:
         standing: (M,) bool in a column that stands on the floor (safety net; all False when off).
         obstacle: (M,) bool voxels of the obstacle cloud.
         clearing: (M,) bool voxels of the clearing cloud.
-        structure: (M,) bool obstacle voxels the map does not label plant, with at least
-            ``structure_min_points`` points (the structure cloud: heating pipes, posts, walls, ...; in
-            geometry-only mode every such obstacle voxel).
         num_points: (M,) int64 points accumulated per voxel.
     """
 
@@ -261,7 +250,6 @@ class VoxelSnapshot:
     standing: np.ndarray
     obstacle: np.ndarray
     clearing: np.ndarray
-    structure: np.ndarray
     num_points: np.ndarray
 
     @property
@@ -273,11 +261,6 @@ class VoxelSnapshot:
     def clearing_points(self) -> np.ndarray:
         """(L, 3) float32 clearing cloud, map frame [m]."""
         return self.centroids[self.clearing]
-
-    @property
-    def structure_points(self) -> np.ndarray:
-        """(S, 3) float32 structure cloud (obstacles not labelled plant), map frame [m]."""
-        return self.centroids[self.structure]
 
     def colours(self) -> np.ndarray:
         """(M, 3) uint8 RGB per voxel: the paper's class colours, free voxels green."""
@@ -614,12 +597,10 @@ class VoxelMap:
                 free = np.zeros(len(self), dtype=bool)
                 obstacle = np.ones(len(self), dtype=bool)
                 clearing = np.ones(len(self), dtype=bool)
-                structure = self._count >= cfg.structure_min_points
             else:
                 free = (labels == PLANT) & (p_trav > cfg.threshold) & ~standing
                 obstacle = ~free
                 clearing = free | (labels == GROUND) if cfg.num_classes > GROUND else free
-                structure = obstacle & (labels != PLANT) & (self._count >= cfg.structure_min_points)
             self._snapshot = VoxelSnapshot(
                 keys=self._keys.copy(),
                 centroids=centroids,
@@ -630,7 +611,6 @@ class VoxelMap:
                 standing=standing,
                 obstacle=obstacle,
                 clearing=clearing,
-                structure=structure,
                 num_points=self._count.copy(),
             )
         return self._snapshot

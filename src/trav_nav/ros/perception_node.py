@@ -13,11 +13,8 @@ Subscribes (relative names; remap them in the launch file)
 Publishes (every processed frame, also when empty; stamp = image stamp)
   ``obstacle_cloud`` (PointCloud2 x, y, z): voxels that are not traversable plant.
   ``clearing_cloud`` (PointCloud2 x, y, z): traversable plant and ground voxels (ray-tracing only).
-  ``structure_cloud`` (PointCloud2 x, y, z): the obstacle voxels not labelled plant (heating pipes,
-  posts, walls, ...; every obstacle voxel in geometry-only mode) with at least
-  ``~voxel_map/structure_min_points`` points, for the costmaps' low layer.
   ``map_cloud`` (PointCloud2 x, y, z, rgb, traversability, label): every voxel, paper colours.
-  All four are in the camera optical frame of the image (``~clouds_in_camera_frame``: true), so
+  All three are in the camera optical frame of the image (``~clouds_in_camera_frame``: true), so
   costmap_2d ray-traces from the camera without ``sensor_frame``; with false they are in
   ``~map_frame`` and the costmap source needs ``sensor_frame`` = the camera frame.
   ``segmentation`` (Image rgb8) and ``traversability`` (Image 32FC1 in [0, 1]) at the network
@@ -255,7 +252,6 @@ class PerceptionNode:
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.obstacle_pub = rospy.Publisher("obstacle_cloud", PointCloud2, queue_size=1)
         self.clearing_pub = rospy.Publisher("clearing_cloud", PointCloud2, queue_size=1)
-        self.structure_pub = rospy.Publisher("structure_cloud", PointCloud2, queue_size=1)
         self.map_pub = rospy.Publisher("map_cloud", PointCloud2, queue_size=1)
         self.seg_pub = rospy.Publisher("segmentation", Image, queue_size=1)
         self.trav_pub = rospy.Publisher("traversability", Image, queue_size=1)
@@ -374,7 +370,6 @@ class PerceptionNode:
         cloud_frame = frame if out.frame == "camera" else self.params.map_frame
         self.obstacle_pub.publish(points_to_cloud(out.obstacle_points, cloud_frame, stamp))
         self.clearing_pub.publish(points_to_cloud(out.clearing_points, cloud_frame, stamp))
-        self.structure_pub.publish(points_to_cloud(out.structure_points, cloud_frame, stamp))
         if self.map_pub.get_num_connections() > 0:
             cloud = points_to_cloud(
                 out.map_points, cloud_frame, stamp, rgb=out.map_colours, label=out.map_labels, traversability=out.map_traversability
