@@ -46,6 +46,9 @@ MODES = ("traversability", "geometry")
 #: The paper's move_base experiment (Table "Results of navigation"): 12 trials, 8 traversed of
 #: which 5 after an intervention, 4 stuck.
 PAPER_ROW = {"trials": 12, "traversed": 8, "intervened": 5, "stuck": 4}
+#: Collision events less than this far apart [s] belong to one contact (:func:`contact_episodes`, and
+#: the ``subgoal_trial`` node's contact records).
+CONTACT_GAP_S = 1.0
 
 
 class SubgoalMonitor:
@@ -310,7 +313,7 @@ def run_trial(cfg: SubgoalTrialConfig, out_dir: Path, wall_timeout: Optional[flo
     return data
 
 
-def contact_episodes(collisions: List[Dict[str, Any]], gap: float = 1.0) -> List[Dict[str, Any]]:
+def contact_episodes(collisions: List[Dict[str, Any]], gap: float = CONTACT_GAP_S) -> List[Dict[str, Any]]:
     """Collision events merged into episodes (events less than ``gap`` s apart)."""
     episodes: List[Dict[str, Any]] = []
     for e in sorted(collisions, key=lambda e: e.get("stamp", 0.0)):
@@ -547,6 +550,7 @@ __all__ = [
     "MODES",
     "PAPER_ROW",
     "SCENARIOS",
+    "CONTACT_GAP_S",
     "CostmapHistory",
     "SubgoalMonitor",
     "SubgoalTrialConfig",

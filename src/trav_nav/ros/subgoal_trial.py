@@ -48,7 +48,7 @@ from std_srvs.srv import Empty
 
 from trav_nav.base.geometry import invert
 from trav_nav.base.io_utils import write_json_atomic
-from trav_nav.experiments.subgoal_trials import CostmapHistory, SubgoalMonitor
+from trav_nav.experiments.subgoal_trials import CONTACT_GAP_S, CostmapHistory, SubgoalMonitor
 from trav_nav.ros.conversions import apply_grid_update, occupancy_grid_to_array
 from trav_nav.ros.tf_utils import lookup_matrix
 
@@ -146,7 +146,7 @@ class SubgoalTrialNode:
         with self.lock:
             self.collisions.append(event)
             geom, stamp = event.get("geom"), float(event.get("stamp", 0.0))
-            new_episode = stamp - self.last_contact.get(geom, -1e9) > 1.0  # contact_episodes' gap
+            new_episode = stamp - self.last_contact.get(geom, -1e9) > CONTACT_GAP_S
             self.last_contact[geom] = stamp
             record = new_episode and len(self.contact_costs) < self.p.max_contact_records and bool(event.get("position"))
         if record:
